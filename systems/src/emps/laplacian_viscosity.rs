@@ -1,0 +1,94 @@
+//! Viscous term by the Laplacian model, eq. 12:
+//!
+//! `⟨∇²u⟩_i = 2d/(λ0 n0) Σ_{j≠i} (u_j − u_i) w(|r_j − r_i|)`,
+//!
+//! with `w` of eq. 5 at the Laplacian radius and its own `n0`, `λ0`. Wall and dummy
+//! particles enter with their (zero) velocity: the no-slip condition.
+
+use rayon::prelude::*;
+
+use crate::emps::DIMENSIONS;
+use crate::kernels::{NumberDensityWeight, Weight};
+use crate::neighbors::CellGrid;
+use crate::parallel::MIN_PARTICLES_PER_TASK;
+use crate::particles::FluidRole;
+use crate::real::{Real, Vector};
+
+/// Adds `ν ⟨∇²u⟩_i` (m/s²) to the acceleration of every fluid particle.
+#[allow(clippy::too_many_arguments, reason = "a model over slices names each input")]
+pub fn add_viscous_acceleration(
+    grid: &CellGrid,
+    position: &[Vector],
+    velocity: &[Vector],
+    role: &[FluidRole],
+    weight: NumberDensityWeight,
+    n0_laplacian: Real,
+    lambda0: Real,
+    kinematic_viscosity: Real,
+    acceleration: &mut [Vector],
+) {
+    let factor = kinematic_viscosity * 2.0 * DIMENSIONS / (lambda0 * n0_laplacian);
+    acceleration
+        .par_iter_mut()
+        .with_min_len(MIN_PARTICLES_PER_TASK)
+        .enumerate()
+        .for_each(|(i, a)| {
+            if role[i] != FluidRole::Fluid {
+                return;
+            }
+            let ui = velocity[i];
+            let mut laplacian = Vector::ZERO;
+            grid.for_each_neighbor(position, i, weight.re, |j, _, r| {
+                if role[j].counts_in_number_density() {
+                    laplacian += (velocity[j] - ui) * weight.weight(r);
+                }
+            });
+            *a += laplacian * factor;
+        });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::emps::reference::ReferenceDensities;
+    use crate::kernels::GradientWeight;
+
+    /// For a quadratic field `u = (y², 0)` the Laplacian is `(2, 0)`; on a full lattice
+    /// eq. 12 with the lattice's own `λ0` and `n0` reproduces it.
+    #[test]
+    fn laplacian_of_a_quadratic_field_is_exact_on_a_full_lattice() {
+        let l0 = 0.01;
+        let w = NumberDensityWeight { re: 3.1 * l0 };
+        let refs = ReferenceDensities::square_lattice(
+            l0,
+            NumberDensityWeight { re: 2.1 * l0 },
+            GradientWeight { re: 2.1 * l0 },
+            w,
+        );
+        let mut pos = Vec::new();
+        for i in 0..9 {
+            for j in 0..9 {
+                pos.push(Vector::new(i as Real, j as Real) * l0);
+            }
+        }
+        let mut grid = CellGrid::new(Vector::splat(-0.01), Vector::splat(0.1), w.re, 0.0);
+        let order = grid.build(&pos).to_vec();
+        let pos: Vec<Vector> = order.iter().map(|&k| pos[k as usize]).collect();
+        let centre_at = Vector::splat(0.04);
+        let vel: Vec<Vector> = pos
+            .iter()
+            .map(|x| {
+                let y = x.y - centre_at.y;
+                let x_ = x.x - centre_at.x;
+                Vector::new(y * y + x_ * x_, 0.0)
+            })
+            .collect();
+        let role = vec![FluidRole::Fluid; pos.len()];
+        let mut acc = vec![Vector::ZERO; pos.len()];
+        add_viscous_acceleration(&grid, &pos, &vel, &role, w, refs.n0_laplacian, refs.lambda0, 1.0, &mut acc);
+        let c = pos.iter().position(|x| (*x - centre_at).length() < 1e-9).unwrap();
+        // ∇²(x² + y²) = 4; the isotropic lattice model is exact for this field.
+        assert!((acc[c].x - 4.0).abs() < 1e-9, "{}", acc[c].x);
+        assert!(acc[c].y.abs() < 1e-12);
+    }
+}

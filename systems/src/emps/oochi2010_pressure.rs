@@ -1,0 +1,125 @@
+//! Weakly compressible pressure and its gradient (Oochi et al. 2010; weights of
+//! Yamada et al. 2013):
+//!
+//! - eq. 9: `P_i = c² ρ0/n0 (n_i − n0)` where `n_i > n0`, else `0`. The clamp at zero
+//!   makes the free surface without a detection step;
+//! - eq. 10: `wg(r) = re/r − r/re`;
+//! - eq. 11: `⟨∇P⟩_i = d/ng0 Σ_{j≠i} (P_j + P_i)(r_j − r_i)/|r_j − r_i|² wg(|r_j − r_i|)`,
+//!   summed over the pressure-carrying neighbours (fluid and wall, not dummy).
+//!
+//! The `(P_i + P_j)` form is repulsive for any positive pressures, which keeps
+//! particles apart; physics.md notes that it over-pushes where neighbourhoods are
+//! one-sided, so a still tank settles a few per cent below `ρ g h`.
+
+use rayon::prelude::*;
+
+use crate::emps::DIMENSIONS;
+use crate::kernels::{GradientWeight, Weight};
+use crate::neighbors::CellGrid;
+use crate::parallel::MIN_PARTICLES_PER_TASK;
+use crate::particles::FluidRole;
+use crate::real::{Real, Vector};
+
+/// Eq. 9: pressure (Pa) from number density `n` for sound speed `c` (m/s), rest
+/// density `rho0` (kg/m³) and reference number density `n0`.
+#[inline]
+pub fn equation_of_state(n: Real, n0: Real, sound_speed: Real, rest_density: Real) -> Real {
+    if n > n0 { sound_speed * sound_speed * rest_density / n0 * (n - n0) } else { 0.0 }
+}
+
+/// Writes eq. 9 for every pressure-carrying particle; others get 0.
+pub fn pressure(
+    role: &[FluidRole],
+    number_density: &[Real],
+    n0: Real,
+    sound_speed: Real,
+    rest_density: Real,
+    pressure: &mut [Real],
+) {
+    pressure
+        .par_iter_mut()
+        .with_min_len(MIN_PARTICLES_PER_TASK)
+        .enumerate()
+        .for_each(|(i, p)| {
+            *p = if role[i].carries_pressure() {
+                equation_of_state(number_density[i], n0, sound_speed, rest_density)
+            } else {
+                0.0
+            };
+        });
+}
+
+/// Writes `−⟨∇P⟩_i / ρ0` (m/s², eq. 11) of every fluid particle into `acceleration`;
+/// other slots get zero.
+pub fn pressure_acceleration(
+    grid: &CellGrid,
+    position: &[Vector],
+    role: &[FluidRole],
+    pressure: &[Real],
+    weight: GradientWeight,
+    ng0: Real,
+    rest_density: Real,
+    acceleration: &mut [Vector],
+) {
+    let factor = -DIMENSIONS / (ng0 * rest_density);
+    acceleration
+        .par_iter_mut()
+        .with_min_len(MIN_PARTICLES_PER_TASK)
+        .enumerate()
+        .for_each(|(i, a)| {
+            *a = Vector::ZERO;
+            if role[i] != FluidRole::Fluid {
+                return;
+            }
+            let pi = pressure[i];
+            let mut gradient = Vector::ZERO;
+            grid.for_each_neighbor(position, i, weight.re, |j, offset, r| {
+                if role[j].carries_pressure() {
+                    gradient += offset * ((pressure[j] + pi) * weight.weight(r) / (r * r));
+                }
+            });
+            *a = gradient * factor;
+        });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::emps::reference::square_lattice_sum;
+
+    #[test]
+    fn pressure_is_zero_below_the_reference_density() {
+        assert_eq!(equation_of_state(9.9, 10.0, 15.0, 1000.0), 0.0);
+        // 1 % compression at c = 15 m/s: c² ρ0 · 0.01 = 2250 Pa.
+        assert!((equation_of_state(10.1, 10.0, 15.0, 1000.0) - 2250.0).abs() < 1e-9);
+    }
+
+    /// On a full lattice, eq. 11 applied to a linear field `P = P_c + a·r` returns `a`
+    /// (the constant part cancels by symmetry): the discrete gradient is consistent.
+    #[test]
+    fn gradient_of_a_linear_field_is_exact_on_a_full_lattice() {
+        let l0 = 0.01;
+        let w = GradientWeight { re: 2.1 * l0 };
+        let ng0 = square_lattice_sum(l0, w.re, |r| w.weight(r));
+        let slope = Vector::new(300.0, -9810.0); // Pa/m
+        let mut pos = Vec::new();
+        for i in 0..7 {
+            for j in 0..7 {
+                pos.push(Vector::new(i as Real, j as Real) * l0);
+            }
+        }
+        let mut grid = CellGrid::new(Vector::splat(-0.01), Vector::splat(0.08), w.re, 0.0);
+        let order = grid.build(&pos).to_vec();
+        let pos: Vec<Vector> = order.iter().map(|&k| pos[k as usize]).collect();
+        let centre_at = Vector::splat(0.03);
+        let p: Vec<Real> = pos.iter().map(|x| 5000.0 + slope.dot(*x - centre_at)).collect();
+        let role = vec![FluidRole::Fluid; pos.len()];
+        let mut acc = vec![Vector::ZERO; pos.len()];
+        pressure_acceleration(&grid, &pos, &role, &p, w, ng0, 1000.0, &mut acc);
+        let c = pos.iter().position(|x| (*x - centre_at).length() < 1e-9).unwrap();
+        // The (P_i + P_j) form equals the exact gradient for a linear field; the 2 P_i
+        // part sums to zero over the symmetric lattice.
+        let expected = -slope / 1000.0;
+        assert!((acc[c] - expected).length() < 1e-9 * expected.length(), "{:?}", acc[c]);
+    }
+}

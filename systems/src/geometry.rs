@@ -1,0 +1,202 @@
+//! Scene geometry on the particle lattice.
+//!
+//! All particles start on one square lattice of spacing `l0` with points at
+//! `origin + l0 (i + ½, j + ½)`: each particle stands for the `l0 × l0` cell around it,
+//! so a wall line through lattice-cell edges lies half a spacing from the first wall
+//! and the first fluid row alike, and a fluid region of area `A` holds `A / l0²`
+//! particles.
+//!
+//! A wall is a polyline with the solid on its right-hand side (walking from the first
+//! point to the last). Lattice points on the solid side within `wall_layers · l0` of the
+//! line become wall particles, the next `dummy_layers · l0` dummy particles. Depth is
+//! the Euclidean distance to the polyline, so corners are filled without gaps or
+//! double particles.
+
+use crate::real::{Real, Vector};
+
+/// 2D cross product `a × b` (z component).
+#[inline]
+pub fn cross(a: Vector, b: Vector) -> Real {
+    a.x * b.y - a.y * b.x
+}
+
+/// Depth (m) of `p` inside the solid side of `polyline` (solid on the right), or
+/// `None` when `p` is on the open side or beyond the polyline's ends.
+pub fn depth_behind_polyline(polyline: &[Vector], p: Vector) -> Option<Real> {
+    let mut best: Option<Real> = None;
+    let mut keep = |d: Real| best = Some(best.map_or(d, |b: Real| b.min(d)));
+    for (k, seg) in polyline.windows(2).enumerate() {
+        let (a, b) = (seg[0], seg[1]);
+        let ab = b - a;
+        let len2 = ab.length_squared();
+        if len2 == 0.0 {
+            continue;
+        }
+        let t = (p - a).dot(ab) / len2;
+        // Right-hand side: cross(ab, p − a) < 0.
+        let side = cross(ab, p - a);
+        if (0.0..=1.0).contains(&t) && side < 0.0 {
+            keep(-side / len2.sqrt());
+        }
+        // At an interior vertex where the solid wraps round the outside of the turn
+        // (left turn), the two segments' bands leave a wedge: fill it with the disc.
+        if k + 1 < polyline.len() - 1 {
+            let next = polyline[k + 2] - b;
+            let turn = cross(ab, next);
+            if turn > 0.0 {
+                let to_p = p - b;
+                let behind_first = (p - a).dot(ab) > len2; // beyond the end of ab
+                let before_second = to_p.dot(next) < 0.0; // before the start of next
+                if behind_first && before_second {
+                    keep(to_p.length());
+                }
+            }
+        }
+    }
+    best
+}
+
+/// Even–odd point-in-polygon test (the polygon is closed implicitly).
+pub fn polygon_contains(polygon: &[Vector], p: Vector) -> bool {
+    let mut inside = false;
+    let n = polygon.len();
+    for k in 0..n {
+        let (a, b) = (polygon[k], polygon[(k + 1) % n]);
+        if (a.y > p.y) != (b.y > p.y) {
+            let x_cross = a.x + (p.y - a.y) / (b.y - a.y) * (b.x - a.x);
+            if p.x < x_cross {
+                inside = !inside;
+            }
+        }
+    }
+    inside
+}
+
+/// Signed area (m²) of a polygon: positive when counter-clockwise.
+pub fn polygon_area(polygon: &[Vector]) -> Real {
+    let n = polygon.len();
+    (0..n).map(|k| cross(polygon[k], polygon[(k + 1) % n])).sum::<Real>() * 0.5
+}
+
+/// Whether two segments properly intersect or touch (excluding shared endpoints of
+/// neighbouring edges, which the caller skips).
+pub fn segments_intersect(a: Vector, b: Vector, c: Vector, d: Vector) -> bool {
+    let d1 = cross(b - a, c - a);
+    let d2 = cross(b - a, d - a);
+    let d3 = cross(d - c, a - c);
+    let d4 = cross(d - c, b - c);
+    if ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0))
+        && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0))
+    {
+        return true;
+    }
+    let on = |p: Vector, q: Vector, r: Vector, o: Real| {
+        o == 0.0
+            && r.x >= p.x.min(q.x)
+            && r.x <= p.x.max(q.x)
+            && r.y >= p.y.min(q.y)
+            && r.y <= p.y.max(q.y)
+    };
+    on(a, b, c, d1) || on(a, b, d, d2) || on(c, d, a, d3) || on(c, d, b, d4)
+}
+
+/// Whether any two non-adjacent edges of a closed polygon cross.
+pub fn polygon_self_intersects(polygon: &[Vector]) -> bool {
+    let n = polygon.len();
+    for i in 0..n {
+        for j in i + 1..n {
+            let adjacent = j == i + 1 || (i == 0 && j == n - 1);
+            if adjacent {
+                continue;
+            }
+            let (a, b) = (polygon[i], polygon[(i + 1) % n]);
+            let (c, d) = (polygon[j], polygon[(j + 1) % n]);
+            if segments_intersect(a, b, c, d) {
+                return true;
+            }
+        }
+    }
+    false
+}
+
+/// The lattice of a scene: spacing and origin of the cell corners.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Lattice {
+    /// Spacing `l0` (m).
+    pub spacing: Real,
+    /// A cell corner (m); particles sit at `origin + l0 (i + ½, j + ½)`.
+    pub origin: Vector,
+}
+
+impl Lattice {
+    /// Lattice points inside the box `[min, max]`, row by row (ascending y, then x).
+    pub fn points_in_box(&self, min: Vector, max: Vector) -> impl Iterator<Item = Vector> + '_ {
+        let l0 = self.spacing;
+        let i0 = ((min.x - self.origin.x) / l0 - 0.5).ceil() as i64;
+        let i1 = ((max.x - self.origin.x) / l0 - 0.5).floor() as i64;
+        let j0 = ((min.y - self.origin.y) / l0 - 0.5).ceil() as i64;
+        let j1 = ((max.y - self.origin.y) / l0 - 0.5).floor() as i64;
+        let origin = self.origin;
+        (j0..=j1).flat_map(move |j| {
+            (i0..=i1).map(move |i| {
+                origin + Vector::new((i as Real + 0.5) * l0, (j as Real + 0.5) * l0)
+            })
+        })
+    }
+}
+
+/// Bounding box of a set of points.
+pub fn bounding_box(points: &[Vector]) -> (Vector, Vector) {
+    points.iter().fold(
+        (Vector::splat(Real::INFINITY), Vector::splat(Real::NEG_INFINITY)),
+        |(lo, hi), &p| (lo.min(p), hi.max(p)),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn v(x: Real, y: Real) -> Vector {
+        Vector::new(x, y)
+    }
+
+    #[test]
+    fn tank_corner_is_filled_without_gaps() {
+        // Left wall down, floor to the right: solid on the outside of the tank.
+        let tank = [v(0.0, 1.0), v(0.0, 0.0), v(1.0, 0.0), v(1.0, 1.0)];
+        assert_eq!(depth_behind_polyline(&tank, v(0.5, 0.5)), None); // inside the tank
+        let floor = depth_behind_polyline(&tank, v(0.5, -0.15)).unwrap();
+        assert!((floor - 0.15).abs() < 1e-12);
+        let corner = depth_behind_polyline(&tank, v(-0.03, -0.04)).unwrap();
+        assert!((corner - 0.05).abs() < 1e-12);
+        // Beyond the free ends of the polyline (above the top of the walls): open.
+        assert_eq!(depth_behind_polyline(&tank, v(-0.1, 1.2)), None);
+    }
+
+    #[test]
+    fn convex_obstacle_corner_takes_the_nearer_face() {
+        // A block walked clockwise has its solid on the right, inside.
+        let block = [v(0.0, 0.0), v(0.0, 1.0), v(1.0, 1.0), v(1.0, 0.0)];
+        let d = depth_behind_polyline(&block, v(0.1, 0.95)).unwrap();
+        assert!((d - 0.05).abs() < 1e-12);
+    }
+
+    #[test]
+    fn point_in_polygon_and_area() {
+        let square = [v(0.0, 0.0), v(2.0, 0.0), v(2.0, 1.0), v(0.0, 1.0)];
+        assert!(polygon_contains(&square, v(1.0, 0.5)));
+        assert!(!polygon_contains(&square, v(2.5, 0.5)));
+        assert!((polygon_area(&square) - 2.0).abs() < 1e-12);
+        let bow_tie = [v(0.0, 0.0), v(1.0, 1.0), v(1.0, 0.0), v(0.0, 1.0)];
+        assert!(polygon_self_intersects(&bow_tie));
+        assert!(!polygon_self_intersects(&square));
+    }
+
+    #[test]
+    fn lattice_fills_a_region_with_area_over_spacing_squared_points() {
+        let lattice = Lattice { spacing: 0.01, origin: Vector::ZERO };
+        let n = lattice.points_in_box(v(0.0, 0.0), v(0.4, 0.3)).count();
+        assert_eq!(n, 40 * 30);
+    }
+}

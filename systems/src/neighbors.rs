@@ -1,0 +1,344 @@
+//! Cell-linked neighbour search by counting sort.
+//!
+//! The domain is cut into square cells of side `h ≥ re_max + skin`. A build sorts the
+//! particles by cell (a stable counting sort, O(N)), and the caller permutes its buffers
+//! into that order, so that the particles of one cell — and of a whole row of cells —
+//! lie contiguously in memory. A neighbour query then scans the 3 × 3 cells around the
+//! particle's cell: three contiguous ranges.
+//!
+//! The grid stays valid while no particle has moved more than `skin / 2` since the
+//! build: two particles closer than `re` now were closer than `re + skin` then, so they
+//! sit in adjacent cells. [`CellGrid::is_stale`] tells when to rebuild.
+//!
+//! Cell coordinates are clamped to the grid, so particles outside the domain still
+//! find their neighbours (clamping never separates two cells by more than one).
+//!
+//! [`CellGrid::for_each_neighbor`] is the single neighbour-iteration primitive of the
+//! engine: every model's pair loop goes through it.
+
+use crate::real::{Real, Vector};
+
+/// Pair predicate shared by the grid and the naive reference: strictly inside `radius`
+/// (weights vanish at `re`, so a pair at exactly `re` is not a neighbour).
+#[inline(always)]
+pub fn is_within(offset: Vector, radius: Real) -> bool {
+    offset.length_squared() < radius * radius
+}
+
+/// Uniform cell grid over a rectangular domain, rebuilt by counting sort.
+#[derive(Clone, Debug)]
+pub struct CellGrid {
+    origin: Vector,
+    cell_size: Real,
+    skin: Real,
+    cells_x: usize,
+    cells_y: usize,
+    /// `cell_start[c]..cell_start[c + 1]` are the (sorted) particles of cell `c`.
+    cell_start: Vec<u32>,
+    /// Cell of each sorted particle at build time.
+    cell_of: Vec<u32>,
+    /// Positions at build time (sorted order), for the staleness test.
+    built_at: Vec<Vector>,
+    /// Sort permutation of the last build: sorted slot `k` held old slot `order[k]`.
+    order: Vec<u32>,
+    /// Scratch of the counting sort.
+    key: Vec<u32>,
+    cursor: Vec<u32>,
+}
+
+impl CellGrid {
+    /// A grid covering `[min, max]` (m) whose cells fit neighbour queries up to
+    /// `max_radius` (m) while particles move less than `skin / 2` (m).
+    pub fn new(min: Vector, max: Vector, max_radius: Real, skin: Real) -> Self {
+        assert!(max_radius > 0.0 && skin >= 0.0, "radius and skin must be positive");
+        let cell_size = max_radius + skin;
+        let extent = (max - min).max(Vector::splat(cell_size));
+        let cells_x = (extent.x / cell_size).ceil().max(1.0) as usize;
+        let cells_y = (extent.y / cell_size).ceil().max(1.0) as usize;
+        Self {
+            origin: min,
+            cell_size,
+            skin,
+            cells_x,
+            cells_y,
+            cell_start: vec![0; cells_x * cells_y + 1],
+            cell_of: Vec::new(),
+            built_at: Vec::new(),
+            order: Vec::new(),
+            key: Vec::new(),
+            cursor: Vec::new(),
+        }
+    }
+
+    /// Side of a cell (m).
+    pub fn cell_size(&self) -> Real {
+        self.cell_size
+    }
+
+    /// Largest query radius (m) the grid answers exactly.
+    pub fn max_radius(&self) -> Real {
+        self.cell_size - self.skin
+    }
+
+    /// Number of particles at the last build.
+    pub fn len(&self) -> usize {
+        self.cell_of.len()
+    }
+
+    /// Whether the last build had no particle.
+    pub fn is_empty(&self) -> bool {
+        self.cell_of.is_empty()
+    }
+
+    #[inline]
+    fn cell_coords(&self, p: Vector) -> (usize, usize) {
+        let rel = (p - self.origin) / self.cell_size;
+        // `as usize` saturates NaN and negatives to 0; the min clamps the far side.
+        let cx = (rel.x.floor().max(0.0) as usize).min(self.cells_x - 1);
+        let cy = (rel.y.floor().max(0.0) as usize).min(self.cells_y - 1);
+        (cx, cy)
+    }
+
+    /// Sorts `positions` by cell and returns the permutation: sorted slot `k` is old
+    /// slot `order[k]`. The caller must permute every per-particle buffer with it
+    /// before querying. Stable: particles of one cell keep their relative order.
+    pub fn build(&mut self, positions: &[Vector]) -> &[u32] {
+        let n = positions.len();
+        let cells = self.cells_x * self.cells_y;
+        let mut key = std::mem::take(&mut self.key);
+        key.clear();
+        key.extend(positions.iter().map(|&p| {
+            let (cx, cy) = self.cell_coords(p);
+            (cy * self.cells_x + cx) as u32
+        }));
+        self.key = key;
+        self.cell_start.clear();
+        self.cell_start.resize(cells + 1, 0);
+        for &k in &self.key {
+            self.cell_start[k as usize + 1] += 1;
+        }
+        for c in 0..cells {
+            self.cell_start[c + 1] += self.cell_start[c];
+        }
+        self.cursor.clear();
+        self.cursor.extend_from_slice(&self.cell_start[..cells]);
+        self.order.clear();
+        self.order.resize(n, 0);
+        self.cell_of.clear();
+        self.cell_of.resize(n, 0);
+        self.built_at.clear();
+        self.built_at.resize(n, Vector::ZERO);
+        for (old, &k) in self.key.iter().enumerate() {
+            let slot = self.cursor[k as usize] as usize;
+            self.cursor[k as usize] += 1;
+            self.order[slot] = old as u32;
+            self.cell_of[slot] = k;
+            self.built_at[slot] = positions[old];
+        }
+        &self.order
+    }
+
+    /// Whether some particle moved more than `skin / 2` since the build (positions in
+    /// sorted order), or the particle count changed.
+    pub fn is_stale(&self, positions: &[Vector]) -> bool {
+        if positions.len() != self.built_at.len() {
+            return true;
+        }
+        let limit = 0.25 * self.skin * self.skin;
+        positions
+            .iter()
+            .zip(&self.built_at)
+            .any(|(p, b)| (*p - *b).length_squared() > limit)
+    }
+
+    /// Calls `visit(j, x_j − x_i, |x_j − x_i|)` for every particle `j ≠ i` strictly
+    /// within `radius` (m) of sorted particle `i`, in a fixed order (cell by cell,
+    /// then by slot), so that any sum over neighbours is reproducible.
+    #[inline]
+    pub fn for_each_neighbor(
+        &self,
+        positions: &[Vector],
+        i: usize,
+        radius: Real,
+        mut visit: impl FnMut(usize, Vector, Real),
+    ) {
+        debug_assert!(radius <= self.max_radius() * (1.0 + 1e-12));
+        let c = self.cell_of[i] as usize;
+        let (cx, cy) = (c % self.cells_x, c / self.cells_x);
+        let xi = positions[i];
+        self.scan_block(cx, cy, |j| {
+            let offset = positions[j] - xi;
+            if j != i && is_within(offset, radius) {
+                visit(j, offset, offset.length());
+            }
+        });
+    }
+
+    /// Calls `visit(j, x_j − point, |x_j − point|)` for every particle strictly within
+    /// `radius` (m) of an arbitrary `point` (probes, samplers).
+    pub fn for_each_near_point(
+        &self,
+        positions: &[Vector],
+        point: Vector,
+        radius: Real,
+        mut visit: impl FnMut(usize, Vector, Real),
+    ) {
+        debug_assert!(radius <= self.max_radius() * (1.0 + 1e-12));
+        let (cx, cy) = self.cell_coords(point);
+        self.scan_block(cx, cy, |j| {
+            let offset = positions[j] - point;
+            if is_within(offset, radius) {
+                visit(j, offset, offset.length());
+            }
+        });
+    }
+
+    /// Visits the slots of the 3 × 3 cells around `(cx, cy)`: one contiguous range per
+    /// row of cells.
+    #[inline(always)]
+    fn scan_block(&self, cx: usize, cy: usize, mut visit: impl FnMut(usize)) {
+        let x0 = cx.saturating_sub(1);
+        let x1 = (cx + 1).min(self.cells_x - 1);
+        let y0 = cy.saturating_sub(1);
+        let y1 = (cy + 1).min(self.cells_y - 1);
+        for row in y0..=y1 {
+            let base = row * self.cells_x;
+            let start = self.cell_start[base + x0] as usize;
+            let end = self.cell_start[base + x1 + 1] as usize;
+            for j in start..end {
+                visit(j);
+            }
+        }
+    }
+}
+
+/// O(N²) reference search: the neighbours of `i` strictly within `radius`, ascending.
+pub fn naive_neighbors(positions: &[Vector], i: usize, radius: Real) -> Vec<usize> {
+    (0..positions.len())
+        .filter(|&j| j != i && is_within(positions[j] - positions[i], radius))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Permutes `positions` into the grid's order, as the solver buffers do.
+    fn sorted(grid: &mut CellGrid, positions: &[Vector]) -> Vec<Vector> {
+        let order = grid.build(positions).to_vec();
+        order.iter().map(|&k| positions[k as usize]).collect()
+    }
+
+    fn grid_neighbors(grid: &CellGrid, pos: &[Vector], i: usize, radius: Real) -> Vec<usize> {
+        let mut found = Vec::new();
+        grid.for_each_neighbor(pos, i, radius, |j, _, _| found.push(j));
+        found.sort_unstable();
+        found
+    }
+
+    /// A deterministic pseudo-random cloud (no RNG crate needed for a test input).
+    fn cloud(n: usize, size: Real) -> Vec<Vector> {
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as Real / (1u64 << 53) as Real
+        };
+        (0..n).map(|_| Vector::new(next() * size, next() * size)).collect()
+    }
+
+    #[test]
+    fn grid_matches_naive_search_on_a_random_cloud() {
+        let radius = 0.021;
+        let pos = cloud(3000, 0.3);
+        let mut grid = CellGrid::new(Vector::ZERO, Vector::splat(0.3), radius, 0.003);
+        let pos = sorted(&mut grid, &pos);
+        for i in 0..pos.len() {
+            assert_eq!(grid_neighbors(&grid, &pos, i, radius), naive_neighbors(&pos, i, radius));
+        }
+    }
+
+    #[test]
+    fn pairs_at_exactly_re_are_excluded_and_just_inside_included() {
+        let re = 0.0105;
+        for (factor, expected) in [(1.0, false), (0.9999, true), (1.0001, false)] {
+            for dir in [Vector::X, Vector::Y, Vector::new(0.6, 0.8)] {
+                let pos = vec![Vector::new(0.05, 0.05), Vector::new(0.05, 0.05) + dir * re * factor];
+                let mut grid = CellGrid::new(Vector::ZERO, Vector::splat(0.1), re, 0.0);
+                let pos = sorted(&mut grid, &pos);
+                let naive = naive_neighbors(&pos, 0, re);
+                assert_eq!(grid_neighbors(&grid, &pos, 0, re), naive, "factor {factor}");
+                assert_eq!(naive.len() == 1, expected, "factor {factor}, dir {dir}");
+            }
+        }
+    }
+
+    #[test]
+    fn grid_stays_exact_within_half_the_skin() {
+        let (radius, skin) = (0.02, 0.004);
+        let pos = cloud(2000, 0.25);
+        let mut grid = CellGrid::new(Vector::ZERO, Vector::splat(0.25), radius, skin);
+        let mut pos = sorted(&mut grid, &pos);
+        // Move every particle by just under skin/2 in a pseudo-random direction.
+        for (k, p) in pos.iter_mut().enumerate() {
+            let angle = k as Real * 2.399;
+            *p += Vector::new(angle.cos(), angle.sin()) * (0.499 * skin);
+        }
+        assert!(!grid.is_stale(&pos));
+        for i in 0..pos.len() {
+            assert_eq!(grid_neighbors(&grid, &pos, i, radius), naive_neighbors(&pos, i, radius));
+        }
+        pos[7] += Vector::new(0.6 * skin, 0.0);
+        assert!(grid.is_stale(&pos));
+    }
+
+    #[test]
+    fn particles_outside_the_domain_still_find_their_neighbours() {
+        let radius = 0.01;
+        let pos = vec![
+            Vector::new(-0.5, -0.5),
+            Vector::new(-0.505, -0.5),
+            Vector::new(1.2, 0.05),
+            Vector::new(1.205, 0.052),
+            Vector::new(0.05, 0.05),
+        ];
+        let mut grid = CellGrid::new(Vector::ZERO, Vector::splat(0.1), radius, 0.001);
+        let pos = sorted(&mut grid, &pos);
+        for i in 0..pos.len() {
+            assert_eq!(grid_neighbors(&grid, &pos, i, radius), naive_neighbors(&pos, i, radius));
+        }
+    }
+
+    #[test]
+    fn point_query_matches_naive_distance_test() {
+        let radius = 0.015;
+        let pos = cloud(1500, 0.2);
+        let mut grid = CellGrid::new(Vector::ZERO, Vector::splat(0.2), radius, 0.0);
+        let pos = sorted(&mut grid, &pos);
+        let point = Vector::new(0.1, 0.07);
+        let mut found = Vec::new();
+        grid.for_each_near_point(&pos, point, radius, |j, _, _| found.push(j));
+        found.sort_unstable();
+        let naive: Vec<usize> =
+            (0..pos.len()).filter(|&j| is_within(pos[j] - point, radius)).collect();
+        assert_eq!(found, naive);
+    }
+
+    #[test]
+    fn build_is_a_stable_permutation() {
+        let pos = cloud(500, 0.1);
+        let mut grid = CellGrid::new(Vector::ZERO, Vector::splat(0.1), 0.01, 0.0);
+        let order = grid.build(&pos).to_vec();
+        let mut seen = order.clone();
+        seen.sort_unstable();
+        assert_eq!(seen, (0..500).collect::<Vec<u32>>());
+        // Within a cell, old slots ascend.
+        for w in order.windows(2) {
+            let (a, b) = (w[0] as usize, w[1] as usize);
+            if grid.cell_coords(pos[a]) == grid.cell_coords(pos[b]) {
+                assert!(a < b);
+            }
+        }
+    }
+}

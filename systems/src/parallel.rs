@@ -1,0 +1,67 @@
+//! Deterministic parallel helpers.
+//!
+//! Per-particle loops are gather loops (each particle writes its own slot), which are
+//! bitwise reproducible under any thread count by construction. Reductions are the
+//! exception: a floating-point sum depends on the order of its terms, so they are cut
+//! into fixed-size chunks whose partial sums are then added in chunk order.
+
+use rayon::prelude::*;
+
+/// Minimum number of particles per rayon task: small enough to balance two cores,
+/// large enough that task overhead stays below a percent of a neighbour loop.
+pub const MIN_PARTICLES_PER_TASK: usize = 512;
+
+/// Chunk length of deterministic reductions; fixed, never derived from the thread count.
+pub const REDUCTION_CHUNK: usize = 4096;
+
+/// Sum of `term(i)` for `i in 0..n`, bitwise identical for every thread count.
+pub fn deterministic_sum(n: usize, term: impl Fn(usize) -> f64 + Sync) -> f64 {
+    let chunks = n.div_ceil(REDUCTION_CHUNK);
+    let partial: Vec<f64> = (0..chunks)
+        .into_par_iter()
+        .map(|c| {
+            let end = ((c + 1) * REDUCTION_CHUNK).min(n);
+            (c * REDUCTION_CHUNK..end).map(&term).sum::<f64>()
+        })
+        .collect();
+    partial.iter().sum()
+}
+
+/// Largest `value(i)` for `i in 0..n` with its index (lowest index on ties), or `None`
+/// when `n == 0`. Order-independent, hence deterministic.
+pub fn arg_max(n: usize, value: impl Fn(usize) -> f64 + Sync) -> Option<(usize, f64)> {
+    (0..n)
+        .into_par_iter()
+        .with_min_len(MIN_PARTICLES_PER_TASK)
+        .map(|i| (i, value(i)))
+        .reduce_with(|a, b| {
+            if b.1 > a.1 || (b.1 == a.1 && b.0 < a.0) {
+                b
+            } else {
+                a
+            }
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sum_is_identical_with_one_and_two_threads() {
+        let term = |i: usize| ((i as f64) * 0.37).sin() * 1e-3 + 1.0 / (1.0 + i as f64);
+        let n = 100_003;
+        let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        let two = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let a = one.install(|| deterministic_sum(n, term));
+        let b = two.install(|| deterministic_sum(n, term));
+        assert_eq!(a.to_bits(), b.to_bits());
+    }
+
+    #[test]
+    fn arg_max_prefers_the_lowest_index_on_ties() {
+        let v = [1.0, 3.0, 2.0, 3.0];
+        assert_eq!(arg_max(4, |i| v[i]), Some((1, 3.0)));
+        assert_eq!(arg_max(0, |_| 0.0), None);
+    }
+}

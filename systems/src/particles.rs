@@ -1,0 +1,164 @@
+//! The solver's structure-of-arrays copy of the particle entities.
+//!
+//! Once per step the engine gathers the components of every particle into these
+//! buffers, the models compute on the slices (in cell-sorted order, in parallel, each
+//! particle writing only its own slot), and the engine scatters the results back. The
+//! buffers are a cache of the `World`, never the other way round: a plug-in that edits
+//! a component between steps sees its edit taken into account.
+
+use bevy_ecs::prelude::*;
+
+use crate::components::Phase;
+use crate::real::{Real, Vector};
+
+/// How a particle takes part in the E-MPS fluid model (eqs. 8–12).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+pub enum FluidRole {
+    /// Moves with the fluid; has number density, pressure and pressure gradient.
+    Fluid,
+    /// Fixed (or bed-bound) boundary: counts in the number density, carries pressure
+    /// (eq. 9 from its own number density) and enters the gradient of its fluid
+    /// neighbours; its velocity enters the viscosity (no-slip).
+    Wall,
+    /// Fills the neighbourhood of wall particles: counts in the number density and in
+    /// the viscosity (at rest), carries no pressure.
+    Dummy,
+    /// Not seen by the fluid (a sand grain released from the bed).
+    Ignored,
+}
+
+impl FluidRole {
+    /// Whether the particle contributes to its neighbours' number density (eq. 8).
+    #[inline]
+    pub fn counts_in_number_density(self) -> bool {
+        !matches!(self, FluidRole::Ignored)
+    }
+
+    /// Whether the particle carries pressure (eq. 9) and enters the gradient (eq. 11).
+    #[inline]
+    pub fn carries_pressure(self) -> bool {
+        matches!(self, FluidRole::Fluid | FluidRole::Wall)
+    }
+}
+
+/// Cell-sorted structure-of-arrays buffers of all particles.
+#[derive(Resource, Default, Debug)]
+pub struct ParticleBuffers {
+    /// Entity of each slot.
+    pub entity: Vec<Entity>,
+    /// Stable particle id of each slot.
+    pub id: Vec<u32>,
+    /// Phase of each slot.
+    pub phase: Vec<Phase>,
+    /// Role in the fluid model, derived from phase and bed-bound flag at gather.
+    pub role: Vec<FluidRole>,
+    /// Factor on the particle's contribution to number density (eq. 8): 1 for fluid and
+    /// wall particles, `n0/ns0` for bed-bound sand, 0 for the ignored.
+    pub density_scale: Vec<Real>,
+    /// Bed-bound flag (sand).
+    pub bed_bound: Vec<bool>,
+    /// Position (m).
+    pub position: Vec<Vector>,
+    /// Velocity (m/s).
+    pub velocity: Vec<Vector>,
+    /// Explicit acceleration of the step (m/s²): gravity, viscosity.
+    pub acceleration: Vec<Vector>,
+    /// Particle number density (eq. 6/8), dimensionless.
+    pub number_density: Vec<Real>,
+    /// Pressure (Pa).
+    pub pressure: Vec<Real>,
+    /// Slot of each gather-time slot after this step's re-sorts (None: no re-sort).
+    pub slot_remap: Option<Vec<u32>>,
+    /// Set when the particle set changed and the slots must be rebuilt from the World.
+    pub needs_regather: bool,
+}
+
+impl ParticleBuffers {
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.position.len()
+    }
+
+    /// Whether there is no particle.
+    pub fn is_empty(&self) -> bool {
+        self.position.is_empty()
+    }
+
+    /// Resizes every column to `n` particles (new slots zeroed).
+    pub fn resize(&mut self, n: usize) {
+        self.entity.resize(n, Entity::PLACEHOLDER);
+        self.id.resize(n, 0);
+        self.phase.resize(n, Phase::Fluid);
+        self.role.resize(n, FluidRole::Fluid);
+        self.density_scale.resize(n, 1.0);
+        self.bed_bound.resize(n, false);
+        self.position.resize(n, Vector::ZERO);
+        self.velocity.resize(n, Vector::ZERO);
+        self.acceleration.resize(n, Vector::ZERO);
+        self.number_density.resize(n, 0.0);
+        self.pressure.resize(n, 0.0);
+    }
+
+    /// Reorders every column so that new slot `k` holds old slot `order[k]`, and
+    /// records the move in [`Self::slot_remap`] so that the scatter can update the
+    /// entities' slots.
+    pub fn permute(&mut self, order: &[u32]) {
+        assert_eq!(order.len(), self.len(), "permutation of the wrong length");
+        permute(&mut self.entity, order);
+        permute(&mut self.id, order);
+        permute(&mut self.phase, order);
+        permute(&mut self.role, order);
+        permute(&mut self.density_scale, order);
+        permute(&mut self.bed_bound, order);
+        permute(&mut self.position, order);
+        permute(&mut self.velocity, order);
+        permute(&mut self.acceleration, order);
+        permute(&mut self.number_density, order);
+        permute(&mut self.pressure, order);
+        let remap = self
+            .slot_remap
+            .get_or_insert_with(|| (0..order.len() as u32).collect());
+        // remap[g] was the slot of gather-slot g; it now lives at inverse(order)[remap[g]].
+        let mut inverse = vec![0u32; order.len()];
+        for (new, &old) in order.iter().enumerate() {
+            inverse[old as usize] = new as u32;
+        }
+        for slot in remap.iter_mut() {
+            *slot = inverse[*slot as usize];
+        }
+    }
+
+    /// Count of particles of `phase`.
+    pub fn count(&self, phase: Phase) -> usize {
+        self.phase.iter().filter(|&&p| p == phase).count()
+    }
+}
+
+/// Gathers `column[order[k]]` into slot `k`. Re-sorts happen every few steps, not per
+/// pair or per particle, so one allocation per column and re-sort is acceptable.
+fn permute<T: Copy>(column: &mut Vec<T>, order: &[u32]) {
+    let sorted: Vec<T> = order.iter().map(|&k| column[k as usize]).collect();
+    *column = sorted;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn permutations_compose_into_the_slot_remap() {
+        let mut b = ParticleBuffers::default();
+        b.resize(4);
+        b.id = vec![10, 11, 12, 13];
+        b.permute(&[2, 0, 3, 1]); // ids 12 10 13 11
+        b.permute(&[1, 3, 0, 2]); // ids 10 11 12 13 → back to start
+        assert_eq!(b.id, vec![10, 11, 12, 13]);
+        assert_eq!(b.slot_remap, Some(vec![0, 1, 2, 3]));
+        b.slot_remap = None;
+        b.permute(&[3, 2, 1, 0]);
+        // gather-slot 0 (id 10) now lives at slot 3.
+        assert_eq!(b.slot_remap, Some(vec![3, 2, 1, 0]));
+        assert_eq!(b.id[3], 10);
+    }
+}
