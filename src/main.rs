@@ -1,1 +1,202 @@
-fn main(){}
+//! The `scour` command line: `scour run`, `scour check`.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use scour::prelude::*;
+use scour::schedule::ScheduleKind;
+use scour::setup::{courant_number, diffusion_number};
+use scour_systems::components::Phase;
+use scour_systems::emps::EmpsParameters;
+
+/// E-MPS/DEM simulation of local scour below weirs and groundsills.
+#[derive(Parser, Debug)]
+#[command(name = "scour", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run a scene; writes DIR/metrics.csv and DIR/summary.json.
+    Run {
+        /// The scene file (RON).
+        scene: PathBuf,
+        /// Output directory (default: runs/<scene file stem>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Stop at this simulated time (s) instead of the scene's end time.
+        #[arg(long)]
+        until: Option<f64>,
+        /// Override a scalar scene field by its path, e.g. numerics.particle_spacing_m=0.004.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Worker threads (default: all cores). Results do not depend on it.
+        #[arg(long)]
+        threads: Option<usize>,
+        /// No progress output.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Validate a scene and print what would run, without running it.
+    Check {
+        /// The scene file (RON).
+        scene: PathBuf,
+        /// Override a scalar scene field by its path.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match execute(cli.command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("error: {error}");
+            // Bad input is the user's to fix (exit 2); anything else is ours (exit 1).
+            let scene_error = matches!(
+                error.downcast_ref::<BuildError>(),
+                Some(BuildError::Scene(_))
+            ) || error.downcast_ref::<SceneError>().is_some();
+            ExitCode::from(if scene_error { 2 } else { 1 })
+        }
+    }
+}
+
+fn load(scene: &Path, set: &[String]) -> anyhow::Result<Simulation> {
+    let mut source = SceneSource::load(scene)?;
+    source.apply_overrides(set)?;
+    Ok(Simulation::new(source, &Registry::with_builtin_effects())?)
+}
+
+fn execute(command: Command) -> anyhow::Result<()> {
+    match command {
+        Command::Check { scene, set } => {
+            let simulation = load(&scene, &set)?;
+            print_check(&simulation);
+            Ok(())
+        }
+        Command::Run {
+            scene,
+            out,
+            until,
+            set,
+            threads,
+            quiet,
+        } => {
+            let threads = threads
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()?;
+            let out_dir = out.unwrap_or_else(|| {
+                let stem = scene
+                    .file_stem()
+                    .map_or("scene".into(), |s| s.to_string_lossy().into_owned());
+                PathBuf::from("runs").join(stem)
+            });
+            let options = RunOptions {
+                out_dir,
+                until_s: until,
+                progress: if quiet {
+                    Progress::Quiet
+                } else {
+                    Progress::Auto
+                },
+                threads,
+            };
+            scour::run::install_interrupt_handler();
+            let summary = pool.install(|| -> anyhow::Result<Summary> {
+                let mut simulation = load(&scene, &set)?;
+                run(&mut simulation, &options)
+            })?;
+            eprintln!(
+                "{}: {:?} after {} steps, t = {:.4} s, wall {:.1} s, {:.3e} particle-steps/s; outputs in {}",
+                summary.scene,
+                summary.status,
+                summary.steps,
+                summary.simulated_time_s,
+                summary.wall_time_s,
+                summary.particle_steps_per_s,
+                options.out_dir.display()
+            );
+            if let Some(d) = &summary.diagnosis
+                && summary.status == RunStatus::Unstable
+            {
+                eprintln!(
+                    "unstable: {} at step {} (t = {:.6} s): particle {} ({:?}) at ({:.5}, {:.5}) m: {}",
+                    d.criterion,
+                    d.step,
+                    d.time_s,
+                    d.particle_id,
+                    d.phase,
+                    d.position_m[0],
+                    d.position_m[1],
+                    d.detail
+                );
+                std::process::exit(3);
+            }
+            Ok(())
+        }
+    }
+}
+
+fn print_check(simulation: &Simulation) {
+    let source = simulation.source();
+    let scene = &source.scene;
+    let n = &scene.numerics;
+    let counts = simulation.initial_counts();
+    println!("scene: {} ({})", scene.name, source.path.display());
+    let per_phase: Vec<String> = Phase::ALL
+        .iter()
+        .map(|p| format!("{} {}", p.name(), counts[*p as usize]))
+        .collect();
+    println!(
+        "particles: {} (total {})",
+        per_phase.join(", "),
+        counts.iter().sum::<usize>()
+    );
+    let emps = simulation.world().resource::<EmpsParameters>();
+    println!(
+        "particle spacing: {} m; effective radii: number density {} l0, gradient {} l0, Laplacian {} l0",
+        n.particle_spacing_m,
+        n.number_density_radius_factor,
+        n.gradient_radius_factor,
+        n.laplacian_radius_factor
+    );
+    println!(
+        "reference densities: n0 = {:.6}, ng0 = {:.6}, n0 (Laplacian) = {:.6}, lambda0 = {:.6e} m^2",
+        emps.reference.n0, emps.reference.ng0, emps.reference.n0_laplacian, emps.reference.lambda0
+    );
+    println!(
+        "time step: {:e} s; Courant number c*dt/l0 = {:.4} (bound {}); viscous diffusion number nu*dt/l0^2 = {:.3e} (bound {})",
+        n.time_step_s,
+        courant_number(source),
+        n.max_courant_number,
+        diffusion_number(source),
+        n.max_diffusion_number
+    );
+    println!(
+        "sound speed: {} m/s; end time: {} s ({} steps); output every {} s",
+        n.sound_speed_m_s,
+        scene.end_time_s,
+        (scene.end_time_s / n.time_step_s).round(),
+        scene.output.interval_s
+    );
+    println!("effects: {}", scene.effects.join(", "));
+    println!("systems:");
+    for (kind, names) in simulation.system_names() {
+        let label = match kind {
+            ScheduleKind::Prepare => "prepare (once)",
+            ScheduleKind::Step => "step",
+            ScheduleKind::Observe => "observe (output times)",
+        };
+        for name in names {
+            println!("  {label}: {name}");
+        }
+    }
+}

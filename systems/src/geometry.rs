@@ -75,7 +75,10 @@ pub fn polygon_contains(polygon: &[Vector], p: Vector) -> bool {
 /// Signed area (m²) of a polygon: positive when counter-clockwise.
 pub fn polygon_area(polygon: &[Vector]) -> Real {
     let n = polygon.len();
-    (0..n).map(|k| cross(polygon[k], polygon[(k + 1) % n])).sum::<Real>() * 0.5
+    (0..n)
+        .map(|k| cross(polygon[k], polygon[(k + 1) % n]))
+        .sum::<Real>()
+        * 0.5
 }
 
 /// Whether two segments properly intersect or touch (excluding shared endpoints of
@@ -138,9 +141,8 @@ impl Lattice {
         let j1 = ((max.y - self.origin.y) / l0 - 0.5).floor() as i64;
         let origin = self.origin;
         (j0..=j1).flat_map(move |j| {
-            (i0..=i1).map(move |i| {
-                origin + Vector::new((i as Real + 0.5) * l0, (j as Real + 0.5) * l0)
-            })
+            (i0..=i1)
+                .map(move |i| origin + Vector::new((i as Real + 0.5) * l0, (j as Real + 0.5) * l0))
         })
     }
 }
@@ -148,7 +150,10 @@ impl Lattice {
 /// Bounding box of a set of points.
 pub fn bounding_box(points: &[Vector]) -> (Vector, Vector) {
     points.iter().fold(
-        (Vector::splat(Real::INFINITY), Vector::splat(Real::NEG_INFINITY)),
+        (
+            Vector::splat(Real::INFINITY),
+            Vector::splat(Real::NEG_INFINITY),
+        ),
         |(lo, hi), &p| (lo.min(p), hi.max(p)),
     )
 }
@@ -195,7 +200,10 @@ mod tests {
 
     #[test]
     fn lattice_fills_a_region_with_area_over_spacing_squared_points() {
-        let lattice = Lattice { spacing: 0.01, origin: Vector::ZERO };
+        let lattice = Lattice {
+            spacing: 0.01,
+            origin: Vector::ZERO,
+        };
         let n = lattice.points_in_box(v(0.0, 0.0), v(0.4, 0.3)).count();
         assert_eq!(n, 40 * 30);
     }

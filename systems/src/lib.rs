@@ -8,22 +8,28 @@
 //! E-MPS and DEM* (the "paper").
 #![warn(missing_docs)]
 
+pub mod clock;
 pub mod components;
 pub mod emps;
 pub mod geometry;
+pub mod gravity;
+pub mod health;
 pub mod kernels;
 pub mod neighbors;
 pub mod parallel;
 pub mod particles;
+pub mod probes;
 pub mod real;
 
 /// The common surface: `use scour_systems::prelude::*;`.
 pub mod prelude {
+    pub use crate::clock::{Discretisation, StepClock};
     pub use crate::components::{
         BedBound, BufferSlot, ParticleBundle, ParticleId, Phase, Position, Pressure, Velocity,
     };
+    pub use crate::gravity::Gravity;
     pub use crate::kernels::{GradientWeight, NumberDensityWeight, SmoothWeight, Weight};
-    pub use crate::neighbors::CellGrid;
+    pub use crate::neighbors::{CellGrid, NeighborGrid};
     pub use crate::particles::{FluidRole, ParticleBuffers};
     pub use crate::real::{Real, Vector};
 }

@@ -16,7 +16,58 @@
 //! [`CellGrid::for_each_neighbor`] is the single neighbour-iteration primitive of the
 //! engine: every model's pair loop goes through it.
 
+use bevy_ecs::prelude::*;
+
+use crate::particles::ParticleBuffers;
 use crate::real::{Real, Vector};
+
+/// The engine's neighbour grid, in the order of [`ParticleBuffers`].
+#[derive(Resource, Clone, Debug)]
+pub struct NeighborGrid {
+    /// The grid itself.
+    pub grid: CellGrid,
+    /// Set when the particle set changed: the next refresh rebuilds whatever the
+    /// displacements.
+    pub force_rebuild: bool,
+    /// Number of builds so far (for profiles).
+    pub builds: u64,
+}
+
+impl NeighborGrid {
+    /// Wraps a grid that has not been built yet.
+    pub fn new(grid: CellGrid) -> Self {
+        Self {
+            grid,
+            force_rebuild: true,
+            builds: 0,
+        }
+    }
+}
+
+/// Rebuilds the grid and re-sorts the buffers when some particle has moved more than
+/// half the skin since the last build (or a rebuild was forced). Returns whether it
+/// rebuilt. Any stage may call it; the buffers record the re-sort for the scatter.
+pub fn refresh_neighbor_grid(
+    particles: &mut ParticleBuffers,
+    neighbors: &mut NeighborGrid,
+) -> bool {
+    if !neighbors.force_rebuild && !neighbors.grid.is_stale(&particles.position) {
+        return false;
+    }
+    let order = neighbors.grid.build(&particles.position);
+    particles.permute(order);
+    neighbors.force_rebuild = false;
+    neighbors.builds += 1;
+    true
+}
+
+/// System: the neighbour-build stage of the step.
+pub fn update_neighbor_grid(
+    mut particles: ResMut<ParticleBuffers>,
+    mut neighbors: ResMut<NeighborGrid>,
+) {
+    refresh_neighbor_grid(&mut particles, &mut neighbors);
+}
 
 /// Pair predicate shared by the grid and the naive reference: strictly inside `radius`
 /// (weights vanish at `re`, so a pair at exactly `re` is not a neighbour).
@@ -50,7 +101,10 @@ impl CellGrid {
     /// A grid covering `[min, max]` (m) whose cells fit neighbour queries up to
     /// `max_radius` (m) while particles move less than `skin / 2` (m).
     pub fn new(min: Vector, max: Vector, max_radius: Real, skin: Real) -> Self {
-        assert!(max_radius > 0.0 && skin >= 0.0, "radius and skin must be positive");
+        assert!(
+            max_radius > 0.0 && skin >= 0.0,
+            "radius and skin must be positive"
+        );
         let cell_size = max_radius + skin;
         let extent = (max - min).max(Vector::splat(cell_size));
         let cells_x = (extent.x / cell_size).ceil().max(1.0) as usize;
@@ -245,7 +299,9 @@ mod tests {
             state ^= state << 17;
             (state >> 11) as Real / (1u64 << 53) as Real
         };
-        (0..n).map(|_| Vector::new(next() * size, next() * size)).collect()
+        (0..n)
+            .map(|_| Vector::new(next() * size, next() * size))
+            .collect()
     }
 
     #[test]
@@ -255,7 +311,10 @@ mod tests {
         let mut grid = CellGrid::new(Vector::ZERO, Vector::splat(0.3), radius, 0.003);
         let pos = sorted(&mut grid, &pos);
         for i in 0..pos.len() {
-            assert_eq!(grid_neighbors(&grid, &pos, i, radius), naive_neighbors(&pos, i, radius));
+            assert_eq!(
+                grid_neighbors(&grid, &pos, i, radius),
+                naive_neighbors(&pos, i, radius)
+            );
         }
     }
 
@@ -264,7 +323,10 @@ mod tests {
         let re = 0.0105;
         for (factor, expected) in [(1.0, false), (0.9999, true), (1.0001, false)] {
             for dir in [Vector::X, Vector::Y, Vector::new(0.6, 0.8)] {
-                let pos = vec![Vector::new(0.05, 0.05), Vector::new(0.05, 0.05) + dir * re * factor];
+                let pos = vec![
+                    Vector::new(0.05, 0.05),
+                    Vector::new(0.05, 0.05) + dir * re * factor,
+                ];
                 let mut grid = CellGrid::new(Vector::ZERO, Vector::splat(0.1), re, 0.0);
                 let pos = sorted(&mut grid, &pos);
                 let naive = naive_neighbors(&pos, 0, re);
@@ -287,7 +349,10 @@ mod tests {
         }
         assert!(!grid.is_stale(&pos));
         for i in 0..pos.len() {
-            assert_eq!(grid_neighbors(&grid, &pos, i, radius), naive_neighbors(&pos, i, radius));
+            assert_eq!(
+                grid_neighbors(&grid, &pos, i, radius),
+                naive_neighbors(&pos, i, radius)
+            );
         }
         pos[7] += Vector::new(0.6 * skin, 0.0);
         assert!(grid.is_stale(&pos));
@@ -306,7 +371,10 @@ mod tests {
         let mut grid = CellGrid::new(Vector::ZERO, Vector::splat(0.1), radius, 0.001);
         let pos = sorted(&mut grid, &pos);
         for i in 0..pos.len() {
-            assert_eq!(grid_neighbors(&grid, &pos, i, radius), naive_neighbors(&pos, i, radius));
+            assert_eq!(
+                grid_neighbors(&grid, &pos, i, radius),
+                naive_neighbors(&pos, i, radius)
+            );
         }
     }
 
@@ -320,8 +388,9 @@ mod tests {
         let mut found = Vec::new();
         grid.for_each_near_point(&pos, point, radius, |j, _, _| found.push(j));
         found.sort_unstable();
-        let naive: Vec<usize> =
-            (0..pos.len()).filter(|&j| is_within(pos[j] - point, radius)).collect();
+        let naive: Vec<usize> = (0..pos.len())
+            .filter(|&j| is_within(pos[j] - point, radius))
+            .collect();
         assert_eq!(found, naive);
     }
 

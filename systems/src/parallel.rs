@@ -51,8 +51,14 @@ mod tests {
     fn sum_is_identical_with_one_and_two_threads() {
         let term = |i: usize| ((i as f64) * 0.37).sin() * 1e-3 + 1.0 / (1.0 + i as f64);
         let n = 100_003;
-        let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-        let two = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let two = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
         let a = one.install(|| deterministic_sum(n, term));
         let b = two.install(|| deterministic_sum(n, term));
         assert_eq!(a.to_bits(), b.to_bits());

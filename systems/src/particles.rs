@@ -8,7 +8,8 @@
 
 use bevy_ecs::prelude::*;
 
-use crate::components::Phase;
+use crate::components::{BedBound, BufferSlot, ParticleId, Phase, Position, Pressure, Velocity};
+use crate::neighbors::NeighborGrid;
 use crate::real::{Real, Vector};
 
 /// How a particle takes part in the E-MPS fluid model (eqs. 8–12).
@@ -68,10 +69,161 @@ pub struct ParticleBuffers {
     pub number_density: Vec<Real>,
     /// Pressure (Pa).
     pub pressure: Vec<Real>,
+    /// Pressure acceleration `−∇P/ρ0` of the step (m/s², eq. 11).
+    pub pressure_acceleration: Vec<Vector>,
     /// Slot of each gather-time slot after this step's re-sorts (None: no re-sort).
     pub slot_remap: Option<Vec<u32>>,
     /// Set when the particle set changed and the slots must be rebuilt from the World.
     pub needs_regather: bool,
+    /// `n0/ns0` of eq. 8: number-density factor of bed-bound sand.
+    pub bed_density_scale: Real,
+}
+
+/// Role in the fluid model and number-density factor of a particle (eq. 8): bed-bound
+/// sand is a wall for the water, released sand is not seen by it.
+#[inline]
+pub fn fluid_role(phase: Phase, bed_bound: bool, bed_density_scale: Real) -> (FluidRole, Real) {
+    match (phase, bed_bound) {
+        (Phase::Fluid, _) => (FluidRole::Fluid, 1.0),
+        (Phase::Wall, _) => (FluidRole::Wall, 1.0),
+        (Phase::DummyWall, _) => (FluidRole::Dummy, 1.0),
+        (Phase::Solid, true) => (FluidRole::Wall, bed_density_scale),
+        (Phase::Solid, false) => (FluidRole::Ignored, 0.0),
+    }
+}
+
+/// Components that the gather reads.
+pub type GatherQuery<'w, 's> = Query<
+    'w,
+    's,
+    (
+        Entity,
+        &'static ParticleId,
+        &'static Phase,
+        &'static BedBound,
+        &'static mut BufferSlot,
+        &'static Position,
+        &'static Velocity,
+    ),
+>;
+
+/// Components that the scatter writes.
+pub type ScatterQuery<'w, 's> = Query<
+    'w,
+    's,
+    (
+        &'static mut BufferSlot,
+        &'static mut Position,
+        &'static mut Velocity,
+        &'static mut Pressure,
+    ),
+>;
+
+const TABLE_COMPONENTS: &str = "particle components are table components";
+
+/// System, first of the step: copies the particle components into their slots. When
+/// particles were spawned or despawned, rebuilds the slots from scratch (existing
+/// particles in their previous order, new ones by id) and forces a neighbour rebuild.
+pub fn gather_particles(
+    mut particles: ResMut<ParticleBuffers>,
+    mut neighbors: ResMut<NeighborGrid>,
+    mut query: GatherQuery,
+) {
+    let p = &mut *particles;
+    let remap = p.slot_remap.take();
+    let n = p.len();
+    let mut seen = 0usize;
+    let mut consistent = !p.needs_regather;
+    for (_, _, _, _, mut slots, _, _) in query.contiguous_iter_mut().expect(TABLE_COMPONENTS) {
+        for slot in slots.bypass_change_detection() {
+            if let Some(remap) = &remap
+                && (slot.0 as usize) < remap.len()
+            {
+                slot.0 = remap[slot.0 as usize];
+            }
+            consistent &= (slot.0 as usize) < n;
+            seen += 1;
+        }
+    }
+    if !consistent || seen != n {
+        regather(p, &mut query);
+        neighbors.force_rebuild = true;
+        return;
+    }
+    let scale = p.bed_density_scale;
+    for (_, _, phases, beds, slots, positions, velocities) in
+        query.contiguous_iter().expect(TABLE_COMPONENTS)
+    {
+        for k in 0..slots.len() {
+            let s = slots[k].0 as usize;
+            p.position[s] = positions[k].0;
+            p.velocity[s] = velocities[k].0;
+            p.phase[s] = phases[k];
+            p.bed_bound[s] = beds[k].0;
+            (p.role[s], p.density_scale[s]) = fluid_role(phases[k], beds[k].0, scale);
+        }
+    }
+    p.acceleration.fill(Vector::ZERO);
+}
+
+/// Rebuilds every slot from the World: particles that had a slot keep their relative
+/// order, new ones follow by id, so the layout never depends on table order.
+fn regather(p: &mut ParticleBuffers, query: &mut GatherQuery) {
+    let mut all: Vec<(u32, u32, Entity)> = query
+        .iter()
+        .map(|(entity, id, _, _, slot, _, _)| (slot.0, id.0, entity))
+        .collect();
+    let n = all.len();
+    let previous = p.len() as u32;
+    all.sort_unstable_by_key(|&(slot, id, _)| {
+        if slot < previous {
+            (0, slot, id)
+        } else {
+            (1, id, id)
+        }
+    });
+    p.resize(n);
+    p.entity.truncate(n);
+    let scale = p.bed_density_scale;
+    for (new_slot, &(_, _, entity)) in all.iter().enumerate() {
+        let (_, id, phase, bed, mut slot, position, velocity) =
+            query.get_mut(entity).expect("entity was just listed");
+        slot.0 = new_slot as u32;
+        p.entity[new_slot] = entity;
+        p.id[new_slot] = id.0;
+        p.phase[new_slot] = *phase;
+        p.bed_bound[new_slot] = bed.0;
+        (p.role[new_slot], p.density_scale[new_slot]) = fluid_role(*phase, bed.0, scale);
+        p.position[new_slot] = position.0;
+        p.velocity[new_slot] = velocity.0;
+    }
+    p.acceleration.fill(Vector::ZERO);
+    p.slot_remap = None;
+    p.needs_regather = false;
+}
+
+/// System, last of the step: writes the state back to the components and moves each
+/// entity's slot along with this step's re-sorts.
+pub fn scatter_particles(mut particles: ResMut<ParticleBuffers>, mut query: ScatterQuery) {
+    let p = &mut *particles;
+    let remap = p.slot_remap.take();
+    for (mut slots, mut positions, mut velocities, mut pressures) in
+        query.contiguous_iter_mut().expect(TABLE_COMPONENTS)
+    {
+        let slots = slots.bypass_change_detection();
+        let positions = positions.bypass_change_detection();
+        let velocities = velocities.bypass_change_detection();
+        let pressures = pressures.bypass_change_detection();
+        for k in 0..slots.len() {
+            if let Some(remap) = &remap {
+                slots[k].0 = remap[slots[k].0 as usize];
+            }
+            let s = slots[k].0 as usize;
+            positions[k].0 = p.position[s];
+            velocities[k].0 = p.velocity[s];
+            pressures[k].0 = p.pressure[s];
+        }
+    }
 }
 
 impl ParticleBuffers {
@@ -98,6 +250,7 @@ impl ParticleBuffers {
         self.acceleration.resize(n, Vector::ZERO);
         self.number_density.resize(n, 0.0);
         self.pressure.resize(n, 0.0);
+        self.pressure_acceleration.resize(n, Vector::ZERO);
     }
 
     /// Reorders every column so that new slot `k` holds old slot `order[k]`, and
@@ -116,6 +269,7 @@ impl ParticleBuffers {
         permute(&mut self.acceleration, order);
         permute(&mut self.number_density, order);
         permute(&mut self.pressure, order);
+        permute(&mut self.pressure_acceleration, order);
         let remap = self
             .slot_remap
             .get_or_insert_with(|| (0..order.len() as u32).collect());

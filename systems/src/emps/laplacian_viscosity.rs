@@ -15,7 +15,10 @@ use crate::particles::FluidRole;
 use crate::real::{Real, Vector};
 
 /// Adds `ν ⟨∇²u⟩_i` (m/s²) to the acceleration of every fluid particle.
-#[allow(clippy::too_many_arguments, reason = "a model over slices names each input")]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a model over slices names each input"
+)]
 pub fn add_viscous_acceleration(
     grid: &CellGrid,
     position: &[Vector],
@@ -85,8 +88,21 @@ mod tests {
             .collect();
         let role = vec![FluidRole::Fluid; pos.len()];
         let mut acc = vec![Vector::ZERO; pos.len()];
-        add_viscous_acceleration(&grid, &pos, &vel, &role, w, refs.n0_laplacian, refs.lambda0, 1.0, &mut acc);
-        let c = pos.iter().position(|x| (*x - centre_at).length() < 1e-9).unwrap();
+        add_viscous_acceleration(
+            &grid,
+            &pos,
+            &vel,
+            &role,
+            w,
+            refs.n0_laplacian,
+            refs.lambda0,
+            1.0,
+            &mut acc,
+        );
+        let c = pos
+            .iter()
+            .position(|x| (*x - centre_at).length() < 1e-9)
+            .unwrap();
         // ∇²(x² + y²) = 4; the isotropic lattice model is exact for this field.
         assert!((acc[c].x - 4.0).abs() < 1e-9, "{}", acc[c].x);
         assert!(acc[c].y.abs() < 1e-12);

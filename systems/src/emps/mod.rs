@@ -42,3 +42,87 @@ pub struct EmpsParameters {
     /// Reference values of the lattice at the radii above.
     pub reference: ReferenceDensities,
 }
+
+use crate::clock::StepClock;
+use crate::neighbors::{NeighborGrid, refresh_neighbor_grid};
+use crate::particles::ParticleBuffers;
+
+/// System, step 1 of the E-MPS step (viscous part): adds `ν ∇²u` (eq. 12) to the
+/// explicit acceleration.
+pub fn apply_viscosity(
+    mut particles: ResMut<ParticleBuffers>,
+    neighbors: Res<NeighborGrid>,
+    emps: Res<EmpsParameters>,
+) {
+    let p = &mut *particles;
+    laplacian_viscosity::add_viscous_acceleration(
+        &neighbors.grid,
+        &p.position,
+        &p.velocity,
+        &p.role,
+        emps.laplacian_weight,
+        emps.reference.n0_laplacian,
+        emps.reference.lambda0,
+        emps.kinematic_viscosity,
+        &mut p.acceleration,
+    );
+}
+
+/// System, step 1 of the E-MPS step: predicts `u*` and `r*` of the fluid from the
+/// explicit acceleration.
+pub fn predict_fluid(mut particles: ResMut<ParticleBuffers>, clock: Res<StepClock>) {
+    let p = &mut *particles;
+    oochi2010_time_step::predict(
+        &p.role,
+        &p.acceleration,
+        clock.dt_s,
+        &mut p.velocity,
+        &mut p.position,
+    );
+}
+
+/// System, steps 2–3 of the E-MPS step: number density (eq. 8) and pressure (eq. 9)
+/// at `r*`, then the pressure-gradient correction (eq. 11).
+pub fn solve_pressure(
+    mut particles: ResMut<ParticleBuffers>,
+    mut neighbors: ResMut<NeighborGrid>,
+    emps: Res<EmpsParameters>,
+    clock: Res<StepClock>,
+) {
+    let p = &mut *particles;
+    // The predictor moved the fluid: keep the grid exact for the r* evaluation.
+    refresh_neighbor_grid(p, &mut neighbors);
+    let grid = &neighbors.grid;
+    number_density::number_density(
+        grid,
+        &p.position,
+        &p.role,
+        &p.density_scale,
+        emps.density_weight,
+        &mut p.number_density,
+    );
+    oochi2010_pressure::pressure(
+        &p.role,
+        &p.number_density,
+        emps.reference.n0,
+        emps.sound_speed,
+        emps.rest_density,
+        &mut p.pressure,
+    );
+    oochi2010_pressure::pressure_acceleration(
+        grid,
+        &p.position,
+        &p.role,
+        &p.pressure,
+        emps.gradient_weight,
+        emps.reference.ng0,
+        emps.rest_density,
+        &mut p.pressure_acceleration,
+    );
+    oochi2010_time_step::correct(
+        &p.pressure_acceleration,
+        clock.dt_s,
+        &mut p.velocity,
+        &mut p.position,
+    );
+}

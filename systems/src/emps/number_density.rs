@@ -62,7 +62,10 @@ mod tests {
         let scale = vec![1.0; pos.len()];
         let mut n = vec![0.0; pos.len()];
         number_density(&grid, &pos, &role, &scale, w, &mut n);
-        let centre = pos.iter().position(|p| (*p - Vector::splat(0.04)).length() < 1e-9).unwrap();
+        let centre = pos
+            .iter()
+            .position(|p| (*p - Vector::splat(0.04)).length() < 1e-9)
+            .unwrap();
         let n0 = square_lattice_sum(l0, w.re, |r| w.weight(r));
         assert!((n[centre] - n0).abs() < 1e-12 * n0);
         // A corner particle sees a quarter of the lattice (plus the two half axes).

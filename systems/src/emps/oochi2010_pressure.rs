@@ -24,7 +24,11 @@ use crate::real::{Real, Vector};
 /// density `rho0` (kg/m³) and reference number density `n0`.
 #[inline]
 pub fn equation_of_state(n: Real, n0: Real, sound_speed: Real, rest_density: Real) -> Real {
-    if n > n0 { sound_speed * sound_speed * rest_density / n0 * (n - n0) } else { 0.0 }
+    if n > n0 {
+        sound_speed * sound_speed * rest_density / n0 * (n - n0)
+    } else {
+        0.0
+    }
 }
 
 /// Writes eq. 9 for every pressure-carrying particle; others get 0.
@@ -112,14 +116,24 @@ mod tests {
         let order = grid.build(&pos).to_vec();
         let pos: Vec<Vector> = order.iter().map(|&k| pos[k as usize]).collect();
         let centre_at = Vector::splat(0.03);
-        let p: Vec<Real> = pos.iter().map(|x| 5000.0 + slope.dot(*x - centre_at)).collect();
+        let p: Vec<Real> = pos
+            .iter()
+            .map(|x| 5000.0 + slope.dot(*x - centre_at))
+            .collect();
         let role = vec![FluidRole::Fluid; pos.len()];
         let mut acc = vec![Vector::ZERO; pos.len()];
         pressure_acceleration(&grid, &pos, &role, &p, w, ng0, 1000.0, &mut acc);
-        let c = pos.iter().position(|x| (*x - centre_at).length() < 1e-9).unwrap();
+        let c = pos
+            .iter()
+            .position(|x| (*x - centre_at).length() < 1e-9)
+            .unwrap();
         // The (P_i + P_j) form equals the exact gradient for a linear field; the 2 P_i
         // part sums to zero over the symmetric lattice.
         let expected = -slope / 1000.0;
-        assert!((acc[c] - expected).length() < 1e-9 * expected.length(), "{:?}", acc[c]);
+        assert!(
+            (acc[c] - expected).length() < 1e-9 * expected.length(),
+            "{:?}",
+            acc[c]
+        );
     }
 }

@@ -1,0 +1,91 @@
+//! Measurement systems of the observation schedule: the standard metrics and the
+//! scene's probes.
+
+use bevy_ecs::prelude::*;
+
+use crate::metrics::Metrics;
+use crate::scene::{Probe, vector};
+use scour_systems::clock::{Discretisation, StepClock};
+use scour_systems::components::Phase;
+use scour_systems::emps::EmpsParameters;
+use scour_systems::kernels::SmoothWeight;
+use scour_systems::neighbors::{NeighborGrid, refresh_neighbor_grid};
+use scour_systems::parallel::{arg_max, deterministic_sum};
+use scour_systems::particles::{FluidRole, ParticleBuffers};
+use scour_systems::probes::{pressure_at, surge_front};
+
+/// Link radius of the surge-front cluster, in particle spacings: the reference front
+/// of physics.md (neighbours within 1.5 `l0`).
+pub const SURGE_FRONT_LINK_FACTOR: f64 = 1.5;
+
+/// The scene's probes.
+#[derive(Resource, Clone, Debug)]
+pub struct ProbeSet(pub Vec<Probe>);
+
+/// System: time, step, particle counts, kinetic energy (J per metre of width) and the
+/// largest fluid speed.
+pub fn measure_state(
+    particles: Res<ParticleBuffers>,
+    clock: Res<StepClock>,
+    discretisation: Res<Discretisation>,
+    mut metrics: ResMut<Metrics>,
+) {
+    let p = &*particles;
+    let mass = discretisation.fluid_particle_mass;
+    let fluid_speed2 = |i: usize| {
+        if p.role[i] == FluidRole::Fluid {
+            p.velocity[i].length_squared()
+        } else {
+            0.0
+        }
+    };
+    let kinetic = 0.5 * mass * deterministic_sum(p.len(), fluid_speed2);
+    let max_speed = arg_max(p.len(), fluid_speed2).map_or(0.0, |(_, s2)| s2.sqrt());
+    metrics.set("time_s", clock.time_s);
+    metrics.set("step", clock.step as f64);
+    metrics.set("dt_s", clock.dt_s);
+    for phase in Phase::ALL {
+        metrics.set(&format!("n_{}", phase.name()), p.count(phase) as f64);
+    }
+    metrics.set("kinetic_energy_j", kinetic);
+    metrics.set("max_speed_m_s", max_speed);
+}
+
+/// System: the scene's probes.
+pub fn measure_probes(
+    mut particles: ResMut<ParticleBuffers>,
+    mut neighbors: ResMut<NeighborGrid>,
+    emps: Res<EmpsParameters>,
+    discretisation: Res<Discretisation>,
+    probes: Res<ProbeSet>,
+    mut metrics: ResMut<Metrics>,
+) {
+    if probes.0.is_empty() {
+        return;
+    }
+    let p = &mut *particles;
+    refresh_neighbor_grid(p, &mut neighbors);
+    let grid = &neighbors.grid;
+    for probe in &probes.0 {
+        let value = match probe {
+            Probe::Pressure { at, .. } => pressure_at(
+                grid,
+                &p.position,
+                &p.role,
+                &p.pressure,
+                vector(*at),
+                SmoothWeight {
+                    re: emps.density_weight.re,
+                },
+            ),
+            Probe::SurgeFront { .. } => surge_front(
+                grid,
+                &p.position,
+                &p.role,
+                SURGE_FRONT_LINK_FACTOR * discretisation.particle_spacing,
+            )
+            .unwrap_or(f64::NAN),
+        };
+        metrics.set(probe.name(), value);
+    }
+}

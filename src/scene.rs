@@ -1,0 +1,438 @@
+//! Scenes: what to simulate, in RON.
+//!
+//! A scene describes the geometry (walls as polylines, fluid regions as polygons), the
+//! materials, the numerical parameters (each with its unit in its name), the outputs,
+//! the probes and the `effects` to simulate. The reference of every field is
+//! `scenes/README.md`. Loading is strict: unknown fields, wrong types and values that
+//! cannot be simulated are errors that name the file, the line and the field path.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::SceneError;
+use scour_systems::real::{Real, Vector};
+
+/// A point or vector in a scene file: `(x, y)` in metres (or m/s, m/s²).
+pub type Point = (Real, Real);
+
+/// Converts a scene point to a vector.
+pub fn vector(p: Point) -> Vector {
+    Vector::new(p.0, p.1)
+}
+
+/// A whole scene.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Name of the scene, used in outputs.
+    pub name: String,
+    /// Free text for the reader.
+    #[serde(default)]
+    pub description: String,
+    /// Region in which particles live.
+    pub domain: Domain,
+    /// Material properties.
+    #[serde(default)]
+    pub materials: Materials,
+    /// Numerical parameters.
+    pub numerics: Numerics,
+    /// Gravitational acceleration (m/s²).
+    #[serde(default = "default_gravity")]
+    pub gravity_m_s2: Point,
+    /// Walls: polylines with the solid on their right-hand side.
+    #[serde(default)]
+    pub walls: Vec<Wall>,
+    /// Regions filled with water at the start.
+    #[serde(default)]
+    pub fluids: Vec<FluidRegion>,
+    /// Simulated time at which the run ends (s).
+    pub end_time_s: Real,
+    /// What is written, how often.
+    pub output: Output,
+    /// Point measurements written as metrics columns.
+    #[serde(default)]
+    pub probes: Vec<Probe>,
+    /// The effects to simulate; only their systems are scheduled.
+    pub effects: Vec<String>,
+}
+
+fn default_gravity() -> Point {
+    (0.0, -9.81)
+}
+
+/// The simulated region.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Domain {
+    /// Lower-left corner (m).
+    pub min_m: Point,
+    /// Upper-right corner (m).
+    pub max_m: Point,
+    /// A corner of the particle lattice (m): particles sit at
+    /// `origin + l0 (i + ½, j + ½)`. Put it on the walls so that they lie half a
+    /// spacing from the particles on both sides.
+    #[serde(default)]
+    pub lattice_origin_m: Point,
+}
+
+/// Material properties.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Materials {
+    /// The fluid.
+    #[serde(default)]
+    pub water: Water,
+}
+
+/// Water.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Water {
+    /// Rest density `ρ0` (kg/m³).
+    #[serde(default = "default_density")]
+    pub density_kg_m3: Real,
+    /// Kinematic viscosity `ν` (m²/s).
+    #[serde(default = "default_viscosity")]
+    pub kinematic_viscosity_m2_s: Real,
+}
+
+fn default_density() -> Real {
+    1000.0
+}
+fn default_viscosity() -> Real {
+    1.0e-6
+}
+
+impl Default for Water {
+    fn default() -> Self {
+        Self {
+            density_kg_m3: default_density(),
+            kinematic_viscosity_m2_s: default_viscosity(),
+        }
+    }
+}
+
+/// Numerical parameters.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Numerics {
+    /// Particle spacing `l0` (m).
+    pub particle_spacing_m: Real,
+    /// Time step `Δt` (s).
+    pub time_step_s: Real,
+    /// Numerical sound speed `c` of eq. 9 (m/s).
+    pub sound_speed_m_s: Real,
+    /// Effective radius of the number density, in units of `l0`.
+    #[serde(default = "default_re_small")]
+    pub number_density_radius_factor: Real,
+    /// Effective radius of the pressure gradient, in units of `l0`.
+    #[serde(default = "default_re_small")]
+    pub gradient_radius_factor: Real,
+    /// Effective radius of the Laplacian (viscosity), in units of `l0`.
+    #[serde(default = "default_re_large")]
+    pub laplacian_radius_factor: Real,
+    /// Upper bound of the Courant number `c Δt / l0`.
+    #[serde(default = "default_courant")]
+    pub max_courant_number: Real,
+    /// Upper bound of the viscous diffusion number `ν Δt / l0²`.
+    #[serde(default = "default_diffusion")]
+    pub max_diffusion_number: Real,
+    /// Layers of pressure-carrying wall particles.
+    #[serde(default = "default_wall_layers")]
+    pub wall_layers: u32,
+    /// Layers of dummy particles behind them.
+    #[serde(default = "default_dummy_layers")]
+    pub dummy_layers: u32,
+    /// Neighbour-grid skin, in units of `l0`: the grid is rebuilt once a particle has
+    /// moved half of it.
+    #[serde(default = "default_skin")]
+    pub neighbor_skin_factor: Real,
+}
+
+fn default_re_small() -> Real {
+    2.1
+}
+fn default_re_large() -> Real {
+    3.1
+}
+fn default_courant() -> Real {
+    0.2
+}
+fn default_diffusion() -> Real {
+    0.2
+}
+fn default_wall_layers() -> u32 {
+    2
+}
+fn default_dummy_layers() -> u32 {
+    2
+}
+fn default_skin() -> Real {
+    0.3
+}
+
+/// A wall: a polyline with the solid on its right-hand side.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Wall {
+    /// Name, for messages.
+    pub name: String,
+    /// Vertices (m), at least two.
+    pub points: Vec<Point>,
+}
+
+/// A region filled with water at the start.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FluidRegion {
+    /// Name, for messages.
+    pub name: String,
+    /// Closed polygon (m), at least three vertices.
+    pub polygon: Vec<Point>,
+    /// Initial velocity (m/s).
+    #[serde(default)]
+    pub velocity_m_s: Point,
+}
+
+/// Output settings.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Output {
+    /// Simulated time between two rows of `metrics.csv` (s).
+    pub interval_s: Real,
+}
+
+/// A point measurement, written as a `metrics.csv` column named by `name`.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub enum Probe {
+    /// Fluid pressure (Pa) at a point, averaged over the fluid particles within the
+    /// number-density radius with the smooth weight of eq. 20.
+    Pressure {
+        /// Column name.
+        name: String,
+        /// Where (m).
+        at: Point,
+    },
+    /// Largest x (m) of the connected water body (the largest cluster of fluid
+    /// particles linked closer than 1.5 `l0`), ignoring lone droplets.
+    SurgeFront {
+        /// Column name.
+        name: String,
+    },
+}
+
+impl Probe {
+    /// The column name.
+    pub fn name(&self) -> &str {
+        match self {
+            Probe::Pressure { name, .. } | Probe::SurgeFront { name } => name,
+        }
+    }
+}
+
+/// A scene with the text it came from, for error locations.
+#[derive(Clone, Debug)]
+pub struct SceneSource {
+    /// The scene file.
+    pub path: PathBuf,
+    /// Its text.
+    pub text: String,
+    /// The scene, overrides applied.
+    pub scene: Scene,
+}
+
+impl SceneSource {
+    /// Reads and parses a scene file (no validation yet).
+    pub fn load(path: &Path) -> Result<Self, SceneError> {
+        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+            file: path.to_owned(),
+            source,
+        })?;
+        Self::parse(path, text)
+    }
+
+    /// Parses scene text; `path` names it in messages.
+    pub fn parse(path: &Path, text: String) -> Result<Self, SceneError> {
+        let scene = ron::Options::default()
+            .from_str::<Scene>(&text)
+            .map_err(|e| SceneError::Syntax {
+                file: path.to_owned(),
+                line: e.position.line,
+                column: e.position.col,
+                message: e.code.to_string(),
+            })?;
+        Ok(Self {
+            path: path.to_owned(),
+            text,
+            scene,
+        })
+    }
+
+    /// An error about `field` (a dotted path), located in the file where possible.
+    pub fn invalid(&self, field: &str, message: impl Into<String>) -> SceneError {
+        SceneError::Invalid {
+            file: self.path.clone(),
+            line: locate_field(&self.text, field),
+            field: field.to_owned(),
+            message: message.into(),
+        }
+    }
+
+    /// Applies `KEY=VALUE` overrides: `KEY` is the dotted path of a scalar field
+    /// (list items by index, e.g. `probes.0.at.1`), `VALUE` a RON scalar of the
+    /// field's type.
+    pub fn apply_overrides(&mut self, assignments: &[String]) -> Result<(), SceneError> {
+        if assignments.is_empty() {
+            return Ok(());
+        }
+        let mut tree = serde_json::to_value(&self.scene).expect("a scene serialises");
+        for assignment in assignments {
+            let fail = |message: String| SceneError::Override {
+                assignment: assignment.clone(),
+                message,
+            };
+            let (key, value) = assignment
+                .split_once('=')
+                .ok_or_else(|| fail("expected KEY=VALUE".into()))?;
+            let slot = lookup_mut(&mut tree, key.trim()).map_err(fail)?;
+            *slot = parse_like(slot, value.trim()).map_err(fail)?;
+        }
+        self.scene = serde_json::from_value(tree).map_err(|e| SceneError::Override {
+            assignment: assignments.join(" "),
+            message: e.to_string(),
+        })?;
+        Ok(())
+    }
+}
+
+/// Follows a dotted path to a scalar in the serialised scene. Enum variants are
+/// stepped through implicitly (`probes.0.at` reaches `probes[0].Pressure.at`).
+fn lookup_mut<'a>(
+    mut node: &'a mut serde_json::Value,
+    path: &str,
+) -> Result<&'a mut serde_json::Value, String> {
+    use serde_json::Value;
+    let mut walked = String::new();
+    for part in path.split('.') {
+        let is_variant = matches!(&*node, Value::Object(map)
+            if map.len() == 1
+                && !map.contains_key(part)
+                && map.keys().all(|k| k.starts_with(char::is_uppercase)));
+        if is_variant && let Value::Object(map) = node {
+            node = map.values_mut().next().expect("one entry");
+        }
+        node = match node {
+            Value::Object(map) => {
+                let known: Vec<String> = map.keys().cloned().collect();
+                map.get_mut(part).ok_or_else(|| {
+                    format!(
+                        "unknown field `{part}` after `{walked}`; known here: {}",
+                        known.join(", ")
+                    )
+                })?
+            }
+            Value::Array(items) => {
+                let len = items.len();
+                let index: usize = part.parse().map_err(|_| {
+                    format!("`{walked}` is a list: expected an index, got `{part}`")
+                })?;
+                items
+                    .get_mut(index)
+                    .ok_or_else(|| format!("`{walked}` has {len} items, no index {index}"))?
+            }
+            _ => return Err(format!("`{walked}` is a value, it has no field `{part}`")),
+        };
+        if !walked.is_empty() {
+            walked.push('.');
+        }
+        walked.push_str(part);
+    }
+    if node.is_object() || node.is_array() {
+        return Err(format!("`{path}` is not a scalar field"));
+    }
+    Ok(node)
+}
+
+/// Parses `text` as a value of the same type as `current`.
+fn parse_like(current: &serde_json::Value, text: &str) -> Result<serde_json::Value, String> {
+    use serde_json::Value;
+    match current {
+        Value::Bool(_) => text
+            .parse::<bool>()
+            .map(Value::Bool)
+            .map_err(|_| format!("expected true or false, got `{text}`")),
+        Value::Number(n) if n.is_u64() => text
+            .parse::<u64>()
+            .map(Value::from)
+            .map_err(|_| format!("expected a non-negative integer, got `{text}`")),
+        Value::Number(_) => {
+            let x: f64 = text
+                .parse()
+                .map_err(|_| format!("expected a number, got `{text}`"))?;
+            serde_json::Number::from_f64(x)
+                .map(Value::Number)
+                .ok_or_else(|| format!("expected a finite number, got `{text}`"))
+        }
+        Value::String(_) => Ok(Value::String(text.trim_matches('"').to_owned())),
+        _ => Err("this field cannot be set".into()),
+    }
+}
+
+/// Line (1-based) of the last component of a dotted `field` path in the scene text,
+/// found by following the path's names in order; `None` when a name is not written
+/// (a default value).
+pub fn locate_field(text: &str, field: &str) -> Option<usize> {
+    let mut from = 0;
+    let mut found = None;
+    // `walls.2.points`: the third `points` after `walls`.
+    let mut skip = 0;
+    for part in field.split('.') {
+        if let Ok(index) = part.parse::<usize>() {
+            skip = index;
+            continue;
+        }
+        if part.is_empty() {
+            continue;
+        }
+        for _ in 0..=skip {
+            let at = find_key(&text[from..], part)? + from;
+            found = Some(at);
+            from = at + part.len();
+        }
+        skip = 0;
+    }
+    found.map(|at| text[..at].matches('\n').count() + 1)
+}
+
+/// Byte offset of `key` used as a field name (`key:` as a whole word) in `text`.
+fn find_key(text: &str, key: &str) -> Option<usize> {
+    let bytes = text.as_bytes();
+    let mut start = 0;
+    while let Some(rel) = text[start..].find(key) {
+        let at = start + rel;
+        let before_ok =
+            at == 0 || !(bytes[at - 1].is_ascii_alphanumeric() || bytes[at - 1] == b'_');
+        let rest = text[at + key.len()..].trim_start();
+        if before_ok && (rest.starts_with(':') || rest.starts_with('(')) {
+            return Some(at);
+        }
+        start = at + key.len();
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn locate_field_follows_the_path() {
+        let text = "Scene(\n  numerics: Numerics(\n    time_step_s: 1e-4,\n    particle_spacing_m: -1,\n  ),\n)";
+        assert_eq!(locate_field(text, "numerics.particle_spacing_m"), Some(4));
+        assert_eq!(locate_field(text, "numerics.sound_speed_m_s"), None);
+        let walls = "walls: [\n Wall(name: \"a\", points: []),\n Wall(name: \"b\", points: []),\n]";
+        assert_eq!(locate_field(walls, "walls.1.points"), Some(3));
+    }
+}

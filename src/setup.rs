@@ -1,0 +1,376 @@
+//! From a scene to particles: validation, then the lattice of wall, dummy and fluid
+//! particles. Everything that can be wrong with a scene is found here, before a single
+//! step runs.
+
+use std::collections::BTreeMap;
+
+use scour_systems::components::Phase;
+use scour_systems::geometry::{
+    Lattice, bounding_box, depth_behind_polyline, polygon_area, polygon_contains,
+    polygon_self_intersects,
+};
+use scour_systems::real::{Real, Vector};
+
+use crate::error::SceneError;
+use crate::scene::{Probe, SceneSource, vector};
+
+/// Column names written by the engine itself; probes may not reuse them.
+pub const STANDARD_COLUMNS: [&str; 9] = [
+    "time_s",
+    "step",
+    "dt_s",
+    "n_fluid",
+    "n_wall",
+    "n_dummy_wall",
+    "n_solid",
+    "kinetic_energy_j",
+    "max_speed_m_s",
+];
+
+/// The particles of a scene before they become entities.
+#[derive(Clone, Debug, Default)]
+pub struct InitialParticles {
+    /// `(phase, position (m), velocity (m/s))`, fluid first, then walls, then dummies.
+    pub particles: Vec<(Phase, Vector, Vector)>,
+}
+
+impl InitialParticles {
+    /// Number of particles of `phase`.
+    pub fn count(&self, phase: Phase) -> usize {
+        self.particles.iter().filter(|p| p.0 == phase).count()
+    }
+}
+
+/// Courant number `c Δt / l0` of a scene.
+pub fn courant_number(source: &SceneSource) -> Real {
+    let n = &source.scene.numerics;
+    n.sound_speed_m_s * n.time_step_s / n.particle_spacing_m
+}
+
+/// Viscous diffusion number `ν Δt / l0²` of a scene.
+pub fn diffusion_number(source: &SceneSource) -> Real {
+    let n = &source.scene.numerics;
+    source.scene.materials.water.kinematic_viscosity_m2_s * n.time_step_s
+        / (n.particle_spacing_m * n.particle_spacing_m)
+}
+
+/// Checks every value that the engine needs, naming the offending field.
+pub fn validate(source: &SceneSource, known_effects: &[&str]) -> Result<(), SceneError> {
+    let scene = &source.scene;
+    let bad = |field: &str, message: String| Err(source.invalid(field, message));
+    let positive = |field: &str, x: Real| -> Result<(), SceneError> {
+        if x.is_finite() && x > 0.0 {
+            Ok(())
+        } else {
+            Err(source.invalid(field, format!("must be a positive number, got {x}")))
+        }
+    };
+    if scene.name.trim().is_empty() {
+        return bad("name", "must not be empty".into());
+    }
+    let (lo, hi) = (vector(scene.domain.min_m), vector(scene.domain.max_m));
+    if !(lo.is_finite() && hi.is_finite() && lo.x < hi.x && lo.y < hi.y) {
+        return bad(
+            "domain.max_m",
+            format!("must lie above and right of domain.min_m {lo:?}, got {hi:?}"),
+        );
+    }
+    let n = &scene.numerics;
+    positive("numerics.particle_spacing_m", n.particle_spacing_m)?;
+    positive("numerics.time_step_s", n.time_step_s)?;
+    positive("numerics.sound_speed_m_s", n.sound_speed_m_s)?;
+    positive("numerics.max_courant_number", n.max_courant_number)?;
+    positive("numerics.max_diffusion_number", n.max_diffusion_number)?;
+    positive(
+        "materials.water.density_kg_m3",
+        scene.materials.water.density_kg_m3,
+    )?;
+    positive("end_time_s", scene.end_time_s)?;
+    positive("output.interval_s", scene.output.interval_s)?;
+    let nu = scene.materials.water.kinematic_viscosity_m2_s;
+    if !(nu.is_finite() && nu >= 0.0) {
+        return bad(
+            "materials.water.kinematic_viscosity_m2_s",
+            format!("must be ≥ 0, got {nu}"),
+        );
+    }
+    for (field, factor) in [
+        (
+            "numerics.number_density_radius_factor",
+            n.number_density_radius_factor,
+        ),
+        ("numerics.gradient_radius_factor", n.gradient_radius_factor),
+        (
+            "numerics.laplacian_radius_factor",
+            n.laplacian_radius_factor,
+        ),
+    ] {
+        if !(factor.is_finite() && factor > 1.0 && factor <= 6.0) {
+            return bad(
+                field,
+                format!("must lie in (1, 6] particle spacings, got {factor}"),
+            );
+        }
+    }
+    if n.wall_layers == 0 {
+        return bad(
+            "numerics.wall_layers",
+            "at least one wall layer is needed".into(),
+        );
+    }
+    if !(n.neighbor_skin_factor.is_finite() && (0.0..=2.0).contains(&n.neighbor_skin_factor)) {
+        return bad(
+            "numerics.neighbor_skin_factor",
+            format!("must lie in [0, 2], got {}", n.neighbor_skin_factor),
+        );
+    }
+    let extent = hi - lo;
+    if n.particle_spacing_m * 2.0 > extent.min_element() {
+        return bad(
+            "numerics.particle_spacing_m",
+            format!(
+                "{} m is larger than half the domain ({} m × {} m): the domain would hold no lattice",
+                n.particle_spacing_m, extent.x, extent.y
+            ),
+        );
+    }
+    let courant = courant_number(source);
+    if courant > n.max_courant_number {
+        return bad(
+            "numerics.time_step_s",
+            format!(
+                "Courant number c·Δt/l0 = {courant:.3} exceeds max_courant_number = {}; \
+                 use time_step_s ≤ {:.3e} s or a lower sound speed",
+                n.max_courant_number,
+                n.max_courant_number * n.particle_spacing_m / n.sound_speed_m_s
+            ),
+        );
+    }
+    let diffusion = diffusion_number(source);
+    if diffusion > n.max_diffusion_number {
+        return bad(
+            "numerics.time_step_s",
+            format!(
+                "viscous diffusion number ν·Δt/l0² = {diffusion:.3} exceeds max_diffusion_number = {}",
+                n.max_diffusion_number
+            ),
+        );
+    }
+    for (k, wall) in scene.walls.iter().enumerate() {
+        let field = format!("walls.{k}.points");
+        if wall.points.len() < 2 {
+            return bad(
+                &field,
+                format!("wall `{}` needs at least two points", wall.name),
+            );
+        }
+        for (s, pair) in wall.points.windows(2).enumerate() {
+            let (a, b) = (vector(pair[0]), vector(pair[1]));
+            if !(a.is_finite() && b.is_finite()) {
+                return bad(
+                    &field,
+                    format!("wall `{}` has a non-finite point", wall.name),
+                );
+            }
+            if (b - a).length() < 1e-12 {
+                return bad(
+                    &field,
+                    format!("wall `{}`: segment {s} has zero length at {a:?}", wall.name),
+                );
+            }
+        }
+    }
+    for (k, region) in scene.fluids.iter().enumerate() {
+        let field = format!("fluids.{k}.polygon");
+        let polygon: Vec<Vector> = region.polygon.iter().map(|&p| vector(p)).collect();
+        if polygon.len() < 3 {
+            return bad(
+                &field,
+                format!("fluid region `{}` needs at least three points", region.name),
+            );
+        }
+        if !polygon.iter().all(|p| p.is_finite()) {
+            return bad(
+                &field,
+                format!("fluid region `{}` has a non-finite point", region.name),
+            );
+        }
+        if polygon_area(&polygon).abs() < 1e-12 {
+            return bad(
+                &field,
+                format!("fluid region `{}` has zero area", region.name),
+            );
+        }
+        if polygon_self_intersects(&polygon) {
+            return bad(
+                &field,
+                format!("fluid region `{}` intersects itself", region.name),
+            );
+        }
+        if let Some(p) = polygon
+            .iter()
+            .find(|p| p.x < lo.x || p.y < lo.y || p.x > hi.x || p.y > hi.y)
+        {
+            return bad(
+                &field,
+                format!(
+                    "fluid region `{}` reaches outside the domain at {p:?}",
+                    region.name
+                ),
+            );
+        }
+    }
+    let mut names: Vec<&str> = Vec::new();
+    for (k, probe) in scene.probes.iter().enumerate() {
+        let name = probe.name();
+        let field = format!("probes.{k}.name");
+        if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
+            return bad(
+                &field,
+                format!("probe name `{name}` must be non-empty letters, digits and _"),
+            );
+        }
+        if STANDARD_COLUMNS.contains(&name) || names.contains(&name) {
+            return bad(
+                &field,
+                format!("probe name `{name}` is already a metrics column"),
+            );
+        }
+        names.push(name);
+        if let Probe::Pressure { at, .. } = probe {
+            let p = vector(*at);
+            if !(p.is_finite() && p.x >= lo.x && p.y >= lo.y && p.x <= hi.x && p.y <= hi.y) {
+                return bad(
+                    &format!("probes.{k}.at"),
+                    format!("probe `{name}` at {p:?} lies outside the domain"),
+                );
+            }
+        }
+    }
+    for (k, effect) in scene.effects.iter().enumerate() {
+        if !known_effects.contains(&effect.as_str()) {
+            return Err(effect_invalid(
+                source,
+                k,
+                format!(
+                    "unknown effect `{effect}`; known effects: {}",
+                    known_effects.join(", ")
+                ),
+            ));
+        }
+        if scene.effects[..k].contains(effect) {
+            return Err(effect_invalid(
+                source,
+                k,
+                format!("effect `{effect}` is listed twice"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// An error about the `k`-th entry of the `effects` list, located on its line.
+pub fn effect_invalid(source: &SceneSource, k: usize, message: String) -> SceneError {
+    let effect = &source.scene.effects[k];
+    let quoted = format!("\"{effect}\"");
+    let line = source.text.find("effects").and_then(|list| {
+        let at = source.text[list..].find(&quoted)? + list;
+        Some(source.text[..at].matches('\n').count() + 1)
+    });
+    SceneError::Invalid {
+        file: source.path.clone(),
+        line,
+        field: format!("effects.{k}"),
+        message,
+    }
+}
+
+/// The scene's lattice.
+pub fn lattice(source: &SceneSource) -> Lattice {
+    Lattice {
+        spacing: source.scene.numerics.particle_spacing_m,
+        origin: vector(source.scene.domain.lattice_origin_m),
+    }
+}
+
+/// Generates the initial particles: walls and dummies behind every wall polyline,
+/// water in every fluid region. A fluid lattice point on the solid side of a wall is
+/// an error (the region overlaps the wall).
+pub fn generate_particles(source: &SceneSource) -> Result<InitialParticles, SceneError> {
+    let scene = &source.scene;
+    let lattice = lattice(source);
+    let l0 = lattice.spacing;
+    let wall_depth = scene.numerics.wall_layers as Real * l0;
+    let total_depth = (scene.numerics.wall_layers + scene.numerics.dummy_layers) as Real * l0;
+    let walls: Vec<Vec<Vector>> = scene
+        .walls
+        .iter()
+        .map(|w| w.points.iter().map(|&p| vector(p)).collect())
+        .collect();
+    // Depth of a point behind the nearest wall, with that wall's index.
+    let depth_at = |p: Vector| -> Option<(Real, usize)> {
+        walls
+            .iter()
+            .enumerate()
+            .filter_map(|(k, w)| depth_behind_polyline(w, p).map(|d| (d, k)))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+    };
+
+    // Fluid, deduplicated across regions by lattice index (BTreeMap: deterministic
+    // order); where regions overlap, the later one's velocity holds.
+    let mut fluid: BTreeMap<(i64, i64), (Vector, Vector)> = BTreeMap::new();
+    for (k, region) in scene.fluids.iter().enumerate() {
+        let polygon: Vec<Vector> = region.polygon.iter().map(|&p| vector(p)).collect();
+        let velocity = vector(region.velocity_m_s);
+        let (lo, hi) = bounding_box(&polygon);
+        for p in lattice.points_in_box(lo, hi) {
+            if !polygon_contains(&polygon, p) {
+                continue;
+            }
+            if let Some((depth, w)) = depth_at(p)
+                && depth < total_depth
+            {
+                return Err(source.invalid(
+                    &format!("fluids.{k}.polygon"),
+                    format!(
+                        "fluid region `{}` overlaps wall `{}`: the point {p:?} lies {depth:.4} m inside it",
+                        region.name, scene.walls[w].name
+                    ),
+                ));
+            }
+            let row = ((p.y - lattice.origin.y) / l0).floor() as i64;
+            let column = ((p.x - lattice.origin.x) / l0).floor() as i64;
+            fluid.insert((row, column), (p, velocity));
+        }
+    }
+    let mut particles = InitialParticles::default();
+    particles
+        .particles
+        .extend(fluid.into_values().map(|(p, u)| (Phase::Fluid, p, u)));
+
+    // Walls and dummies: every lattice point of the (grown) domain behind a wall.
+    let (lo, hi) = (vector(scene.domain.min_m), vector(scene.domain.max_m));
+    let grow = Vector::splat(total_depth + l0);
+    let mut dummies = Vec::new();
+    for p in lattice.points_in_box(lo - grow, hi + grow) {
+        match depth_at(p) {
+            Some((depth, _)) if depth < wall_depth => {
+                particles.particles.push((Phase::Wall, p, Vector::ZERO))
+            }
+            Some((depth, _)) if depth < total_depth => dummies.push(p),
+            _ => {}
+        }
+    }
+    particles.particles.extend(
+        dummies
+            .into_iter()
+            .map(|p| (Phase::DummyWall, p, Vector::ZERO)),
+    );
+    if particles.particles.is_empty() {
+        return Err(source.invalid(
+            "fluids",
+            "the scene has no particles: add a fluid region or a wall",
+        ));
+    }
+    Ok(particles)
+}

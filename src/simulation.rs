@@ -1,0 +1,191 @@
+//! A simulation: the `World` of particle entities and the schedules that advance it.
+
+use bevy_ecs::prelude::*;
+
+use crate::error::SceneError;
+use crate::metrics::Metrics;
+use crate::plugin::{Registry, SceneContext, SimulationBuilder};
+use crate::scene::SceneSource;
+use crate::schedule::{ScheduleKind, new_schedule};
+use crate::setup::{InitialParticles, effect_invalid, generate_particles, validate};
+use scour_systems::clock::StepClock;
+use scour_systems::components::{ParticleBundle, Phase, Velocity};
+use scour_systems::health::{Diagnosis, Instability};
+use scour_systems::particles::ParticleBuffers;
+
+/// Why a simulation could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum BuildError {
+    /// The scene is invalid: the user's to fix.
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    /// The plug-ins' systems do not form a valid schedule (for instance two unordered
+    /// systems writing the same data): a plug-in bug.
+    #[error("the systems of the enabled effects do not form a valid schedule: {0}")]
+    Schedule(String),
+}
+
+/// A scene turned into particles and systems, ready to step.
+pub struct Simulation {
+    world: World,
+    prepare: Schedule,
+    step: Schedule,
+    observe: Schedule,
+    source: SceneSource,
+    initial_counts: [usize; 4],
+}
+
+impl Simulation {
+    /// Validates the scene, generates its particles, and builds the schedules of the
+    /// core and of the scene's effects (in the scene's order).
+    pub fn new(source: SceneSource, registry: &Registry) -> Result<Self, BuildError> {
+        validate(&source, &registry.known_effects())?;
+        let particles = generate_particles(&source)?;
+        let context = SceneContext {
+            scene: &source.scene,
+            particles: &particles,
+        };
+        for (k, effect) in source.scene.effects.iter().enumerate() {
+            let plugin = registry.get(effect).expect("validated");
+            plugin
+                .check(&context)
+                .map_err(|m| effect_invalid(&source, k, m))?;
+        }
+        let mut world = World::new();
+        world.insert_resource(Metrics::default());
+        spawn_particles(&mut world, &particles);
+        let mut prepare = new_schedule(ScheduleKind::Prepare);
+        let mut step = new_schedule(ScheduleKind::Step);
+        let mut observe = new_schedule(ScheduleKind::Observe);
+        {
+            let mut builder = SimulationBuilder {
+                world: &mut world,
+                scene: &source.scene,
+                prepare: &mut prepare,
+                step: &mut step,
+                observe: &mut observe,
+            };
+            for plugin in registry.core() {
+                plugin.build(&mut builder);
+            }
+            for effect in &source.scene.effects {
+                registry.get(effect).expect("validated").build(&mut builder);
+            }
+        }
+        for schedule in [&mut prepare, &mut step, &mut observe] {
+            if let Err(e) = schedule.initialize(&mut world) {
+                return Err(BuildError::Schedule(e.to_string(schedule.graph(), &world)));
+            }
+        }
+        prepare.run(&mut world);
+        let initial_counts = Phase::ALL.map(|p| particles.count(p));
+        Ok(Self {
+            world,
+            prepare,
+            step,
+            observe,
+            source,
+            initial_counts,
+        })
+    }
+
+    /// Advances one time step.
+    pub fn step(&mut self) {
+        let dt = self.source.scene.numerics.time_step_s;
+        {
+            let mut clock = self.world.resource_mut::<StepClock>();
+            clock.dt_s = dt;
+            clock.time_s = clock.step as f64 * dt;
+        }
+        self.step.run(&mut self.world);
+        let mut clock = self.world.resource_mut::<StepClock>();
+        clock.step += 1;
+        // Time from the step count, not by accumulation: no drift over 400 000 steps.
+        clock.time_s = clock.step as f64 * dt;
+    }
+
+    /// Runs the measurements and recorders for the current state.
+    pub fn observe(&mut self) -> &Metrics {
+        self.observe.run(&mut self.world);
+        self.world.resource::<Metrics>()
+    }
+
+    /// The latest metrics row.
+    pub fn metrics(&self) -> &Metrics {
+        self.world.resource::<Metrics>()
+    }
+
+    /// Steps completed.
+    pub fn steps(&self) -> u64 {
+        self.world.resource::<StepClock>().step
+    }
+
+    /// Simulated time (s).
+    pub fn time_s(&self) -> f64 {
+        self.world.resource::<StepClock>().time_s
+    }
+
+    /// The diagnosis, once a check has found the run unstable.
+    pub fn instability(&self) -> Option<&Diagnosis> {
+        self.world.resource::<Instability>().0.as_ref()
+    }
+
+    /// The scene with its source text.
+    pub fn source(&self) -> &SceneSource {
+        &self.source
+    }
+
+    /// Initial particle counts per phase, in [`Phase::ALL`] order.
+    pub fn initial_counts(&self) -> [usize; 4] {
+        self.initial_counts
+    }
+
+    /// Number of particles now.
+    pub fn particle_count(&self) -> usize {
+        self.world.resource::<ParticleBuffers>().len()
+    }
+
+    /// The world, for inspection.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The world, for plug-ins and tests that edit it between steps.
+    pub fn world_mut(&mut self) -> &mut World {
+        &mut self.world
+    }
+
+    /// The systems that run, per schedule, in execution order.
+    pub fn system_names(&self) -> Vec<(ScheduleKind, Vec<String>)> {
+        [
+            (ScheduleKind::Prepare, &self.prepare),
+            (ScheduleKind::Step, &self.step),
+            (ScheduleKind::Observe, &self.observe),
+        ]
+        .into_iter()
+        .map(|(kind, schedule)| {
+            let names = schedule
+                .systems()
+                .expect("initialized in new()")
+                .map(|(_, system)| system.name().shortname().to_string())
+                .collect();
+            (kind, names)
+        })
+        .collect()
+    }
+}
+
+/// Spawns one entity per initial particle, ids in generation order.
+fn spawn_particles(world: &mut World, particles: &InitialParticles) {
+    world.spawn_batch(
+        particles
+            .particles
+            .iter()
+            .enumerate()
+            .map(|(id, &(phase, x, u))| {
+                let mut bundle = ParticleBundle::at_rest(id as u32, phase, x);
+                bundle.velocity = Velocity(u);
+                bundle
+            }),
+    );
+}
