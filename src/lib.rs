@@ -26,6 +26,7 @@ pub mod plugin;
 pub mod run;
 pub mod scene;
 pub mod schedule;
+pub mod series;
 pub mod setup;
 pub mod simulation;
 
@@ -39,5 +40,6 @@ pub mod prelude {
     pub use crate::run::{Progress, RunOptions, RunStatus, Summary, run};
     pub use crate::scene::{Scene, SceneSource};
     pub use crate::schedule::Stage;
+    pub use crate::series::{TimeSeries, simulate};
     pub use crate::simulation::{BuildError, Simulation};
 }

@@ -220,11 +220,11 @@ pub fn run(simulation: &mut Simulation, options: &RunOptions) -> Result<Summary>
             break;
         }
         let steps = simulation.steps();
-        if steps % output_every == 0 || steps == end_step {
+        if steps.is_multiple_of(output_every) || steps == end_step {
             simulation.observe();
             csv.write(simulation)?;
         }
-        if steps % 64 == 0 {
+        if steps.is_multiple_of(64) {
             progress.update(simulation.time_s(), steps - first_step);
         }
     }

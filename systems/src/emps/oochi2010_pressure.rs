@@ -55,6 +55,10 @@ pub fn pressure(
 
 /// Writes `−⟨∇P⟩_i / ρ0` (m/s², eq. 11) of every fluid particle into `acceleration`;
 /// other slots get zero.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a model over slices names each input"
+)]
 pub fn pressure_acceleration(
     grid: &CellGrid,
     position: &[Vector],

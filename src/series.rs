@@ -1,0 +1,67 @@
+//! In-memory metrics time series, for tests and studies that drive a simulation
+//! without writing files.
+
+use crate::simulation::Simulation;
+
+/// The metrics rows of a run, by column.
+#[derive(Clone, Debug, Default)]
+pub struct TimeSeries {
+    /// Column names (those of `metrics.csv`).
+    pub columns: Vec<String>,
+    /// One row per output time.
+    pub rows: Vec<Vec<f64>>,
+}
+
+impl TimeSeries {
+    /// A column's values.
+    ///
+    /// # Panics
+    /// If there is no such column.
+    pub fn column(&self, name: &str) -> Vec<f64> {
+        let k = self
+            .columns
+            .iter()
+            .position(|c| c == name)
+            .unwrap_or_else(|| panic!("no metrics column `{name}`"));
+        self.rows.iter().map(|r| r[k]).collect()
+    }
+
+    /// Mean of a column over the rows with `from <= time_s < to`, `None` if there are
+    /// none.
+    pub fn mean_between(&self, name: &str, from: f64, to: f64) -> Option<f64> {
+        let picked: Vec<f64> = self
+            .column("time_s")
+            .into_iter()
+            .zip(self.column(name))
+            .filter(|(t, _)| *t >= from && *t < to)
+            .map(|(_, v)| v)
+            .collect();
+        (!picked.is_empty()).then(|| picked.iter().sum::<f64>() / picked.len() as f64)
+    }
+
+    /// A column linearly interpolated at time `t` (s), `None` outside the run.
+    pub fn at_time(&self, name: &str, t: f64) -> Option<f64> {
+        let time = self.column("time_s");
+        let v = self.column(name);
+        let k = time.windows(2).position(|w| w[0] <= t && t <= w[1])?;
+        Some(v[k] + (v[k + 1] - v[k]) * (t - time[k]) / (time[k + 1] - time[k]))
+    }
+}
+
+/// Steps `simulation` to `until_s`, observing at t = 0 and every output interval;
+/// stops early (returning what it has) if the run becomes unstable.
+pub fn simulate(simulation: &mut Simulation, until_s: f64) -> TimeSeries {
+    let numerics = &simulation.source().scene.numerics;
+    let dt = numerics.time_step_s;
+    let every = ((simulation.source().scene.output.interval_s / dt).round() as u64).max(1);
+    let end = (until_s / dt).round() as u64;
+    let columns = simulation.observe().columns().to_vec();
+    let mut rows = vec![simulation.metrics().values().to_vec()];
+    while simulation.steps() < end && simulation.instability().is_none() {
+        simulation.step();
+        if simulation.steps().is_multiple_of(every) {
+            rows.push(simulation.observe().values().to_vec());
+        }
+    }
+    TimeSeries { columns, rows }
+}

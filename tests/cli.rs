@@ -1,0 +1,334 @@
+//! The command line: outputs of `scour run`, the report of `scour check`, and bad
+//! scenes refused with exit status 2 and a message that names the file, the line and
+//! the field.
+
+mod common;
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use common::{repo_path, scratch_dir};
+
+fn scour(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_scour"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn stderr(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+/// Writes the dam-break scene with `edit` applied to its text.
+fn edited_scene(dir: &Path, name: &str, edit: impl Fn(&str) -> String) -> String {
+    let text = std::fs::read_to_string(repo_path("scenes/dam_break.ron")).unwrap();
+    let edited = edit(&text);
+    assert_ne!(edited, text, "the edit of {name} changed nothing");
+    let path = dir.join(format!("{name}.ron"));
+    std::fs::write(&path, edited).unwrap();
+    path.to_string_lossy().into_owned()
+}
+
+/// `check` and `run` both refuse the scene with exit status 2 and every `needle`.
+fn assert_refused(path: &str, needles: &[&str]) {
+    for command in ["check", "run"] {
+        let args: &[&str] = if command == "check" {
+            &["check", path]
+        } else {
+            &["run", "--quiet", path]
+        };
+        let output = scour(args);
+        let message = stderr(&output);
+        assert_eq!(output.status.code(), Some(2), "{command} {path}: {message}");
+        for needle in needles {
+            assert!(
+                message.contains(needle),
+                "{command}: `{needle}` missing from: {message}"
+            );
+        }
+    }
+}
+
+#[test]
+fn syntax_error_names_file_line_and_column() {
+    let dir = scratch_dir("cli_syntax");
+    let path = edited_scene(&dir, "syntax", |t| {
+        t.replacen("max_m: (0.584, 0.40),", "max_m: (0.584 0.40),", 1)
+    });
+    assert_refused(&path, &["syntax.ron:8:23", "error"]);
+}
+
+#[test]
+fn unknown_field_is_refused_with_its_name() {
+    let dir = scratch_dir("cli_unknown_field");
+    let path = edited_scene(&dir, "unknown", |t| {
+        t.replacen(
+            "sound_speed_m_s: 30.0,",
+            "sound_speed_m_s: 30.0,\n        speed_of_light: 3e8,",
+            1,
+        )
+    });
+    assert_refused(&path, &["unknown.ron:", "speed_of_light"]);
+}
+
+#[test]
+fn negative_spacing_names_the_field_and_line() {
+    let dir = scratch_dir("cli_negative");
+    let path = edited_scene(&dir, "negative", |t| {
+        t.replacen(
+            "particle_spacing_m: 0.0073",
+            "particle_spacing_m: -0.0073",
+            1,
+        )
+    });
+    assert_refused(
+        &path,
+        &["negative.ron:15", "numerics.particle_spacing_m", "positive"],
+    );
+}
+
+#[test]
+fn courant_number_above_the_bound_is_refused() {
+    let dir = scratch_dir("cli_courant");
+    let path = edited_scene(&dir, "courant", |t| {
+        t.replacen("time_step_s: 2.0e-5", "time_step_s: 1.0e-4", 1)
+    });
+    assert_refused(
+        &path,
+        &[
+            "courant.ron:16",
+            "numerics.time_step_s",
+            "Courant number",
+            "0.411",
+        ],
+    );
+}
+
+#[test]
+fn fluid_region_overlapping_a_wall_is_refused() {
+    let dir = scratch_dir("cli_overlap");
+    let path = edited_scene(&dir, "overlap", |t| {
+        t.replacen(
+            "polygon: [(0.0, 0.0), (0.146, 0.0)",
+            "polygon: [(0.0, -0.02), (0.146, -0.02)",
+            1,
+        )
+        .replacen("min_m: (0.0, 0.0)", "min_m: (0.0, -0.05)", 1)
+    });
+    assert_refused(&path, &["fluids.0.polygon", "overlaps wall `tank`"]);
+}
+
+#[test]
+fn unknown_effect_lists_the_known_ones() {
+    let dir = scratch_dir("cli_effect");
+    let path = edited_scene(&dir, "effect", |t| {
+        t.replacen(
+            "\"emps_pressure\"]",
+            "\"emps_pressure\", \"warp_drive\"]",
+            1,
+        )
+    });
+    assert_refused(
+        &path,
+        &[
+            "effect.ron:",
+            "effects.3",
+            "unknown effect `warp_drive`",
+            "known effects: gravity, viscosity, emps_pressure",
+        ],
+    );
+}
+
+#[test]
+fn effect_without_what_it_needs_is_refused() {
+    let dir = scratch_dir("cli_requirements");
+    let path = edited_scene(&dir, "dry", |t| {
+        let start = t.find("    fluids: [").unwrap();
+        let end = t[start..].find("    ],\n").unwrap() + start + 7;
+        format!("{}{}", &t[..start], &t[end..])
+    });
+    assert_refused(&path, &["effects.0", "needs fluid particles"]);
+}
+
+#[test]
+fn degenerate_geometry_is_refused() {
+    let dir = scratch_dir("cli_degenerate");
+    type Case<'a> = (&'a str, &'a dyn Fn(&str) -> String, &'a [&'a str]);
+    let cases: [Case; 4] = [
+        (
+            "zero_length_wall",
+            &|t: &str| {
+                t.replacen(
+                    "(0.0, 0.0), (0.584, 0.0)",
+                    "(0.0, 0.0), (0.0, 0.0), (0.584, 0.0)",
+                    1,
+                )
+            },
+            &["walls.0.points", "zero length"],
+        ),
+        (
+            "bow_tie",
+            &|t: &str| {
+                t.replacen(
+                    "(0.146, 0.292), (0.0, 0.292)",
+                    "(0.0, 0.292), (0.1, 0.2)",
+                    1,
+                )
+            },
+            &["fluids.0.polygon", "intersects itself"],
+        ),
+        (
+            "outside",
+            &|t: &str| {
+                t.replacen(
+                    "(0.146, 0.292), (0.0, 0.292)",
+                    "(0.146, 0.5), (0.0, 0.5)",
+                    1,
+                )
+            },
+            &["fluids.0.polygon", "outside the domain"],
+        ),
+        (
+            "huge_spacing",
+            &|t: &str| {
+                t.replacen("particle_spacing_m: 0.0073", "particle_spacing_m: 0.5", 1)
+                    .replacen("time_step_s: 2.0e-5", "time_step_s: 1.0e-3", 1)
+            },
+            &["numerics.particle_spacing_m", "larger than half the domain"],
+        ),
+    ];
+    for (name, edit, needles) in cases {
+        let path = edited_scene(&dir, name, edit);
+        assert_refused(&path, needles);
+    }
+}
+
+#[test]
+fn bad_overrides_are_refused() {
+    let scene = repo_path("scenes/dam_break.ron");
+    let scene = scene.to_str().unwrap();
+    for (set, needle) in [
+        (
+            "numerics.particle_spacing=0.004",
+            "unknown field `particle_spacing`",
+        ),
+        ("numerics.particle_spacing_m=fast", "expected a number"),
+        (
+            "numerics.wall_layers=2.5",
+            "expected a non-negative integer",
+        ),
+        ("numerics", "expected KEY=VALUE"),
+        ("probes.3.name=x", "has 1 items"),
+    ] {
+        let output = scour(&["check", scene, "--set", set]);
+        assert_eq!(output.status.code(), Some(2), "--set {set}");
+        assert!(
+            stderr(&output).contains(needle),
+            "--set {set}: {}",
+            stderr(&output)
+        );
+    }
+    // A good override takes effect (and is validated like the file).
+    let output = scour(&[
+        "check",
+        scene,
+        "--set",
+        "numerics.particle_spacing_m=0.00365",
+        "--set",
+        "numerics.time_step_s=1e-5",
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert!(String::from_utf8_lossy(&output.stdout).contains("fluid 3200"));
+}
+
+#[test]
+fn check_prints_counts_numbers_effects_and_ordered_systems() {
+    let output = scour(&[
+        "check",
+        repo_path("scenes/hydrostatic.ron").to_str().unwrap(),
+    ]);
+    assert!(output.status.success());
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        stdout.contains("particles: fluid 1200, wall 246, dummy_wall 260, solid 0"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("Courant number c*dt/l0 = 0.1700"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("viscous diffusion number"), "{stdout}");
+    assert!(
+        stdout.contains("\neffects: gravity, viscosity, emps_pressure\n"),
+        "{stdout}"
+    );
+    let step: Vec<&str> = stdout
+        .lines()
+        .filter_map(|l| l.trim().strip_prefix("step: "))
+        .collect();
+    assert_eq!(
+        step,
+        [
+            "gather_particles",
+            "update_neighbor_grid",
+            "apply_gravity",
+            "apply_viscosity",
+            "predict_fluid",
+            "solve_pressure",
+            "check_finite_state",
+            "scatter_particles"
+        ]
+    );
+}
+
+#[test]
+fn check_shows_only_the_systems_of_listed_effects() {
+    let dir = scratch_dir("cli_effects_subset");
+    let path = edited_scene(&dir, "gravity_only", |t| {
+        t.replacen(
+            "effects: [\"gravity\", \"viscosity\", \"emps_pressure\"]",
+            "effects: [\"gravity\"]",
+            1,
+        )
+    });
+    let output = scour(&["check", &path]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(stdout.contains("effects: gravity\n"));
+    assert!(stdout.contains("apply_gravity"));
+    assert!(
+        !stdout.contains("solve_pressure") && !stdout.contains("apply_viscosity"),
+        "{stdout}"
+    );
+}
+
+#[test]
+fn run_writes_metrics_and_summary() {
+    let dir = scratch_dir("cli_run");
+    let out = dir.join("out");
+    let output = scour(&[
+        "run",
+        "--quiet",
+        "--until",
+        "0.01",
+        "--out",
+        out.to_str().unwrap(),
+        repo_path("scenes/dam_break.ron").to_str().unwrap(),
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "time_s,step,dt_s,n_fluid,n_wall,n_dummy_wall,n_solid,kinetic_energy_j,max_speed_m_s,front_x_m"
+    );
+    assert_eq!(lines.count(), 3, "rows at 0, 0.005 and 0.01 s");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "completed");
+    assert_eq!(summary["steps"], 500);
+    assert_eq!(summary["particles"]["fluid"], 800);
+    assert!(summary["particle_steps_per_s"].as_f64().unwrap() > 0.0);
+    assert!(summary["diagnosis"].is_null());
+}

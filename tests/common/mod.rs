@@ -1,0 +1,46 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code, reason = "each test binary uses a subset")]
+
+use std::path::PathBuf;
+
+use scour::prelude::*;
+
+/// Path of a file in the repository.
+pub fn repo_path(relative: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(relative)
+}
+
+/// Loads a shipped scene.
+pub fn scene(relative: &str) -> SceneSource {
+    SceneSource::load(&repo_path(relative)).expect("shipped scenes load")
+}
+
+/// Runs `f` in a rayon pool of `threads` threads.
+pub fn with_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(f)
+}
+
+/// Builds the simulation and steps it to `until_s`, failing on instability.
+pub fn simulate(source: SceneSource, until_s: f64) -> (Simulation, TimeSeries) {
+    let mut simulation =
+        Simulation::new(source, &Registry::with_builtin_effects()).expect("valid scene");
+    let series = scour::series::simulate(&mut simulation, until_s);
+    assert!(
+        simulation.instability().is_none(),
+        "unstable: {:?}",
+        simulation.instability()
+    );
+    (simulation, series)
+}
+
+/// A fresh, empty directory under the target directory.
+pub fn scratch_dir(name: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}

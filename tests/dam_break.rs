@@ -1,0 +1,85 @@
+//! Dam break of Koshizuka & Oka (1996), scenes/dam_break.ron at its default
+//! resolution L/20: the surge front x/L against T = t √(2g/L).
+//!
+//! Reference data: ../shared/data/dam_break_koshizuka_oka_1996.csv (Koshizuka, S. and
+//! Oka, Y. (1996), Nuclear Science and Engineering 123: 421–434, as digitised in the
+//! PySPH examples). Tolerance: within 15 % for T ≤ 3. A nearly inviscid scheme runs
+//! ahead of the measured front (gate opening and floor friction slow the experiment):
+//! the test prints the gap at every data point.
+
+mod common;
+
+use std::process::Command;
+
+use common::{repo_path, scene, scratch_dir, simulate, with_threads};
+
+const COLUMN_WIDTH_M: f64 = 0.146;
+
+fn koshizuka_oka() -> Vec<(f64, f64)> {
+    let path = repo_path("../shared/data/dam_break_koshizuka_oka_1996.csv");
+    let text = std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("reference data {} missing: {e}", path.display()));
+    text.lines()
+        .filter(|l| l.starts_with(|c: char| c.is_ascii_digit()))
+        .map(|l| {
+            let (t, z) = l.split_once(',').unwrap();
+            (t.parse().unwrap(), z.parse().unwrap())
+        })
+        .collect()
+}
+
+#[test]
+fn surge_front_within_15_percent_of_koshizuka_oka_up_to_t_3() {
+    let (_, series) = with_threads(2, || simulate(scene("scenes/dam_break.ron"), 0.3));
+    let time_scale = (2.0 * 9.81 / COLUMN_WIDTH_M).sqrt();
+    println!("   T     Z exp   Z sim   gap");
+    let mut worst: f64 = 0.0;
+    for (t_dimensionless, z_exp) in koshizuka_oka().into_iter().filter(|(t, _)| *t <= 3.0) {
+        let z_sim = series
+            .at_time("front_x_m", t_dimensionless / time_scale)
+            .unwrap()
+            / COLUMN_WIDTH_M;
+        let gap = (z_sim - z_exp) / z_exp;
+        println!(
+            "  {t_dimensionless:.3}  {z_exp:.3}  {z_sim:.3}  {:+.1} %",
+            gap * 100.0
+        );
+        worst = worst.max(gap.abs());
+    }
+    assert!(
+        worst < 0.15,
+        "surge front off the data by {:.1} %",
+        worst * 100.0
+    );
+}
+
+/// The same run with one and with two threads writes the same bytes.
+#[test]
+fn metrics_are_byte_identical_with_one_and_two_threads() {
+    let dir = scratch_dir("dam_break_threads");
+    let mut outputs = Vec::new();
+    for threads in [1, 2] {
+        let out = dir.join(format!("threads{threads}"));
+        let status = Command::new(env!("CARGO_BIN_EXE_scour"))
+            .args([
+                "run",
+                "--quiet",
+                "--until",
+                "0.1",
+                "--threads",
+                &threads.to_string(),
+                "--out",
+            ])
+            .arg(&out)
+            .arg(repo_path("scenes/dam_break.ron"))
+            .status()
+            .unwrap();
+        assert!(status.success());
+        outputs.push(std::fs::read(out.join("metrics.csv")).unwrap());
+    }
+    assert!(outputs[0].len() > 1000);
+    assert!(
+        outputs[0] == outputs[1],
+        "metrics.csv differs between 1 and 2 threads"
+    );
+}

@@ -1,0 +1,154 @@
+//! Still tank (scenes/hydrostatic.ron): E-MPS with the paper's gradient (eq. 11) must
+//! hold still water at rest with a hydrostatic pressure.
+//!
+//! Tolerance: the time-averaged bottom pressure within 10 % of ρ g (0.30 − 0.02) after
+//! the start-up transient. physics.md reports that this scheme settles with a gradient
+//! about 3 % strong, so the pressure is some per cent low through the depth.
+
+mod common;
+
+use common::{scene, simulate, with_threads};
+use scour::scene::Probe;
+use scour_systems::components::{Phase, Position};
+
+const RHO_G: f64 = 1000.0 * 9.81;
+const DEPTH_M: f64 = 0.30;
+const PROFILE_HEIGHTS_M: [f64; 7] = [0.02, 0.06, 0.10, 0.14, 0.18, 0.22, 0.26];
+
+/// Runs the tank at `spacing` to `until_s` with pressure probes over the depth, and
+/// returns the simulation and the time-averaged profile over the last second.
+fn run_tank(
+    spacing: f64,
+    until_s: f64,
+) -> (
+    scour::simulation::Simulation,
+    scour::series::TimeSeries,
+    Vec<(f64, f64)>,
+) {
+    let mut source = scene("scenes/hydrostatic.ron");
+    source
+        .apply_overrides(&[
+            format!("numerics.particle_spacing_m={spacing}"),
+            format!("numerics.time_step_s={}", spacing * 1e-2),
+        ])
+        .unwrap();
+    for y in PROFILE_HEIGHTS_M {
+        source.scene.probes.push(Probe::Pressure {
+            name: format!("p_{:03}", (y * 100.0).round()),
+            at: (0.20, y),
+        });
+    }
+    let (simulation, series) = with_threads(2, || simulate(source, until_s));
+    let profile = PROFILE_HEIGHTS_M
+        .iter()
+        .map(|&y| {
+            (
+                y,
+                series
+                    .mean_between(
+                        &format!("p_{:03}", (y * 100.0).round()),
+                        until_s - 1.0,
+                        until_s + 1.0,
+                    )
+                    .unwrap(),
+            )
+        })
+        .collect();
+    (simulation, series, profile)
+}
+
+fn report_profile(spacing: f64, profile: &[(f64, f64)]) {
+    println!("pressure profile at l0 = {spacing} m (mean over the last second):");
+    println!("  y (m)   P (Pa)   rho g (h - y) (Pa)   error");
+    for &(y, p) in profile {
+        let exact = RHO_G * (DEPTH_M - y);
+        println!(
+            "  {y:.2}  {p:8.1}  {exact:8.1}  {:+6.1} %",
+            (p / exact - 1.0) * 100.0
+        );
+    }
+}
+
+#[test]
+fn still_tank_settles_to_hydrostatic_pressure_at_10_mm() {
+    let spacing = 0.01;
+    let (mut simulation, series, profile) = run_tank(spacing, 3.0);
+    report_profile(spacing, &profile);
+
+    let bottom = series
+        .mean_between("bottom_pressure_pa", 2.0, 3.01)
+        .unwrap();
+    let exact = RHO_G * (DEPTH_M - 0.02);
+    println!(
+        "bottom_pressure_pa: {bottom:.1} Pa against {exact:.1} Pa ({:+.1} %)",
+        (bottom / exact - 1.0) * 100.0
+    );
+    assert!(
+        (bottom / exact - 1.0).abs() < 0.10,
+        "bottom pressure {bottom} Pa, expected {exact} Pa ± 10 %"
+    );
+
+    // Kinetic energy decays: the last half second holds a small fraction of the first.
+    let early = series.mean_between("kinetic_energy_j", 0.0, 0.5).unwrap();
+    let late = series.mean_between("kinetic_energy_j", 2.5, 3.01).unwrap();
+    println!("kinetic energy: {early:.3e} J/m over 0-0.5 s, {late:.3e} J/m over 2.5-3 s");
+    assert!(
+        late < 0.1 * early,
+        "kinetic energy does not decay: {early} -> {late}"
+    );
+    assert!(
+        series.mean_between("kinetic_energy_j", 2.0, 2.5).unwrap() > late * 0.9,
+        "decay stalls or grows"
+    );
+
+    // No fluid particle leaves the tank, and the free surface stays flat.
+    let mut query = simulation.world_mut().query::<(&Phase, &Position)>();
+    let fluid: Vec<_> = query
+        .iter(simulation.world())
+        .filter(|(phase, _)| **phase == Phase::Fluid)
+        .map(|(_, x)| x.0)
+        .collect();
+    assert_eq!(fluid.len(), 1200);
+    for x in &fluid {
+        assert!(
+            x.x > 0.0 && x.x < 0.40 && x.y > 0.0 && x.y < 0.40,
+            "fluid particle left the tank: {x:?}"
+        );
+    }
+    let columns = 40;
+    let mut top = vec![f64::NEG_INFINITY; columns];
+    for x in &fluid {
+        let c = ((x.x / spacing) as usize).min(columns - 1);
+        top[c] = top[c].max(x.y);
+    }
+    let (lo, hi) = top
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &y| {
+            (a.min(y), b.max(y))
+        });
+    println!("free surface between {lo:.4} and {hi:.4} m");
+    assert!(hi - lo <= spacing, "free surface not flat: {lo} to {hi} m");
+}
+
+#[test]
+fn still_tank_pressure_profile_at_20_mm() {
+    let spacing = 0.02;
+    let (_, series, profile) = run_tank(spacing, 3.0);
+    report_profile(spacing, &profile);
+    let bottom = series
+        .mean_between("bottom_pressure_pa", 2.0, 3.01)
+        .unwrap();
+    let exact = RHO_G * (DEPTH_M - 0.02);
+    assert!(
+        (bottom / exact - 1.0).abs() < 0.10,
+        "bottom pressure {bottom} Pa, expected {exact} Pa ± 10 %"
+    );
+    // Below the top two rows, every probe is within 10 % of rho g (h − y).
+    for &(y, p) in profile.iter().filter(|(y, _)| *y < DEPTH_M - 2.0 * spacing) {
+        let exact = RHO_G * (DEPTH_M - y);
+        assert!(
+            (p / exact - 1.0).abs() < 0.10,
+            "at y = {y}: {p} Pa against {exact} Pa"
+        );
+    }
+}

@@ -1,0 +1,110 @@
+//! The plug-in API: a researcher's effect is wired like the built-in ones, and a
+//! schedule with two unordered writers of the same data is refused at build time.
+
+mod common;
+
+use bevy_ecs::prelude::*;
+use common::{scene, simulate, with_threads};
+use scour::prelude::*;
+use scour_systems::particles::ParticleBuffers;
+
+/// Damps every velocity by a factor per step (an example of a researcher's effect).
+struct Damping(f64);
+
+fn damp_velocities(mut particles: ResMut<ParticleBuffers>, factor: Res<DampingFactor>) {
+    for u in &mut particles.velocity {
+        *u *= factor.0;
+    }
+}
+
+#[derive(Resource)]
+struct DampingFactor(f64);
+
+impl Plugin for Damping {
+    fn effect(&self) -> &'static str {
+        "damping"
+    }
+    fn summary(&self) -> &'static str {
+        "test: damps velocities"
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        builder.world.insert_resource(DampingFactor(self.0));
+        builder.add_systems(Stage::Integrate, damp_velocities);
+    }
+}
+
+#[test]
+fn a_registered_plugin_runs_only_when_the_scene_names_it() {
+    let mut registry = Registry::with_builtin_effects();
+    registry.register(Damping(0.5));
+    assert!(registry.known_effects().contains(&"damping"));
+
+    let mut source = scene("scenes/dam_break.ron");
+    source.scene.effects.push("damping".into());
+    let mut damped = Simulation::new(source, &registry).unwrap();
+    let mut free = Simulation::new(scene("scenes/dam_break.ron"), &registry).unwrap();
+    for _ in 0..200 {
+        damped.step();
+        free.step();
+    }
+    let damped_energy = damped.observe().get("kinetic_energy_j").unwrap();
+    let free_energy = free.observe().get("kinetic_energy_j").unwrap();
+    assert!(free_energy > 0.0);
+    assert!(
+        damped_energy < 1e-3 * free_energy,
+        "damping did not act: {damped_energy} vs {free_energy}"
+    );
+}
+
+/// A second writer of the particle buffers in the same stage, unordered.
+struct Conflicting;
+
+fn also_writes(mut particles: ResMut<ParticleBuffers>) {
+    particles.needs_regather |= false;
+}
+
+impl Plugin for Conflicting {
+    fn effect(&self) -> &'static str {
+        "conflicting"
+    }
+    fn summary(&self) -> &'static str {
+        "test: writes the buffers unordered with gravity"
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        builder.add_systems(Stage::BodyForces, also_writes);
+    }
+}
+
+#[test]
+fn schedule_ambiguity_is_a_build_error() {
+    let mut registry = Registry::with_builtin_effects();
+    registry.register(Conflicting);
+    let mut source = scene("scenes/dam_break.ron");
+    source.scene.effects.push("conflicting".into());
+    match Simulation::new(source, &registry) {
+        Err(BuildError::Schedule(message)) => {
+            assert!(
+                message.contains("also_writes") && message.contains("apply_gravity"),
+                "{message}"
+            );
+        }
+        Err(other) => panic!("wrong error: {other}"),
+        Ok(_) => panic!("an ambiguous schedule was accepted"),
+    }
+}
+
+#[test]
+fn without_emps_pressure_the_column_falls_freely() {
+    // The effect switch: without `emps_pressure` nothing holds the water up, so after
+    // 0.1 s every fluid particle falls at g t (symplectic Euler is exact for the speed).
+    let mut source = scene("scenes/dam_break.ron");
+    source.scene.effects = vec!["gravity".into()];
+    let (_, series) = with_threads(1, || simulate(source, 0.1));
+    let speed = series.column("max_speed_m_s");
+    let expected = 9.81 * 0.1;
+    assert!(
+        (speed.last().unwrap() - expected).abs() < 1e-6,
+        "free fall speed {:?}",
+        speed.last()
+    );
+}
