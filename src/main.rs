@@ -5,10 +5,12 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+use scour::effects::dem_timing;
 use scour::prelude::*;
 use scour::schedule::ScheduleKind;
 use scour::setup::{courant_number, diffusion_number};
 use scour_systems::components::Phase;
+use scour_systems::dem::DemState;
 use scour_systems::emps::EmpsParameters;
 
 /// E-MPS/DEM simulation of local scour below weirs and groundsills.
@@ -187,6 +189,35 @@ fn print_check(simulation: &Simulation) {
         (scene.end_time_s / n.time_step_s).round(),
         scene.output.interval_s
     );
+    if let (Some(sand), Some(dem)) = (
+        &scene.materials.sand,
+        simulation.world().get_resource::<DemState>(),
+    ) {
+        let p = &dem.properties;
+        let timing = dem_timing(p, sand.steps_per_contact, n.time_step_s);
+        println!(
+            "sand: d = {} m, m = {:.4e} kg, I = {:.4e} kg m^2, mu = {}",
+            p.diameter, p.mass, p.inertia, p.grain.friction
+        );
+        for (label, c, (zeta, e)) in [
+            ("grain-grain", &p.grain, timing.grain_zeta_restitution),
+            ("grain-wall", &p.wall, timing.wall_zeta_restitution),
+        ] {
+            println!(
+                "contact {label}: kn = {:.4e} N/m, ks = {:.4e} N/m, eta_n = {:.4e} N s/m, eta_s = {:.4e} N s/m, damping ratio {:.4}, effective restitution {:.4}",
+                c.normal_stiffness,
+                c.tangential_stiffness,
+                c.normal_damping,
+                c.tangential_damping,
+                zeta,
+                e
+            );
+        }
+        println!(
+            "DEM: contact duration {:.4e} s (grain-grain), {:.4e} s (grain-wall); DEM step {:.4e} s; {} sub-steps per step",
+            timing.grain_contact_s, timing.wall_contact_s, timing.dem_step_s, timing.substeps
+        );
+    }
     println!("effects: {}", scene.effects.join(", "));
     println!("systems:");
     for (kind, names) in simulation.system_names() {
@@ -194,6 +225,7 @@ fn print_check(simulation: &Simulation) {
             ScheduleKind::Prepare => "prepare (once)",
             ScheduleKind::Step => "step",
             ScheduleKind::Observe => "observe (output times)",
+            ScheduleKind::Settle => "settle (before the run)",
         };
         for name in names {
             println!("  {label}: {name}");

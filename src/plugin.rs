@@ -40,6 +40,7 @@ pub struct SimulationBuilder<'a> {
     pub(crate) prepare: &'a mut Schedule,
     pub(crate) step: &'a mut Schedule,
     pub(crate) observe: &'a mut Schedule,
+    pub(crate) settle: &'a mut Schedule,
 }
 
 impl SimulationBuilder<'_> {
@@ -66,6 +67,16 @@ impl SimulationBuilder<'_> {
     ) -> &mut Self {
         self.prepare
             .add_systems(systems.into_configs().in_set(stage));
+        self
+    }
+
+    /// Adds systems to the settling schedule, which runs before the first step while
+    /// the scene's `settling` lasts (gravity and DEM only).
+    pub fn add_settle_systems<M>(
+        &mut self,
+        systems: impl IntoScheduleConfigs<ScheduleSystem, M>,
+    ) -> &mut Self {
+        self.settle.add_systems(systems);
         self
     }
 

@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use serde::Serialize;
 
-use crate::simulation::Simulation;
+use crate::simulation::{SettlingReport, Simulation};
 use scour_systems::components::Phase;
 use scour_systems::health::Diagnosis;
 
@@ -94,6 +94,8 @@ pub struct Summary {
     pub diagnosis: Option<Diagnosis>,
     /// Effects enabled.
     pub effects: Vec<String>,
+    /// The sand's settling before the run, if the scene asked for it.
+    pub settling: Option<SettlingReport>,
 }
 
 /// Writes `metrics.csv` rows as they come.
@@ -204,6 +206,12 @@ pub fn run(simulation: &mut Simulation, options: &RunOptions) -> Result<Summary>
     let mut csv = MetricsCsv::create(&options.out_dir.join("metrics.csv"))?;
     let mut progress = ProgressReport::new(options.progress, end_s);
 
+    let verbose = options.progress == Progress::Auto;
+    let settling = simulation.settle(|time_s, speed| {
+        if verbose {
+            eprintln!("settling: t = {time_s:.4} s, largest grain speed {speed:.3e} m/s");
+        }
+    });
     simulation.observe();
     csv.write(simulation)?;
     let started = Instant::now();
@@ -263,6 +271,7 @@ pub fn run(simulation: &mut Simulation, options: &RunOptions) -> Result<Summary>
         status,
         diagnosis,
         effects: scene.effects.clone(),
+        settling,
     };
     let path = options.out_dir.join("summary.json");
     std::fs::write(&path, serde_json::to_string_pretty(&summary)? + "\n")

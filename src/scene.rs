@@ -46,6 +46,15 @@ pub struct Scene {
     /// Regions filled with water at the start.
     #[serde(default)]
     pub fluids: Vec<FluidRegion>,
+    /// Regions filled with a hexagonal packing of bed-bound sand grains.
+    #[serde(default)]
+    pub sand_beds: Vec<SandBed>,
+    /// Single grains placed one by one.
+    #[serde(default)]
+    pub grains: Vec<Grain>,
+    /// Optional settling of the sand (gravity and DEM only) before the run starts.
+    #[serde(default)]
+    pub settling: Option<Settling>,
     /// Simulated time at which the run ends (s).
     pub end_time_s: Real,
     /// What is written, how often.
@@ -83,6 +92,103 @@ pub struct Materials {
     /// The fluid.
     #[serde(default)]
     pub water: Water,
+    /// The sand grains (needed when the scene has grains or sand beds).
+    #[serde(default)]
+    pub sand: Option<Sand>,
+}
+
+/// Sand grains: spheres of one diameter.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Sand {
+    /// Grain diameter `d` (m).
+    pub diameter_m: Real,
+    /// Grain density (kg/m³), as the model sees it (eq. 3: `m = ρ π d³/6`).
+    pub density_kg_m3: Real,
+    /// Coulomb friction coefficient `μ` of eq. 14, grain–grain and grain–wall.
+    pub friction_coefficient: Real,
+    /// Spring and dashpot constants.
+    pub contact: ContactLaw,
+    /// DEM steps per contact duration, at least 20: sets the DEM sub-steps per step.
+    #[serde(default = "default_steps_per_contact")]
+    pub steps_per_contact: u32,
+}
+
+fn default_steps_per_contact() -> u32 {
+    20
+}
+
+/// How the constants of eqs. 13–14 are given.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub enum ContactLaw {
+    /// From a nominal restitution coefficient and the contact duration of two grains.
+    Restitution {
+        /// Nominal restitution coefficient `e` (0, 1].
+        restitution_coefficient: Real,
+        /// Duration of a grain–grain contact, first touch to zero force (s).
+        contact_duration_s: Real,
+        /// Poisson's ratio `ν`: `k_s = k_n / (2 (1 + ν))`.
+        poisson_ratio: Real,
+    },
+    /// From a nominal restitution coefficient and the normal stiffness.
+    Stiffness {
+        /// Nominal restitution coefficient `e` (0, 1].
+        restitution_coefficient: Real,
+        /// Normal stiffness `k_n` (N/m).
+        normal_stiffness_n_m: Real,
+        /// Poisson's ratio `ν`.
+        poisson_ratio: Real,
+    },
+    /// All four constants, for grain–grain and grain–wall contacts alike.
+    Direct {
+        /// `k_n` (N/m).
+        normal_stiffness_n_m: Real,
+        /// `k_s` (N/m).
+        tangential_stiffness_n_m: Real,
+        /// `η_n` (N·s/m).
+        normal_damping_n_s_m: Real,
+        /// `η_s` (N·s/m).
+        tangential_damping_n_s_m: Real,
+    },
+}
+
+/// A region filled with bed-bound grains in hexagonal packing.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SandBed {
+    /// Name, for messages.
+    pub name: String,
+    /// Closed polygon (m); grains whose whole disc lies inside are kept.
+    pub polygon: Vec<Point>,
+}
+
+/// One grain.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Grain {
+    /// Centre (m).
+    pub at: Point,
+    /// Velocity (m/s).
+    #[serde(default)]
+    pub velocity_m_s: Point,
+    /// Angular velocity, counter-clockwise (rad/s).
+    #[serde(default)]
+    pub angular_velocity_rad_s: Real,
+    /// Whether it starts as part of the bed.
+    #[serde(default)]
+    pub bed_bound: bool,
+}
+
+/// Settling of the sand before the run: gravity and DEM only, until the grains are
+/// at rest or the time is up.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Settling {
+    /// Longest settling (s of simulated settling time).
+    pub max_time_s: Real,
+    /// The bed is at rest when no grain moves faster (m/s).
+    pub rest_speed_m_s: Real,
 }
 
 /// Water.

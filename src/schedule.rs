@@ -98,6 +98,8 @@ pub enum ScheduleKind {
     Step,
     /// Measurement and recording at output times.
     Observe,
+    /// Settling of the sand before the run (gravity and DEM only).
+    Settle,
 }
 
 /// An empty schedule of `kind` with its sets chained, single-threaded, with
@@ -135,6 +137,7 @@ pub fn new_schedule(kind: ScheduleKind) -> Schedule {
         ScheduleKind::Prepare => {
             schedule.configure_sets((Stage::Gather, Stage::NeighborBuild).chain());
         }
+        ScheduleKind::Settle => {}
     }
     schedule
 }

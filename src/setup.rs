@@ -27,17 +27,45 @@ pub const STANDARD_COLUMNS: [&str; 9] = [
     "max_speed_m_s",
 ];
 
-/// The particles of a scene before they become entities.
+/// One particle before it becomes an entity.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InitialParticle {
+    /// Phase.
+    pub phase: Phase,
+    /// Position (m).
+    pub position: Vector,
+    /// Velocity (m/s).
+    pub velocity: Vector,
+    /// Angular velocity (rad/s), grains only.
+    pub angular_velocity: Real,
+    /// Bed-bound flag, grains only.
+    pub bed_bound: bool,
+}
+
+impl InitialParticle {
+    fn at(phase: Phase, position: Vector, velocity: Vector) -> Self {
+        Self {
+            phase,
+            position,
+            velocity,
+            angular_velocity: 0.0,
+            bed_bound: false,
+        }
+    }
+}
+
+/// The particles of a scene before they become entities: fluid, walls, dummies,
+/// grains, in that order (their ids follow it).
 #[derive(Clone, Debug, Default)]
 pub struct InitialParticles {
-    /// `(phase, position (m), velocity (m/s))`, fluid first, then walls, then dummies.
-    pub particles: Vec<(Phase, Vector, Vector)>,
+    /// The particles.
+    pub particles: Vec<InitialParticle>,
 }
 
 impl InitialParticles {
     /// Number of particles of `phase`.
     pub fn count(&self, phase: Phase) -> usize {
-        self.particles.iter().filter(|p| p.0 == phase).count()
+        self.particles.iter().filter(|p| p.phase == phase).count()
     }
 }
 
@@ -220,6 +248,7 @@ pub fn validate(source: &SceneSource, known_effects: &[&str]) -> Result<(), Scen
             );
         }
     }
+    validate_sand(source)?;
     let mut names: Vec<&str> = Vec::new();
     for (k, probe) in scene.probes.iter().enumerate() {
         let name = probe.name();
@@ -269,6 +298,168 @@ pub fn validate(source: &SceneSource, known_effects: &[&str]) -> Result<(), Scen
     Ok(())
 }
 
+/// Checks the sand material, the sand beds, the grains and the settling.
+fn validate_sand(source: &SceneSource) -> Result<(), SceneError> {
+    use crate::scene::ContactLaw;
+    let scene = &source.scene;
+    let bad = |field: &str, message: String| Err(source.invalid(field, message));
+    let has_grains = !scene.sand_beds.is_empty() || !scene.grains.is_empty();
+    let Some(sand) = &scene.materials.sand else {
+        if has_grains {
+            return bad(
+                "materials.sand",
+                "the scene has grains but no sand material".into(),
+            );
+        }
+        return Ok(());
+    };
+    let positive = |field: &str, x: Real| -> Result<(), SceneError> {
+        if x.is_finite() && x > 0.0 {
+            Ok(())
+        } else {
+            Err(source.invalid(field, format!("must be a positive number, got {x}")))
+        }
+    };
+    positive("materials.sand.diameter_m", sand.diameter_m)?;
+    positive("materials.sand.density_kg_m3", sand.density_kg_m3)?;
+    if !(sand.friction_coefficient.is_finite() && sand.friction_coefficient >= 0.0) {
+        return bad(
+            "materials.sand.friction_coefficient",
+            format!("must be ≥ 0, got {}", sand.friction_coefficient),
+        );
+    }
+    if sand.steps_per_contact < 20 {
+        return bad(
+            "materials.sand.steps_per_contact",
+            format!(
+                "a contact needs at least 20 DEM steps, got {}",
+                sand.steps_per_contact
+            ),
+        );
+    }
+    let restitution = |e: Real| -> Result<(), SceneError> {
+        if e.is_finite() && e > 0.0 && e <= 1.0 {
+            Ok(())
+        } else {
+            Err(source.invalid(
+                "materials.sand.contact.restitution_coefficient",
+                format!("must lie in (0, 1], got {e}"),
+            ))
+        }
+    };
+    let poisson = |nu: Real| -> Result<(), SceneError> {
+        if nu.is_finite() && nu > -1.0 && nu < 0.5 {
+            Ok(())
+        } else {
+            Err(source.invalid(
+                "materials.sand.contact.poisson_ratio",
+                format!("must lie in (-1, 0.5), got {nu}"),
+            ))
+        }
+    };
+    match &sand.contact {
+        ContactLaw::Restitution {
+            restitution_coefficient,
+            contact_duration_s,
+            poisson_ratio,
+        } => {
+            restitution(*restitution_coefficient)?;
+            positive(
+                "materials.sand.contact.contact_duration_s",
+                *contact_duration_s,
+            )?;
+            poisson(*poisson_ratio)?;
+        }
+        ContactLaw::Stiffness {
+            restitution_coefficient,
+            normal_stiffness_n_m,
+            poisson_ratio,
+        } => {
+            restitution(*restitution_coefficient)?;
+            positive(
+                "materials.sand.contact.normal_stiffness_n_m",
+                *normal_stiffness_n_m,
+            )?;
+            poisson(*poisson_ratio)?;
+        }
+        ContactLaw::Direct {
+            normal_stiffness_n_m,
+            tangential_stiffness_n_m,
+            normal_damping_n_s_m,
+            tangential_damping_n_s_m,
+        } => {
+            positive(
+                "materials.sand.contact.normal_stiffness_n_m",
+                *normal_stiffness_n_m,
+            )?;
+            for (field, x) in [
+                (
+                    "materials.sand.contact.tangential_stiffness_n_m",
+                    *tangential_stiffness_n_m,
+                ),
+                (
+                    "materials.sand.contact.normal_damping_n_s_m",
+                    *normal_damping_n_s_m,
+                ),
+                (
+                    "materials.sand.contact.tangential_damping_n_s_m",
+                    *tangential_damping_n_s_m,
+                ),
+            ] {
+                if !(x.is_finite() && x >= 0.0) {
+                    return bad(field, format!("must be ≥ 0, got {x}"));
+                }
+            }
+        }
+    }
+    let (lo, hi) = (vector(scene.domain.min_m), vector(scene.domain.max_m));
+    for (k, bed) in scene.sand_beds.iter().enumerate() {
+        let field = format!("sand_beds.{k}.polygon");
+        let polygon: Vec<Vector> = bed.polygon.iter().map(|&p| vector(p)).collect();
+        if polygon.len() < 3
+            || !polygon.iter().all(|p| p.is_finite())
+            || polygon_area(&polygon).abs() < 1e-12
+        {
+            return bad(
+                &field,
+                format!(
+                    "sand bed `{}` needs a polygon of three or more finite points and non-zero area",
+                    bed.name
+                ),
+            );
+        }
+        if polygon_self_intersects(&polygon) {
+            return bad(&field, format!("sand bed `{}` intersects itself", bed.name));
+        }
+        if let Some(p) = polygon
+            .iter()
+            .find(|p| p.x < lo.x || p.y < lo.y || p.x > hi.x || p.y > hi.y)
+        {
+            return bad(
+                &field,
+                format!(
+                    "sand bed `{}` reaches outside the domain at {p:?}",
+                    bed.name
+                ),
+            );
+        }
+    }
+    for (k, grain) in scene.grains.iter().enumerate() {
+        let p = vector(grain.at);
+        if !(p.is_finite() && p.x >= lo.x && p.y >= lo.y && p.x <= hi.x && p.y <= hi.y) {
+            return bad(
+                &format!("grains.{k}.at"),
+                format!("grain at {p:?} lies outside the domain"),
+            );
+        }
+    }
+    if let Some(settling) = &scene.settling {
+        positive("settling.max_time_s", settling.max_time_s)?;
+        positive("settling.rest_speed_m_s", settling.rest_speed_m_s)?;
+    }
+    Ok(())
+}
+
 /// An error about the `k`-th entry of the `effects` list, located on its line.
 pub fn effect_invalid(source: &SceneSource, k: usize, message: String) -> SceneError {
     let effect = &source.scene.effects[k];
@@ -283,6 +474,55 @@ pub fn effect_invalid(source: &SceneSource, k: usize, message: String) -> SceneE
         field: format!("effects.{k}"),
         message,
     }
+}
+
+/// Grains of the sand beds (hexagonal packing, bed-bound) and the single grains. A
+/// grain that reaches behind a wall is an error.
+fn generate_grains(
+    source: &SceneSource,
+    depth_at: &dyn Fn(Vector) -> Option<(Real, usize)>,
+) -> Result<Vec<InitialParticle>, SceneError> {
+    let scene = &source.scene;
+    let Some(sand) = &scene.materials.sand else {
+        return Ok(Vec::new());
+    };
+    let mut grains = Vec::new();
+    // A disc that merely overlaps a wall line starts in contact with it; a centre
+    // behind the wall is a scene error.
+    let check = |field: String, p: Vector| -> Result<(), SceneError> {
+        if let Some((depth, w)) = depth_at(p) {
+            return Err(source.invalid(
+                &field,
+                format!(
+                    "a grain at {p:?} lies {depth:.4} m behind wall `{}`",
+                    scene.walls[w].name
+                ),
+            ));
+        }
+        Ok(())
+    };
+    for (k, bed) in scene.sand_beds.iter().enumerate() {
+        let polygon: Vec<Vector> = bed.polygon.iter().map(|&p| vector(p)).collect();
+        for p in scour_systems::dem::hexagonal_packing(&polygon, sand.diameter_m) {
+            check(format!("sand_beds.{k}.polygon"), p)?;
+            grains.push(InitialParticle {
+                bed_bound: true,
+                ..InitialParticle::at(Phase::Solid, p, Vector::ZERO)
+            });
+        }
+    }
+    for (k, grain) in scene.grains.iter().enumerate() {
+        let p = vector(grain.at);
+        check(format!("grains.{k}.at"), p)?;
+        grains.push(InitialParticle {
+            phase: Phase::Solid,
+            position: p,
+            velocity: vector(grain.velocity_m_s),
+            angular_velocity: grain.angular_velocity_rad_s,
+            bed_bound: grain.bed_bound,
+        });
+    }
+    Ok(grains)
 }
 
 /// The scene's lattice.
@@ -344,9 +584,11 @@ pub fn generate_particles(source: &SceneSource) -> Result<InitialParticles, Scen
         }
     }
     let mut particles = InitialParticles::default();
-    particles
-        .particles
-        .extend(fluid.into_values().map(|(p, u)| (Phase::Fluid, p, u)));
+    particles.particles.extend(
+        fluid
+            .into_values()
+            .map(|(p, u)| InitialParticle::at(Phase::Fluid, p, u)),
+    );
 
     // Walls and dummies: every lattice point of the (grown) domain behind a wall.
     let (lo, hi) = (vector(scene.domain.min_m), vector(scene.domain.max_m));
@@ -354,9 +596,9 @@ pub fn generate_particles(source: &SceneSource) -> Result<InitialParticles, Scen
     let mut dummies = Vec::new();
     for p in lattice.points_in_box(lo - grow, hi + grow) {
         match depth_at(p) {
-            Some((depth, _)) if depth < wall_depth => {
-                particles.particles.push((Phase::Wall, p, Vector::ZERO))
-            }
+            Some((depth, _)) if depth < wall_depth => particles
+                .particles
+                .push(InitialParticle::at(Phase::Wall, p, Vector::ZERO)),
             Some((depth, _)) if depth < total_depth => dummies.push(p),
             _ => {}
         }
@@ -364,8 +606,11 @@ pub fn generate_particles(source: &SceneSource) -> Result<InitialParticles, Scen
     particles.particles.extend(
         dummies
             .into_iter()
-            .map(|p| (Phase::DummyWall, p, Vector::ZERO)),
+            .map(|p| InitialParticle::at(Phase::DummyWall, p, Vector::ZERO)),
     );
+    particles
+        .particles
+        .extend(generate_grains(source, &depth_at)?);
     if particles.particles.is_empty() {
         return Err(source.invalid(
             "fluids",

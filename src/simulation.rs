@@ -7,9 +7,12 @@ use crate::metrics::Metrics;
 use crate::plugin::{Registry, SceneContext, SimulationBuilder};
 use crate::scene::SceneSource;
 use crate::schedule::{ScheduleKind, new_schedule};
-use crate::setup::{InitialParticles, effect_invalid, generate_particles, validate};
+use crate::setup::{
+    InitialParticle, InitialParticles, effect_invalid, generate_particles, validate,
+};
 use scour_systems::clock::StepClock;
-use scour_systems::components::{ParticleBundle, Phase, Velocity};
+use scour_systems::components::{BedBound, ParticleBundle, Phase, Velocity};
+use scour_systems::dem::{AngularVelocity, DemState, max_grain_speed};
 use scour_systems::health::{Diagnosis, Instability};
 use scour_systems::particles::ParticleBuffers;
 
@@ -25,12 +28,26 @@ pub enum BuildError {
     Schedule(String),
 }
 
+/// How the settling went.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct SettlingReport {
+    /// Settling time (s).
+    pub time_s: f64,
+    /// Settling steps.
+    pub steps: u64,
+    /// Largest grain speed at the end (m/s).
+    pub max_grain_speed_m_s: f64,
+    /// Whether the grains came to rest before the time was up.
+    pub at_rest: bool,
+}
+
 /// A scene turned into particles and systems, ready to step.
 pub struct Simulation {
     world: World,
     prepare: Schedule,
     step: Schedule,
     observe: Schedule,
+    settle: Schedule,
     source: SceneSource,
     initial_counts: [usize; 4],
 }
@@ -57,6 +74,7 @@ impl Simulation {
         let mut prepare = new_schedule(ScheduleKind::Prepare);
         let mut step = new_schedule(ScheduleKind::Step);
         let mut observe = new_schedule(ScheduleKind::Observe);
+        let mut settle = new_schedule(ScheduleKind::Settle);
         {
             let mut builder = SimulationBuilder {
                 world: &mut world,
@@ -64,6 +82,7 @@ impl Simulation {
                 prepare: &mut prepare,
                 step: &mut step,
                 observe: &mut observe,
+                settle: &mut settle,
             };
             for plugin in registry.core() {
                 plugin.build(&mut builder);
@@ -72,7 +91,7 @@ impl Simulation {
                 registry.get(effect).expect("validated").build(&mut builder);
             }
         }
-        for schedule in [&mut prepare, &mut step, &mut observe] {
+        for schedule in [&mut prepare, &mut step, &mut observe, &mut settle] {
             if let Err(e) = schedule.initialize(&mut world) {
                 return Err(BuildError::Schedule(e.to_string(schedule.graph(), &world)));
             }
@@ -84,9 +103,49 @@ impl Simulation {
             prepare,
             step,
             observe,
+            settle,
             source,
             initial_counts,
         })
+    }
+
+    /// Runs the scene's settling (gravity and DEM only) until no grain moves faster
+    /// than its rest speed or its time is up; `report` is called now and then with the
+    /// settling time (s) and the largest grain speed (m/s). Simulated time does not
+    /// advance. `None` when the scene asks for no settling.
+    pub fn settle(&mut self, mut report: impl FnMut(f64, f64)) -> Option<SettlingReport> {
+        let settling = self.source.scene.settling.clone()?;
+        let dt = self.source.scene.numerics.time_step_s;
+        let max_steps = (settling.max_time_s / dt).ceil() as u64;
+        let mut steps = 0;
+        let mut speed = self.max_grain_speed();
+        while steps < max_steps {
+            self.world.resource_mut::<StepClock>().dt_s = dt;
+            self.settle.run(&mut self.world);
+            steps += 1;
+            speed = self.max_grain_speed();
+            if speed < settling.rest_speed_m_s {
+                break;
+            }
+            if steps.is_multiple_of(256) {
+                report(steps as f64 * dt, speed);
+            }
+        }
+        report(steps as f64 * dt, speed);
+        Some(SettlingReport {
+            time_s: steps as f64 * dt,
+            steps,
+            max_grain_speed_m_s: speed,
+            at_rest: speed < settling.rest_speed_m_s,
+        })
+    }
+
+    /// Largest grain speed (m/s), 0 without grains.
+    pub fn max_grain_speed(&self) -> f64 {
+        match self.world.get_resource::<DemState>() {
+            Some(dem) => max_grain_speed(self.world.resource::<ParticleBuffers>(), dem),
+            None => 0.0,
+        }
     }
 
     /// Advances one time step.
@@ -160,6 +219,7 @@ impl Simulation {
         [
             (ScheduleKind::Prepare, &self.prepare),
             (ScheduleKind::Step, &self.step),
+            (ScheduleKind::Settle, &self.settle),
             (ScheduleKind::Observe, &self.observe),
         ]
         .into_iter()
@@ -175,17 +235,31 @@ impl Simulation {
     }
 }
 
-/// Spawns one entity per initial particle, ids in generation order.
+/// Spawns one entity per initial particle, ids in generation order; grains (generated
+/// last) also get an angular velocity. Exact-size batches: tables are allocated once.
 fn spawn_particles(world: &mut World, particles: &InitialParticles) {
+    let bundle = |id: usize, p: &InitialParticle| {
+        let mut bundle = ParticleBundle::at_rest(id as u32, p.phase, p.position);
+        bundle.velocity = Velocity(p.velocity);
+        bundle.bed_bound = BedBound(p.bed_bound);
+        bundle
+    };
+    let all = &particles.particles;
+    let first_grain = all
+        .iter()
+        .position(|p| p.phase == Phase::Solid)
+        .unwrap_or(all.len());
+    debug_assert!(all[first_grain..].iter().all(|p| p.phase == Phase::Solid));
     world.spawn_batch(
-        particles
-            .particles
+        all[..first_grain]
             .iter()
             .enumerate()
-            .map(|(id, &(phase, x, u))| {
-                let mut bundle = ParticleBundle::at_rest(id as u32, phase, x);
-                bundle.velocity = Velocity(u);
-                bundle
-            }),
+            .map(|(id, p)| bundle(id, p)),
     );
+    world.spawn_batch(all[first_grain..].iter().enumerate().map(|(k, p)| {
+        (
+            bundle(first_grain + k, p),
+            AngularVelocity(p.angular_velocity),
+        )
+    }));
 }

@@ -63,6 +63,8 @@ pub struct ParticleBuffers {
     pub position: Vec<Vector>,
     /// Velocity (m/s).
     pub velocity: Vec<Vector>,
+    /// Angular velocity of grains (rad/s); zero for the other phases.
+    pub angular_velocity: Vec<Real>,
     /// Explicit acceleration of the step (m/s²): gravity, viscosity.
     pub acceleration: Vec<Vector>,
     /// Particle number density (eq. 6/8), dimensionless.
@@ -247,6 +249,7 @@ impl ParticleBuffers {
         self.bed_bound.resize(n, false);
         self.position.resize(n, Vector::ZERO);
         self.velocity.resize(n, Vector::ZERO);
+        self.angular_velocity.resize(n, 0.0);
         self.acceleration.resize(n, Vector::ZERO);
         self.number_density.resize(n, 0.0);
         self.pressure.resize(n, 0.0);
@@ -266,6 +269,7 @@ impl ParticleBuffers {
         permute(&mut self.bed_bound, order);
         permute(&mut self.position, order);
         permute(&mut self.velocity, order);
+        permute(&mut self.angular_velocity, order);
         permute(&mut self.acceleration, order);
         permute(&mut self.number_density, order);
         permute(&mut self.pressure, order);

@@ -1,12 +1,15 @@
-//! Benchmark of the water model: the Koshizuka–Oka dam break at about 10 k, 40 k and
-//! 160 k fluid particles, with 1 and 2 threads.
+//! Benchmarks, with 1 and 2 threads:
 //!
-//! Reports particle-steps per second (all particles, walls included, and fluid only),
-//! the time per step, and the peak heap per particle measured by a counting allocator
-//! over the build and the steps.
+//! - `dam_break` (water only): the Koshizuka–Oka dam break at about 10 k, 40 k and
+//!   160 k fluid particles; particle-steps per second (all particles, walls included,
+//!   and fluid only), time per step, peak heap per particle (a counting allocator over
+//!   the build and the steps);
+//! - `sand_pile` (DEM only): the collapsing column at about 10 k and 50 k grains (the
+//!   grain diameter scaled down); grain-steps per second counted per DEM sub-step, and
+//!   contact evaluations per second (each pair is evaluated by both its grains).
 //!
 //! ```text
-//! cargo run --release -p scour-tools --bin bench -- [--steps 200] [--sizes 10000,40000,160000]
+//! cargo run --release -p scour-tools --bin bench -- [--case dam_break|sand_pile|all] [--steps 200]
 //! ```
 
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -15,6 +18,7 @@ use std::time::Instant;
 
 use clap::Parser;
 use scour::prelude::*;
+use scour_systems::dem::DemState;
 
 /// Counts live and peak heap bytes.
 struct CountingAllocator;
@@ -44,14 +48,20 @@ unsafe impl GlobalAlloc for CountingAllocator {
 static ALLOCATOR: CountingAllocator = CountingAllocator;
 
 #[derive(Parser, Debug)]
-#[command(about = "Dam-break benchmark of scour: particle-steps per second and bytes per particle")]
+#[command(about = "Benchmarks of scour: particle-steps per second and bytes per particle")]
 struct Args {
-    /// Timed steps per case (after 10 warm-up steps).
+    /// Which benchmark: dam_break, sand_pile or all.
+    #[arg(long, default_value = "all")]
+    case: String,
+    /// Timed steps per case (after the warm-up).
     #[arg(long, default_value_t = 200)]
     steps: u64,
-    /// Target fluid particle counts.
+    /// Target fluid particle counts of the dam break.
     #[arg(long, value_delimiter = ',', default_value = "10000,40000,160000")]
     sizes: Vec<usize>,
+    /// Target grain counts of the sand pile.
+    #[arg(long, value_delimiter = ',', default_value = "10000,50000")]
+    grains: Vec<usize>,
     /// Thread counts.
     #[arg(long, value_delimiter = ',', default_value = "1,2")]
     threads: Vec<usize>,
@@ -63,51 +73,135 @@ const COURANT: f64 = 0.08;
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
-    let scene_path =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes/dam_break.ron");
+    if args.case == "dam_break" || args.case == "all" {
+        dam_break(&args)?;
+    }
+    if args.case == "sand_pile" || args.case == "all" {
+        sand_pile(&args)?;
+    }
+    Ok(())
+}
+
+fn scene(name: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenes")
+        .join(name)
+}
+
+/// Builds a scene with `overrides` inside a pool of `threads`, runs `run` on it, and
+/// returns its result with the peak heap (bytes) over build and run.
+fn measured<T: Send>(
+    threads: usize,
+    scene_name: &str,
+    overrides: Vec<String>,
+    run: impl FnOnce(&mut Simulation) -> T + Send,
+) -> anyhow::Result<(T, usize)> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()?;
+    pool.install(|| {
+        let base = LIVE.load(Ordering::Relaxed);
+        PEAK.store(base, Ordering::Relaxed);
+        let mut source = SceneSource::load(&scene(scene_name))?;
+        source.apply_overrides(&overrides)?;
+        let mut simulation = Simulation::new(source, &Registry::with_builtin_effects())?;
+        let result = run(&mut simulation);
+        Ok((result, PEAK.load(Ordering::Relaxed).saturating_sub(base)))
+    })
+}
+
+fn dam_break(args: &Args) -> anyhow::Result<()> {
     println!(
         "| fluid particles | all particles | threads | steps | ms/step | particle-steps/s (all) | fluid particle-steps/s | peak bytes/particle |"
     );
     println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
     for &target in &args.sizes {
         // The column holds (L/l0) × (2L/l0) particles.
-        let per_width = ((target as f64 / 2.0).sqrt()).round();
+        let per_width = (target as f64 / 2.0).sqrt().round();
         let spacing = COLUMN_WIDTH_M / per_width;
         let dt = COURANT * spacing / SOUND_SPEED_M_S;
         for &threads in &args.threads {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()?;
-            let row = pool.install(|| -> anyhow::Result<String> {
-                let base = LIVE.load(Ordering::Relaxed);
-                PEAK.store(base, Ordering::Relaxed);
-                let mut source = SceneSource::load(&scene_path)?;
-                source.apply_overrides(&[
-                    format!("numerics.particle_spacing_m={spacing}"),
-                    format!("numerics.time_step_s={dt}"),
-                ])?;
-                let mut simulation = Simulation::new(source, &Registry::with_builtin_effects())?;
-                for _ in 0..10 {
-                    simulation.step();
-                }
-                let started = Instant::now();
-                for _ in 0..args.steps {
-                    simulation.step();
-                }
-                let seconds = started.elapsed().as_secs_f64();
-                let peak = PEAK.load(Ordering::Relaxed) - base;
-                let all = simulation.particle_count();
-                let fluid = simulation.initial_counts()[0];
-                Ok(format!(
-                    "| {fluid} | {all} | {threads} | {} | {:.3} | {:.3e} | {:.3e} | {:.0} |",
-                    args.steps,
-                    seconds * 1e3 / args.steps as f64,
-                    all as f64 * args.steps as f64 / seconds,
-                    fluid as f64 * args.steps as f64 / seconds,
-                    peak as f64 / all as f64
-                ))
-            })?;
-            println!("{row}");
+            let overrides = vec![
+                format!("numerics.particle_spacing_m={spacing}"),
+                format!("numerics.time_step_s={dt}"),
+            ];
+            let steps = args.steps;
+            let ((seconds, all, fluid), peak) =
+                measured(threads, "dam_break.ron", overrides, |simulation| {
+                    for _ in 0..10 {
+                        simulation.step();
+                    }
+                    let started = Instant::now();
+                    for _ in 0..steps {
+                        simulation.step();
+                    }
+                    (
+                        started.elapsed().as_secs_f64(),
+                        simulation.particle_count(),
+                        simulation.initial_counts()[0],
+                    )
+                })?;
+            println!(
+                "| {fluid} | {all} | {threads} | {steps} | {:.3} | {:.3e} | {:.3e} | {:.0} |",
+                seconds * 1e3 / steps as f64,
+                all as f64 * steps as f64 / seconds,
+                fluid as f64 * steps as f64 / seconds,
+                peak as f64 / all as f64
+            );
+        }
+    }
+    Ok(())
+}
+
+fn sand_pile(args: &Args) -> anyhow::Result<()> {
+    // The shipped pile holds 323 grains of 5 mm; the diameter sets the count.
+    const PILE_GRAINS: f64 = 323.0;
+    println!(
+        "\n| grains | all particles | threads | DEM sub-steps | ms/step | grain-steps/s | contact evaluations/s | peak bytes/particle |"
+    );
+    println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for &target in &args.grains {
+        let diameter = 0.005 * (PILE_GRAINS / target as f64).sqrt();
+        for &threads in &args.threads {
+            let overrides = vec![
+                format!("materials.sand.diameter_m={diameter}"),
+                format!("numerics.particle_spacing_m={diameter}"),
+                format!("numerics.time_step_s={}", 2.0 * diameter * 1e-2),
+            ];
+            let steps = args.steps;
+            let ((seconds, grains, substeps, evaluations, all), peak) =
+                measured(threads, "sand_pile.ron", overrides, |simulation| {
+                    // Warm up into the collapse, when grains press on each other.
+                    for _ in 0..200 {
+                        simulation.step();
+                    }
+                    let dem = simulation.world().resource::<DemState>();
+                    let (grains, substeps) = (dem.grains() as u64, dem.substeps as u64);
+                    let mut evaluations = 0u64;
+                    let mut seconds = 0.0;
+                    for _ in 0..steps {
+                        let started = Instant::now();
+                        simulation.step();
+                        seconds += started.elapsed().as_secs_f64();
+                        let dem = simulation.world().resource::<DemState>();
+                        evaluations +=
+                            dem.history.iter().map(|h| h.len() as u64).sum::<u64>() * substeps;
+                    }
+                    (
+                        seconds,
+                        grains,
+                        substeps,
+                        evaluations,
+                        simulation.particle_count(),
+                    )
+                })?;
+            println!(
+                "| {grains} | {all} | {threads} | {substeps} | {:.3} | {:.3e} | {:.3e} | {:.0} |",
+                seconds * 1e3 / steps as f64,
+                (grains * steps * substeps) as f64 / seconds,
+                evaluations as f64 / seconds,
+                peak as f64 / all as f64
+            );
         }
     }
     Ok(())

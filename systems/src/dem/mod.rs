@@ -1,0 +1,596 @@
+//! Discrete Element Method for the sand, eqs. 3–4 and 13–15 of the paper.
+//!
+//! | module | model | equations |
+//! |---|---|---|
+//! | [`linear_spring_dashpot`] | contact law with Coulomb slider and history | 13–15 |
+//! | this module | sphere properties, contact search, integration of eqs. 3–4 | 3, 4 |
+//!
+//! Grains are spheres for mass, inertia and projected area (`m = ρ π d³/6`,
+//! `I = m d²/10`, `A = π d²/4`, physics.md) moving in the vertical plane. They touch
+//! each other and the wall polylines (exact flat walls, not wall particles, so that
+//! sliding and rolling follow the analytic results). Contacts are found with the one
+//! neighbour primitive and evaluated in gather form: each grain computes the force of
+//! each of its contacts on itself and keeps its own copy of the tangential history,
+//! keyed by the partner's particle id so that it survives re-sorts; the two copies of
+//! a pair stay equal and opposite because the arithmetic is antisymmetric.
+//!
+//! Translation (eq. 3) and rotation (eq. 4) are integrated by symplectic Euler, with
+//! `n_sub` sub-steps per fluid step so that a contact lasts at least
+//! `steps_per_contact` DEM steps.
+
+pub mod linear_spring_dashpot;
+
+use bevy_ecs::prelude::*;
+use rayon::prelude::*;
+
+use crate::clock::StepClock;
+use crate::components::{BufferSlot, Phase};
+use crate::geometry::cross;
+use crate::gravity::Gravity;
+use crate::neighbors::{NeighborGrid, refresh_neighbor_grid};
+use crate::parallel::{MIN_PARTICLES_PER_TASK, deterministic_sum};
+use crate::particles::ParticleBuffers;
+use crate::real::{Real, Vector};
+use linear_spring_dashpot::{ContactConstants, contact_force};
+
+/// Angular velocity of a grain about the axis normal to the plane (rad/s,
+/// counter-clockwise positive).
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
+pub struct AngularVelocity(pub Real);
+
+/// Most contacts a grain keeps at once: six equal neighbours in a packed plane, plus
+/// walls, with room to spare.
+pub const MAX_CONTACTS: usize = 12;
+
+/// Partner id of an empty history entry.
+pub const NO_PARTNER: u32 = u32::MAX;
+
+/// Partner ids from here up are wall features: `WALL_PARTNER + 2 k` is the face of
+/// segment `k`, `WALL_PARTNER + 2 k + 1` its first vertex.
+pub const WALL_PARTNER: u32 = 0xF000_0000;
+
+/// Material and contact constants of the sand, resolved from the scene.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SandProperties {
+    /// Diameter `d` (m).
+    pub diameter: Real,
+    /// Density (kg/m³) of the grain as the model sees it.
+    pub density: Real,
+    /// Mass `ρ π d³ / 6` (kg).
+    pub mass: Real,
+    /// Moment of inertia `m d² / 10` (kg m²).
+    pub inertia: Real,
+    /// Constants of grain–grain contacts.
+    pub grain: ContactConstants,
+    /// Constants of grain–wall contacts.
+    pub wall: ContactConstants,
+}
+
+impl SandProperties {
+    /// Mass (kg) and moment of inertia (kg m²) of a sphere of `diameter` and `density`.
+    pub fn sphere(diameter: Real, density: Real) -> (Real, Real) {
+        let mass = density * std::f64::consts::PI * diameter.powi(3) / 6.0;
+        (mass, mass * diameter * diameter / 10.0)
+    }
+
+    /// Projected area `π d² / 4` (m²).
+    pub fn projected_area(&self) -> Real {
+        std::f64::consts::PI * self.diameter * self.diameter / 4.0
+    }
+}
+
+/// A wall segment for grain contacts: the solid lies on its right-hand side.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WallSegment {
+    /// Start (m).
+    pub a: Vector,
+    /// End (m).
+    pub b: Vector,
+    /// Whether the start vertex is a contact feature of its own (first segment of a
+    /// polyline or a convex corner); otherwise it belongs to the previous segment.
+    pub start_vertex: bool,
+}
+
+/// Wall segments of polylines (solid on the right). A start vertex is a contact
+/// feature where the polyline begins and at corners that are convex seen from the
+/// open side (a right turn); at concave corners the two faces meet the grain.
+pub fn wall_segments(polylines: &[Vec<Vector>]) -> Vec<WallSegment> {
+    let mut segments = Vec::new();
+    for line in polylines {
+        for k in 0..line.len().saturating_sub(1) {
+            let (a, b) = (line[k], line[k + 1]);
+            if (b - a).length_squared() == 0.0 {
+                continue;
+            }
+            let start_vertex = k == 0 || cross(line[k] - line[k - 1], b - a) < 0.0;
+            segments.push(WallSegment { a, b, start_vertex });
+        }
+    }
+    segments
+}
+
+/// Damping ratio `η / (2 √(m* k))` of a contact of effective mass `m*` (kg).
+pub fn damping_ratio_of(stiffness: Real, damping: Real, effective_mass: Real) -> Real {
+    damping / (2.0 * (effective_mass * stiffness).sqrt())
+}
+
+/// Tangential history of one grain's contacts.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContactHistory {
+    /// Partner ids ([`NO_PARTNER`] where empty).
+    pub partner: [u32; MAX_CONTACTS],
+    /// Tangential displacement `δ_s` of each contact (m), from this grain's side.
+    pub displacement: [Vector; MAX_CONTACTS],
+}
+
+impl Default for ContactHistory {
+    fn default() -> Self {
+        Self {
+            partner: [NO_PARTNER; MAX_CONTACTS],
+            displacement: [Vector::ZERO; MAX_CONTACTS],
+        }
+    }
+}
+
+impl ContactHistory {
+    /// The stored displacement of the contact with `partner`, zero for a new contact.
+    #[inline]
+    pub fn displacement_with(&self, partner: u32) -> Vector {
+        self.partner
+            .iter()
+            .position(|&p| p == partner)
+            .map_or(Vector::ZERO, |k| self.displacement[k])
+    }
+
+    /// Number of active contacts.
+    pub fn len(&self) -> usize {
+        self.partner.iter().filter(|&&p| p != NO_PARTNER).count()
+    }
+
+    /// Whether no contact is active.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// Everything the DEM keeps between steps, indexed by grain (dense, in particle-id
+/// order), never by buffer slot.
+#[derive(Resource, Clone, Debug)]
+pub struct DemState {
+    /// Sand properties.
+    pub properties: SandProperties,
+    /// DEM sub-steps per fluid step.
+    pub substeps: u32,
+    /// Wall segments.
+    pub walls: Vec<WallSegment>,
+    /// Grain index of each particle id ([`NO_PARTNER`] for other particles).
+    pub grain_of_id: Vec<u32>,
+    /// Buffer slot of each grain, refreshed after every re-sort.
+    pub slot_of_grain: Vec<u32>,
+    /// Contact history of each grain (current and scratch for the next sub-step).
+    pub history: Vec<ContactHistory>,
+    next_history: Vec<ContactHistory>,
+    /// Contact force on each grain (N).
+    pub force: Vec<Vector>,
+    /// Contact torque on each grain (N m).
+    pub torque: Vec<Real>,
+    /// External force on each grain held over the sub-steps (N): fluid forces.
+    pub external_force: Vec<Vector>,
+    /// Largest overlap of each grain's contacts (m).
+    pub max_overlap: Vec<Real>,
+    grid_builds_seen: u64,
+}
+
+impl DemState {
+    /// State for the grains among `ids`/`phases` (all particles, any order).
+    pub fn new(
+        properties: SandProperties,
+        substeps: u32,
+        walls: Vec<WallSegment>,
+        ids: &[u32],
+        phases: &[Phase],
+    ) -> Self {
+        let mut grain_ids: Vec<u32> = ids
+            .iter()
+            .zip(phases)
+            .filter(|(_, p)| **p == Phase::Solid)
+            .map(|(i, _)| *i)
+            .collect();
+        grain_ids.sort_unstable();
+        let max_id = ids.iter().copied().max().map_or(0, |m| m as usize + 1);
+        let mut grain_of_id = vec![NO_PARTNER; max_id];
+        for (k, &id) in grain_ids.iter().enumerate() {
+            grain_of_id[id as usize] = k as u32;
+        }
+        let n = grain_ids.len();
+        Self {
+            properties,
+            substeps,
+            walls,
+            grain_of_id,
+            slot_of_grain: vec![0; n],
+            history: vec![ContactHistory::default(); n],
+            next_history: vec![ContactHistory::default(); n],
+            force: vec![Vector::ZERO; n],
+            torque: vec![0.0; n],
+            external_force: vec![Vector::ZERO; n],
+            max_overlap: vec![0.0; n],
+            grid_builds_seen: u64::MAX,
+        }
+    }
+
+    /// Number of grains.
+    pub fn grains(&self) -> usize {
+        self.history.len()
+    }
+
+    /// Re-reads the slot of every grain from the buffers.
+    pub fn locate_grains(&mut self, particles: &ParticleBuffers) {
+        for (slot, (&id, &phase)) in particles.id.iter().zip(&particles.phase).enumerate() {
+            if phase == Phase::Solid {
+                let grain = self.grain_of_id[id as usize];
+                self.slot_of_grain[grain as usize] = slot as u32;
+            }
+        }
+    }
+
+    /// Number of active contacts, each pair counted once.
+    pub fn contact_count(&self) -> usize {
+        let mut grain_pairs = 0;
+        let mut wall_contacts = 0;
+        for h in &self.history {
+            for &p in &h.partner {
+                if p == NO_PARTNER {
+                    continue;
+                }
+                if p >= WALL_PARTNER {
+                    wall_contacts += 1
+                } else {
+                    grain_pairs += 1
+                }
+            }
+        }
+        grain_pairs / 2 + wall_contacts
+    }
+}
+
+/// The contact of a grain (centre `p`, radius `r`) with a wall segment, if any:
+/// `(unit normal from the grain towards the wall, overlap, partner id)`.
+#[inline]
+pub fn wall_contact(p: Vector, r: Real, k: usize, s: &WallSegment) -> Option<(Vector, Real, u32)> {
+    let ab = s.b - s.a;
+    let length = ab.length();
+    let t = (p - s.a).dot(ab) / (length * length);
+    // Signed distance, positive on the open (left) side.
+    let open_side = cross(ab, p - s.a) / length;
+    if (0.0..=1.0).contains(&t) {
+        if open_side < r && open_side > -r {
+            let inward = Vector::new(ab.y, -ab.x) / length; // towards the solid
+            return Some((inward, r - open_side, WALL_PARTNER + 2 * k as u32));
+        }
+        return None;
+    }
+    if t < 0.0 && s.start_vertex && open_side > -r * 1e-9 {
+        let to_vertex = s.a - p;
+        let d = to_vertex.length();
+        if d < r && d > 0.0 {
+            return Some((to_vertex / d, r - d, WALL_PARTNER + 2 * k as u32 + 1));
+        }
+    }
+    None
+}
+
+/// Contact forces and torques on every grain, eqs. 13–15, in gather form. Reads the
+/// history of the last sub-step and writes the new one.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a model over slices names each input"
+)]
+pub fn contact_forces(
+    grid: &crate::neighbors::CellGrid,
+    particles: &ParticleBuffers,
+    properties: &SandProperties,
+    walls: &[WallSegment],
+    slot_of_grain: &[u32],
+    history: &[ContactHistory],
+    dt: Real,
+    next_history: &mut [ContactHistory],
+    force: &mut [Vector],
+    torque: &mut [Real],
+    max_overlap: &mut [Real],
+) {
+    let radius = 0.5 * properties.diameter;
+    next_history
+        .par_iter_mut()
+        .zip(force.par_iter_mut())
+        .zip(torque.par_iter_mut())
+        .zip(max_overlap.par_iter_mut())
+        .with_min_len(MIN_PARTICLES_PER_TASK / 4)
+        .enumerate()
+        .for_each(|(grain, (((next, f), tau), overlap_max))| {
+            let i = slot_of_grain[grain] as usize;
+            let (xi, vi, wi) = (
+                particles.position[i],
+                particles.velocity[i],
+                particles.angular_velocity[i],
+            );
+            let old = &history[grain];
+            *next = ContactHistory::default();
+            *f = Vector::ZERO;
+            *tau = 0.0;
+            *overlap_max = 0.0;
+            let mut count = 0;
+            let mut add = |partner: u32,
+                           normal: Vector,
+                           overlap: Real,
+                           partner_point_velocity: Vector,
+                           constants: &ContactConstants,
+                           f: &mut Vector,
+                           tau: &mut Real| {
+                // Velocity of i's contact point: v + ω × (r n), with ω × a = ω (−a_y, a_x).
+                let arm = normal * radius;
+                let own_point_velocity = vi + Vector::new(-arm.y, arm.x) * wi;
+                let c = contact_force(
+                    constants,
+                    normal,
+                    overlap,
+                    partner_point_velocity - own_point_velocity,
+                    old.displacement_with(partner),
+                    dt,
+                );
+                *f += c.force;
+                *tau += cross(arm, c.tangential);
+                *overlap_max = overlap_max.max(overlap);
+                if count < MAX_CONTACTS {
+                    next.partner[count] = partner;
+                    next.displacement[count] = c.displacement;
+                    count += 1;
+                }
+            };
+            grid.for_each_neighbor(
+                &particles.position,
+                i,
+                properties.diameter,
+                |j, offset, distance| {
+                    if particles.phase[j] != Phase::Solid || distance <= 0.0 {
+                        return;
+                    }
+                    let normal = offset / distance;
+                    let arm = -normal * radius;
+                    let wj = particles.angular_velocity[j];
+                    let partner_velocity = particles.velocity[j] + Vector::new(-arm.y, arm.x) * wj;
+                    add(
+                        particles.id[j],
+                        normal,
+                        properties.diameter - distance,
+                        partner_velocity,
+                        &properties.grain,
+                        f,
+                        tau,
+                    );
+                },
+            );
+            for (k, segment) in walls.iter().enumerate() {
+                if let Some((normal, overlap, partner)) = wall_contact(xi, radius, k, segment) {
+                    add(
+                        partner,
+                        normal,
+                        overlap,
+                        Vector::ZERO,
+                        &properties.wall,
+                        f,
+                        tau,
+                    );
+                }
+            }
+        });
+}
+
+/// Eqs. 3–4 by symplectic Euler for every grain: `v += Δt (F/m + g)`, `x += Δt v`,
+/// `ω += Δt T / I`.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a model over slices names each input"
+)]
+pub fn integrate_grains(
+    properties: &SandProperties,
+    slot_of_grain: &[u32],
+    contact_force: &[Vector],
+    external_force: &[Vector],
+    torque: &[Real],
+    gravity: Vector,
+    dt: Real,
+    particles: &mut ParticleBuffers,
+) {
+    let inverse_mass = 1.0 / properties.mass;
+    let inverse_inertia = 1.0 / properties.inertia;
+    // Grains are few next to the fluid and scattered over the slots: a plain loop.
+    for (grain, &slot) in slot_of_grain.iter().enumerate() {
+        let i = slot as usize;
+        let acceleration = (contact_force[grain] + external_force[grain]) * inverse_mass + gravity;
+        particles.velocity[i] += acceleration * dt;
+        particles.position[i] += particles.velocity[i] * dt;
+        particles.angular_velocity[i] += torque[grain] * inverse_inertia * dt;
+    }
+}
+
+/// System, DEM contacts stage: `n_sub` sub-steps of contact search, contact forces and
+/// integration of the grains.
+pub fn step_sand(
+    mut particles: ResMut<ParticleBuffers>,
+    mut neighbors: ResMut<NeighborGrid>,
+    mut dem: ResMut<DemState>,
+    gravity: Option<Res<Gravity>>,
+    clock: Res<StepClock>,
+) {
+    let gravity = gravity.map_or(Vector::ZERO, |g| g.0);
+    let dem = &mut *dem;
+    let dt = clock.dt_s / dem.substeps as Real;
+    for _ in 0..dem.substeps {
+        refresh_neighbor_grid(&mut particles, &mut neighbors);
+        if dem.grid_builds_seen != neighbors.builds {
+            dem.locate_grains(&particles);
+            dem.grid_builds_seen = neighbors.builds;
+        }
+        contact_forces(
+            &neighbors.grid,
+            &particles,
+            &dem.properties,
+            &dem.walls,
+            &dem.slot_of_grain,
+            &dem.history,
+            dt,
+            &mut dem.next_history,
+            &mut dem.force,
+            &mut dem.torque,
+            &mut dem.max_overlap,
+        );
+        std::mem::swap(&mut dem.history, &mut dem.next_history);
+        integrate_grains(
+            &dem.properties,
+            &dem.slot_of_grain,
+            &dem.force,
+            &dem.external_force,
+            &dem.torque,
+            gravity,
+            dt,
+            &mut particles,
+        );
+    }
+}
+
+/// Components that the spin gather and scatter touch.
+pub type SpinQuery<'w, 's> = Query<'w, 's, (&'static BufferSlot, &'static mut AngularVelocity)>;
+
+/// System, after the particle gather: copies the grains' angular velocities.
+pub fn gather_spin(
+    mut particles: ResMut<ParticleBuffers>,
+    query: Query<(&BufferSlot, &AngularVelocity)>,
+) {
+    for (slot, spin) in &query {
+        particles.angular_velocity[slot.0 as usize] = spin.0;
+    }
+}
+
+/// System, after the particle scatter: writes the grains' angular velocities back.
+pub fn scatter_spin(particles: Res<ParticleBuffers>, mut query: SpinQuery) {
+    for (slot, mut spin) in &mut query {
+        spin.bypass_change_detection().0 = particles.angular_velocity[slot.0 as usize];
+    }
+}
+
+/// Kinetic energy of translation and of rotation of the grains (J; spheres).
+pub fn grain_energies(particles: &ParticleBuffers, dem: &DemState) -> (Real, Real) {
+    let p = dem.properties;
+    let slots = &dem.slot_of_grain;
+    let translation = 0.5
+        * p.mass
+        * deterministic_sum(slots.len(), |g| {
+            particles.velocity[slots[g] as usize].length_squared()
+        });
+    let rotation = 0.5
+        * p.inertia
+        * deterministic_sum(slots.len(), |g| {
+            particles.angular_velocity[slots[g] as usize].powi(2)
+        });
+    (translation, rotation)
+}
+
+/// Largest grain speed (m/s).
+pub fn max_grain_speed(particles: &ParticleBuffers, dem: &DemState) -> Real {
+    dem.slot_of_grain
+        .iter()
+        .map(|&s| particles.velocity[s as usize].length())
+        .fold(0.0, Real::max)
+}
+
+/// Centres of a hexagonal packing of grains of `diameter` (m) inside `polygon`: rows
+/// `d √3/2` apart, every other row shifted by `d/2`, starting a radius from the
+/// polygon's lower-left bounding corner. A grain is kept when its whole disc is inside
+/// the polygon (to a relative 1e-9).
+pub fn hexagonal_packing(polygon: &[Vector], diameter: Real) -> Vec<Vector> {
+    let (lo, hi) = crate::geometry::bounding_box(polygon);
+    let row_height = diameter * 3f64.sqrt() / 2.0;
+    let mut centres = Vec::new();
+    let mut row = 0;
+    loop {
+        let y = lo.y + 0.5 * diameter + row as Real * row_height;
+        if y > hi.y {
+            break;
+        }
+        let shift = if row % 2 == 1 { 0.5 * diameter } else { 0.0 };
+        let mut x = lo.x + 0.5 * diameter + shift;
+        while x <= hi.x {
+            let p = Vector::new(x, y);
+            let clearance = (0..polygon.len())
+                .map(|k| distance_to_segment(p, polygon[k], polygon[(k + 1) % polygon.len()]))
+                .fold(Real::INFINITY, Real::min);
+            if crate::geometry::polygon_contains(polygon, p)
+                && clearance >= 0.5 * diameter * (1.0 - 1e-9)
+            {
+                centres.push(p);
+            }
+            x += diameter;
+        }
+        row += 1;
+    }
+    centres
+}
+
+/// Distance (m) from `p` to the segment `ab`.
+fn distance_to_segment(p: Vector, a: Vector, b: Vector) -> Real {
+    let ab = b - a;
+    let t = ((p - a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0);
+    (a + ab * t - p).length()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sphere_mass_and_inertia() {
+        let (m, i) = SandProperties::sphere(0.005, 2650.0);
+        assert!((m - 2650.0 * std::f64::consts::PI * 1.25e-7 / 6.0).abs() < 1e-15);
+        assert!((i - m * 2.5e-5 / 10.0).abs() < 1e-18);
+    }
+
+    #[test]
+    fn floor_contact_pushes_up_and_caps_at_convex_corners() {
+        // Floor walked left to right: solid below.
+        let floor = WallSegment {
+            a: Vector::new(-1.0, 0.0),
+            b: Vector::new(1.0, 0.0),
+            start_vertex: true,
+        };
+        let (normal, overlap, _) = wall_contact(Vector::new(0.2, 0.004), 0.005, 0, &floor).unwrap();
+        assert!((normal - Vector::new(0.0, -1.0)).length() < 1e-12);
+        assert!((overlap - 0.001).abs() < 1e-12);
+        assert!(wall_contact(Vector::new(0.2, 0.006), 0.005, 0, &floor).is_none());
+        // Beyond the start vertex, the vertex itself is the contact.
+        let (normal, overlap, partner) =
+            wall_contact(Vector::new(-1.003, 0.003), 0.005, 0, &floor).unwrap();
+        assert_eq!(partner, WALL_PARTNER + 1);
+        assert!((overlap - (0.005 - 0.003 * 2f64.sqrt())).abs() < 1e-12);
+        assert!((normal - Vector::new(1.0, -1.0).normalize()).length() < 1e-12);
+    }
+
+    #[test]
+    fn hexagonal_packing_fills_a_box() {
+        let d = 0.01;
+        let boxed = [
+            Vector::ZERO,
+            Vector::new(0.1, 0.0),
+            Vector::new(0.1, 0.1),
+            Vector::new(0.0, 0.1),
+        ];
+        let grains = hexagonal_packing(&boxed, d);
+        // 10 per even row, 9 per odd row (shifted), 11 rows of height d√3/2 ≤ 0.1.
+        assert_eq!(grains.len(), 6 * 10 + 5 * 9);
+        for a in 0..grains.len() {
+            for b in a + 1..grains.len() {
+                assert!((grains[a] - grains[b]).length() > d * (1.0 - 1e-9));
+            }
+        }
+    }
+}
