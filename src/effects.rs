@@ -7,6 +7,8 @@
 //! | `gravity` | `apply_gravity` | body forces |
 //! | `viscosity` | `apply_viscosity` (eq. 12) | viscous forces |
 //! | `emps_pressure` | `solve_pressure` (eqs. 8–11) | pressure |
+//! | `stability_monitor` | `check_speed_bounds` (particle Courant bound, runaway speed) | check |
+//! | `recorder` | `record_frame`, `finish_recording` (see [`crate::recorder`]) | record, finish |
 //! | `dem_contacts` | `gather_spin`, `step_sand` (eqs. 3–4, 13–15), `scatter_spin`, `measure_sand` | gather, DEM contacts, scatter, measure |
 
 use bevy_ecs::prelude::*;
@@ -31,7 +33,7 @@ use scour_systems::dem::{
 };
 use scour_systems::emps::{self, EmpsParameters, ReferenceDensities};
 use scour_systems::gravity::{Gravity, apply_gravity};
-use scour_systems::health::{Instability, check_finite_state};
+use scour_systems::health::{Instability, StabilityLimits, check_finite_state, check_speed_bounds};
 use scour_systems::kernels::{GradientWeight, NumberDensityWeight};
 use scour_systems::neighbors::{CellGrid, NeighborGrid, update_neighbor_grid};
 use scour_systems::particles::{ParticleBuffers, gather_particles, scatter_particles};
@@ -44,7 +46,9 @@ pub fn register_builtin(registry: &mut Registry) {
         .register(GravityEffect)
         .register(ViscosityEffect)
         .register(EmpsPressureEffect)
-        .register(DemContactsEffect);
+        .register(DemContactsEffect)
+        .register(crate::recorder::RecorderEffect)
+        .register(StabilityMonitorEffect);
 }
 
 fn requires_moving_particles(scene: &SceneContext, effect: &str) -> Result<(), String> {
@@ -419,4 +423,26 @@ pub fn measure_sand(
     );
     metrics.set("solid_kinetic_energy_j", translation);
     metrics.set("solid_rotational_energy_j", rotation);
+}
+
+/// `stability_monitor`: stops the run with a diagnosis when a particle breaks the
+/// particle Courant bound or runs away (beside the core's finiteness check).
+pub struct StabilityMonitorEffect;
+
+impl Plugin for StabilityMonitorEffect {
+    fn effect(&self) -> &'static str {
+        "stability_monitor"
+    }
+    fn summary(&self) -> &'static str {
+        "stops an unstable run with a diagnosis (particle Courant bound, runaway speed)"
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        let n = &builder.scene.numerics;
+        builder.world.insert_resource(StabilityLimits {
+            max_particle_courant: n.max_particle_courant_number,
+            max_speed: n.max_speed_over_sound_speed * n.sound_speed_m_s,
+            spacing: n.particle_spacing_m,
+        });
+        builder.add_systems(Stage::Check, check_speed_bounds.after(check_finite_state));
+    }
 }

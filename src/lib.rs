@@ -23,6 +23,7 @@ pub mod error;
 pub mod measure;
 pub mod metrics;
 pub mod plugin;
+pub mod recorder;
 pub mod run;
 pub mod scene;
 pub mod schedule;

@@ -142,6 +142,13 @@ fn execute(command: Command) -> anyhow::Result<()> {
                 );
                 std::process::exit(3);
             }
+            if summary.status == RunStatus::Interrupted {
+                eprintln!(
+                    "interrupted: outputs finished up to t = {:.4} s",
+                    summary.simulated_time_s
+                );
+                std::process::exit(130);
+            }
             Ok(())
         }
     }
@@ -226,6 +233,7 @@ fn print_check(simulation: &Simulation) {
             ScheduleKind::Step => "step",
             ScheduleKind::Observe => "observe (output times)",
             ScheduleKind::Settle => "settle (before the run)",
+            ScheduleKind::Finish => "finish (at the end)",
         };
         for name in names {
             println!("  {label}: {name}");

@@ -41,6 +41,7 @@ pub struct SimulationBuilder<'a> {
     pub(crate) step: &'a mut Schedule,
     pub(crate) observe: &'a mut Schedule,
     pub(crate) settle: &'a mut Schedule,
+    pub(crate) finish: &'a mut Schedule,
 }
 
 impl SimulationBuilder<'_> {
@@ -77,6 +78,16 @@ impl SimulationBuilder<'_> {
         systems: impl IntoScheduleConfigs<ScheduleSystem, M>,
     ) -> &mut Self {
         self.settle.add_systems(systems);
+        self
+    }
+
+    /// Adds systems to the finish schedule, which runs once when the run ends, however
+    /// it ends ([`crate::recorder::RunOutcome`] says how): outputs are finished there.
+    pub fn add_finish_systems<M>(
+        &mut self,
+        systems: impl IntoScheduleConfigs<ScheduleSystem, M>,
+    ) -> &mut Self {
+        self.finish.add_systems(systems);
         self
     }
 

@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use serde::Serialize;
 
+use crate::recorder::RunOutcome;
 use crate::simulation::{SettlingReport, Simulation};
 use scour_systems::components::Phase;
 use scour_systems::health::Diagnosis;
@@ -204,6 +205,7 @@ pub fn run(simulation: &mut Simulation, options: &RunOptions) -> Result<Summary>
     let end_step = (end_s / dt).round() as u64;
     let output_every = ((scene.output.interval_s / dt).round() as u64).max(1);
     let mut csv = MetricsCsv::create(&options.out_dir.join("metrics.csv"))?;
+    simulation.set_output_directory(options.out_dir.clone());
     let mut progress = ProgressReport::new(options.progress, end_s);
 
     let verbose = options.progress == Progress::Auto;
@@ -273,6 +275,18 @@ pub fn run(simulation: &mut Simulation, options: &RunOptions) -> Result<Summary>
         effects: scene.effects.clone(),
         settling,
     };
+    simulation.finish(RunOutcome {
+        status: serde_json::to_value(status)?
+            .as_str()
+            .unwrap_or("completed")
+            .to_owned(),
+        steps: summary.steps,
+        time_s: summary.simulated_time_s,
+        diagnosis: summary
+            .diagnosis
+            .as_ref()
+            .map(|d| serde_json::to_string(d).unwrap_or_default()),
+    });
     let path = options.out_dir.join("summary.json");
     std::fs::write(&path, serde_json::to_string_pretty(&summary)? + "\n")
         .with_context(|| format!("cannot write {}", path.display()))?;

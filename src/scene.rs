@@ -254,6 +254,21 @@ pub struct Numerics {
     /// moved half of it.
     #[serde(default = "default_skin")]
     pub neighbor_skin_factor: Real,
+    /// Effect `stability_monitor`: the run stops when a particle's Courant number
+    /// `|u| Δt / l0` exceeds this.
+    #[serde(default = "default_particle_courant")]
+    pub max_particle_courant_number: Real,
+    /// Effect `stability_monitor`: the run stops when a particle moves faster than this
+    /// fraction of the sound speed.
+    #[serde(default = "default_runaway")]
+    pub max_speed_over_sound_speed: Real,
+}
+
+fn default_particle_courant() -> Real {
+    0.5
+}
+fn default_runaway() -> Real {
+    1.0
 }
 
 fn default_re_small() -> Real {
@@ -307,6 +322,31 @@ pub struct FluidRegion {
 pub struct Output {
     /// Simulated time between two rows of `metrics.csv` (s).
     pub interval_s: Real,
+    /// Settings of `recording.mcap` (effect `recorder`).
+    #[serde(default)]
+    pub recording: Recording,
+}
+
+/// Settings of the MCAP recording.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Recording {
+    /// Simulated time between two `/particles` frames (s), a multiple of
+    /// `output.interval_s` (`/metrics` follows every metrics row).
+    #[serde(default = "default_particles_interval")]
+    pub particles_interval_s: Real,
+}
+
+fn default_particles_interval() -> Real {
+    0.05
+}
+
+impl Default for Recording {
+    fn default() -> Self {
+        Self {
+            particles_interval_s: default_particles_interval(),
+        }
+    }
 }
 
 /// A point measurement, written as a `metrics.csv` column named by `name`.

@@ -100,6 +100,8 @@ pub enum ScheduleKind {
     Observe,
     /// Settling of the sand before the run (gravity and DEM only).
     Settle,
+    /// Once at the end of the run: outputs are finished.
+    Finish,
 }
 
 /// An empty schedule of `kind` with its sets chained, single-threaded, with
@@ -137,7 +139,7 @@ pub fn new_schedule(kind: ScheduleKind) -> Schedule {
         ScheduleKind::Prepare => {
             schedule.configure_sets((Stage::Gather, Stage::NeighborBuild).chain());
         }
-        ScheduleKind::Settle => {}
+        ScheduleKind::Settle | ScheduleKind::Finish => {}
     }
     schedule
 }

@@ -110,6 +110,14 @@ pub fn validate(source: &SceneSource, known_effects: &[&str]) -> Result<(), Scen
     positive("numerics.max_courant_number", n.max_courant_number)?;
     positive("numerics.max_diffusion_number", n.max_diffusion_number)?;
     positive(
+        "numerics.max_particle_courant_number",
+        n.max_particle_courant_number,
+    )?;
+    positive(
+        "numerics.max_speed_over_sound_speed",
+        n.max_speed_over_sound_speed,
+    )?;
+    positive(
         "materials.water.density_kg_m3",
         scene.materials.water.density_kg_m3,
     )?;

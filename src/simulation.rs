@@ -5,6 +5,7 @@ use bevy_ecs::prelude::*;
 use crate::error::SceneError;
 use crate::metrics::Metrics;
 use crate::plugin::{Registry, SceneContext, SimulationBuilder};
+use crate::recorder::{OutputDirectory, RunOutcome, SceneResource};
 use crate::scene::SceneSource;
 use crate::schedule::{ScheduleKind, new_schedule};
 use crate::setup::{
@@ -28,6 +29,18 @@ pub enum BuildError {
     Schedule(String),
 }
 
+impl Drop for Simulation {
+    fn drop(&mut self) {
+        let outcome = RunOutcome {
+            status: "interrupted".into(),
+            steps: self.steps(),
+            time_s: self.time_s(),
+            diagnosis: Some("the simulation was dropped before the run finished".into()),
+        };
+        self.finish(outcome);
+    }
+}
+
 /// How the settling went.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct SettlingReport {
@@ -48,6 +61,8 @@ pub struct Simulation {
     step: Schedule,
     observe: Schedule,
     settle: Schedule,
+    finish: Schedule,
+    finished: bool,
     source: SceneSource,
     initial_counts: [usize; 4],
 }
@@ -70,11 +85,21 @@ impl Simulation {
         }
         let mut world = World::new();
         world.insert_resource(Metrics::default());
+        world.insert_resource(RunOutcome::default());
+        world.insert_resource(SceneResource {
+            scene: source.scene.clone(),
+            file_name: source
+                .path
+                .file_name()
+                .map_or("scene.ron".into(), |n| n.to_string_lossy().into_owned()),
+            text: source.text.clone(),
+        });
         spawn_particles(&mut world, &particles);
         let mut prepare = new_schedule(ScheduleKind::Prepare);
         let mut step = new_schedule(ScheduleKind::Step);
         let mut observe = new_schedule(ScheduleKind::Observe);
         let mut settle = new_schedule(ScheduleKind::Settle);
+        let mut finish = new_schedule(ScheduleKind::Finish);
         {
             let mut builder = SimulationBuilder {
                 world: &mut world,
@@ -83,6 +108,7 @@ impl Simulation {
                 step: &mut step,
                 observe: &mut observe,
                 settle: &mut settle,
+                finish: &mut finish,
             };
             for plugin in registry.core() {
                 plugin.build(&mut builder);
@@ -91,7 +117,13 @@ impl Simulation {
                 registry.get(effect).expect("validated").build(&mut builder);
             }
         }
-        for schedule in [&mut prepare, &mut step, &mut observe, &mut settle] {
+        for schedule in [
+            &mut prepare,
+            &mut step,
+            &mut observe,
+            &mut settle,
+            &mut finish,
+        ] {
             if let Err(e) = schedule.initialize(&mut world) {
                 return Err(BuildError::Schedule(e.to_string(schedule.graph(), &world)));
             }
@@ -104,6 +136,8 @@ impl Simulation {
             step,
             observe,
             settle,
+            finish,
+            finished: false,
             source,
             initial_counts,
         })
@@ -138,6 +172,22 @@ impl Simulation {
             max_grain_speed_m_s: speed,
             at_rest: speed < settling.rest_speed_m_s,
         })
+    }
+
+    /// Sends the outputs to `directory` (the recorder writes there).
+    pub fn set_output_directory(&mut self, directory: std::path::PathBuf) {
+        self.world.insert_resource(OutputDirectory(directory));
+    }
+
+    /// Ends the run: runs the finish schedule once with `outcome` (recordings are
+    /// finished). Later calls do nothing; dropping an unfinished simulation finishes
+    /// it as `interrupted`.
+    pub fn finish(&mut self, outcome: RunOutcome) {
+        if std::mem::replace(&mut self.finished, true) {
+            return;
+        }
+        self.world.insert_resource(outcome);
+        self.finish.run(&mut self.world);
     }
 
     /// Largest grain speed (m/s), 0 without grains.
@@ -221,6 +271,7 @@ impl Simulation {
             (ScheduleKind::Step, &self.step),
             (ScheduleKind::Settle, &self.settle),
             (ScheduleKind::Observe, &self.observe),
+            (ScheduleKind::Finish, &self.finish),
         ]
         .into_iter()
         .map(|(kind, schedule)| {

@@ -123,19 +123,15 @@ fn fluid_region_overlapping_a_wall_is_refused() {
 fn unknown_effect_lists_the_known_ones() {
     let dir = scratch_dir("cli_effect");
     let path = edited_scene(&dir, "effect", |t| {
-        t.replacen(
-            "\"emps_pressure\"]",
-            "\"emps_pressure\", \"warp_drive\"]",
-            1,
-        )
+        t.replacen("\"recorder\"]", "\"recorder\", \"warp_drive\"]", 1)
     });
     assert_refused(
         &path,
         &[
             "effect.ron:",
-            "effects.3",
+            "effects.5",
             "unknown effect `warp_drive`",
-            "known effects: gravity, viscosity, emps_pressure",
+            "known effects: gravity, viscosity, emps_pressure, dem_contacts, recorder, stability_monitor",
         ],
     );
 }
@@ -260,7 +256,9 @@ fn check_prints_counts_numbers_effects_and_ordered_systems() {
     );
     assert!(stdout.contains("viscous diffusion number"), "{stdout}");
     assert!(
-        stdout.contains("\neffects: gravity, viscosity, emps_pressure\n"),
+        stdout.contains(
+            "\neffects: gravity, viscosity, emps_pressure, stability_monitor, recorder\n"
+        ),
         "{stdout}"
     );
     let step: Vec<&str> = stdout
@@ -277,8 +275,17 @@ fn check_prints_counts_numbers_effects_and_ordered_systems() {
             "predict_fluid",
             "solve_pressure",
             "check_finite_state",
+            "check_speed_bounds",
             "scatter_particles"
         ]
+    );
+    assert!(
+        stdout.contains("observe (output times): record_frame"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("finish (at the end): finish_recording"),
+        "{stdout}"
     );
 }
 
@@ -287,7 +294,7 @@ fn check_shows_only_the_systems_of_listed_effects() {
     let dir = scratch_dir("cli_effects_subset");
     let path = edited_scene(&dir, "gravity_only", |t| {
         t.replacen(
-            "effects: [\"gravity\", \"viscosity\", \"emps_pressure\"]",
+            "effects: [\"gravity\", \"viscosity\", \"emps_pressure\", \"stability_monitor\", \"recorder\"]",
             "effects: [\"gravity\"]",
             1,
         )

@@ -55,9 +55,70 @@ pub fn check_finite_state(
             phase: particles.phase[i],
             position_m: [x.x, x.y],
             detail: format!(
-                "particle {} ({:?}) has position {:?} and velocity {:?}",
-                particles.id[i], particles.phase[i], x, particles.velocity[i]
+                "position {:?} m, velocity {:?} m/s",
+                x, particles.velocity[i]
             ),
+        });
+    }
+}
+
+/// Bounds checked by the stability monitor.
+#[derive(Resource, Clone, Copy, Debug, PartialEq)]
+pub struct StabilityLimits {
+    /// Largest particle Courant number `|u| Δt / l0`.
+    pub max_particle_courant: f64,
+    /// Largest speed (m/s): a runaway particle.
+    pub max_speed: f64,
+    /// Particle spacing `l0` (m).
+    pub spacing: f64,
+}
+
+/// System, stability monitor: stops the run at the fastest particle when it breaks the
+/// particle Courant bound or runs away (only fluid and grains move).
+pub fn check_speed_bounds(
+    particles: Res<ParticleBuffers>,
+    clock: Res<StepClock>,
+    limits: Res<StabilityLimits>,
+    mut instability: ResMut<Instability>,
+) {
+    if instability.0.is_some() {
+        return;
+    }
+    let speed2 = |i: usize| match particles.phase[i] {
+        Phase::Fluid | Phase::Solid => particles.velocity[i].length_squared(),
+        Phase::Wall | Phase::DummyWall => 0.0,
+    };
+    let Some((i, s2)) = crate::parallel::arg_max(particles.len(), speed2) else {
+        return;
+    };
+    let speed = s2.sqrt();
+    let courant = speed * clock.dt_s / limits.spacing;
+    let criterion = if speed > limits.max_speed {
+        Some((
+            "runaway_speed",
+            format!("speed {speed:.4e} m/s exceeds {} m/s", limits.max_speed),
+        ))
+    } else if courant > limits.max_particle_courant {
+        Some((
+            "courant_bound",
+            format!(
+                "particle Courant number |u|·dt/l0 = {courant:.3} exceeds {}",
+                limits.max_particle_courant
+            ),
+        ))
+    } else {
+        None
+    };
+    if let Some((criterion, detail)) = criterion {
+        let x = particles.position[i];
+        instability.0 = Some(Diagnosis {
+            criterion: criterion.into(),
+            step: clock.step + 1,
+            time_s: clock.time_s + clock.dt_s,
+            particle_id: particles.id[i],
+            phase: particles.phase[i],
+            position_m: [x.x, x.y],
+            detail,
         });
     }
 }

@@ -79,6 +79,77 @@ fn main() -> anyhow::Result<()> {
     if args.case == "sand_pile" || args.case == "all" {
         sand_pile(&args)?;
     }
+    if args.case == "recording" || args.case == "all" {
+        recording(&args)?;
+    }
+    Ok(())
+}
+
+/// The dam break at about 40 k fluid particles, observed every 10 steps with a
+/// particle frame every 20, with and without the recorder: the recorder's share of
+/// the step time and the bytes of `recording.mcap` per particle per frame.
+fn recording(args: &Args) -> anyhow::Result<()> {
+    let spacing = COLUMN_WIDTH_M / 141.0;
+    let dt = COURANT * spacing / SOUND_SPEED_M_S;
+    let directory = std::env::temp_dir().join("scour-bench-recording");
+    std::fs::create_dir_all(&directory)?;
+    println!(
+        "\n| threads | steps | without recorder (s) | with recorder (s) | recording share | bytes/particle/frame |"
+    );
+    println!("|---:|---:|---:|---:|---:|---:|");
+    for &threads in &args.threads {
+        let mut timings = Vec::new();
+        for with_recorder in [false, true] {
+            let overrides = vec![
+                format!("numerics.particle_spacing_m={spacing}"),
+                format!("numerics.time_step_s={dt}"),
+                format!("output.interval_s={}", 10.0 * dt),
+                format!("output.recording.particles_interval_s={}", 20.0 * dt),
+            ];
+            let steps = args.steps;
+            let dir = directory.clone();
+            let drop_recorder = move |scene: &mut Scene| {
+                if !with_recorder {
+                    scene.effects.retain(|e| e != "recorder");
+                }
+            };
+            let ((seconds, frames, particles), _) = measured(
+                threads,
+                "dam_break.ron",
+                overrides,
+                drop_recorder,
+                move |simulation| {
+                    simulation.set_output_directory(dir);
+                    simulation.observe();
+                    let started = Instant::now();
+                    for step in 1..=steps {
+                        simulation.step();
+                        if step % 10 == 0 {
+                            simulation.observe();
+                        }
+                    }
+                    simulation.finish(scour::recorder::RunOutcome {
+                        status: "completed".into(),
+                        ..Default::default()
+                    });
+                    (
+                        started.elapsed().as_secs_f64(),
+                        1 + steps / 20,
+                        simulation.particle_count(),
+                    )
+                },
+            )?;
+            timings.push((seconds, frames, particles));
+        }
+        let bytes = std::fs::metadata(directory.join("recording.mcap"))?.len() as f64;
+        let (without, with) = (timings[0].0, timings[1].0);
+        println!(
+            "| {threads} | {} | {without:.3} | {with:.3} | {:.1} % | {:.2} |",
+            args.steps,
+            (with - without) / without * 100.0,
+            bytes / (timings[1].1 as f64 * timings[1].2 as f64)
+        );
+    }
     Ok(())
 }
 
@@ -94,6 +165,7 @@ fn measured<T: Send>(
     threads: usize,
     scene_name: &str,
     overrides: Vec<String>,
+    edit: impl FnOnce(&mut Scene) + Send,
     run: impl FnOnce(&mut Simulation) -> T + Send,
 ) -> anyhow::Result<(T, usize)> {
     let pool = rayon::ThreadPoolBuilder::new()
@@ -104,6 +176,7 @@ fn measured<T: Send>(
         PEAK.store(base, Ordering::Relaxed);
         let mut source = SceneSource::load(&scene(scene_name))?;
         source.apply_overrides(&overrides)?;
+        edit(&mut source.scene);
         let mut simulation = Simulation::new(source, &Registry::with_builtin_effects())?;
         let result = run(&mut simulation);
         Ok((result, PEAK.load(Ordering::Relaxed).saturating_sub(base)))
@@ -126,8 +199,12 @@ fn dam_break(args: &Args) -> anyhow::Result<()> {
                 format!("numerics.time_step_s={dt}"),
             ];
             let steps = args.steps;
-            let ((seconds, all, fluid), peak) =
-                measured(threads, "dam_break.ron", overrides, |simulation| {
+            let ((seconds, all, fluid), peak) = measured(
+                threads,
+                "dam_break.ron",
+                overrides,
+                |_| {},
+                |simulation| {
                     for _ in 0..10 {
                         simulation.step();
                     }
@@ -140,7 +217,8 @@ fn dam_break(args: &Args) -> anyhow::Result<()> {
                         simulation.particle_count(),
                         simulation.initial_counts()[0],
                     )
-                })?;
+                },
+            )?;
             println!(
                 "| {fluid} | {all} | {threads} | {steps} | {:.3} | {:.3e} | {:.3e} | {:.0} |",
                 seconds * 1e3 / steps as f64,
@@ -169,8 +247,12 @@ fn sand_pile(args: &Args) -> anyhow::Result<()> {
                 format!("numerics.time_step_s={}", 2.0 * diameter * 1e-2),
             ];
             let steps = args.steps;
-            let ((seconds, grains, substeps, evaluations, all), peak) =
-                measured(threads, "sand_pile.ron", overrides, |simulation| {
+            let ((seconds, grains, substeps, evaluations, all), peak) = measured(
+                threads,
+                "sand_pile.ron",
+                overrides,
+                |_| {},
+                |simulation| {
                     // Warm up into the collapse, when grains press on each other.
                     for _ in 0..200 {
                         simulation.step();
@@ -194,7 +276,8 @@ fn sand_pile(args: &Args) -> anyhow::Result<()> {
                         evaluations,
                         simulation.particle_count(),
                     )
-                })?;
+                },
+            )?;
             println!(
                 "| {grains} | {all} | {threads} | {substeps} | {:.3} | {:.3e} | {:.3e} | {:.0} |",
                 seconds * 1e3 / steps as f64,

@@ -1,0 +1,460 @@
+//! The recorder: `DIR/recording.mcap`, which Foxglove replays.
+//!
+//! Topics (log time = publish time = simulated time in ns from 0):
+//!
+//! - `/particles` — `foxglove.PointCloud` (protobuf), packed `x`, `y`, `speed`,
+//!   `pressure` (float32), `phase`, `bed_bound` (uint8), frame `scour`, every
+//!   `output.recording.particles_interval_s`;
+//! - `/geometry` — `foxglove.SceneUpdate`, the walls as line strips, at t = 0;
+//! - `/metrics` — JSON with a JSON schema, one message per `metrics.csv` row, every
+//!   column;
+//! - the scene file as an attachment, the resolved parameters as metadata
+//!   `parameters`, the run's end as metadata `run` (status, steps, diagnosis).
+//!
+//! The step loop only copies a frame into a buffer and sends it down a bounded
+//! channel; a writer thread encodes it and writes zstd chunks of about 1 MiB. The file
+//! is finished (summary, indexes) whatever the end of the run: the `finish_recording`
+//! system runs in the finish schedule, also after an instability or Ctrl-C.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::PathBuf;
+use std::sync::Mutex;
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::thread::JoinHandle;
+
+use bevy_ecs::prelude::*;
+use foxglove::Encode;
+use foxglove::schemas::{
+    Color, LinePrimitive, PackedElementField, Point3, PointCloud, Pose, Quaternion, SceneEntity,
+    SceneUpdate, Timestamp, Vector3, line_primitive, packed_element_field::NumericType,
+};
+
+use crate::metrics::Metrics;
+use crate::plugin::{Plugin, SimulationBuilder};
+use crate::scene::{Scene, vector};
+use crate::schedule::Stage;
+use scour_systems::clock::StepClock;
+use scour_systems::particles::ParticleBuffers;
+
+/// Coordinate frame of every message.
+pub const FRAME_ID: &str = "scour";
+
+/// Bytes per point of `/particles`: four float32 and two uint8.
+pub const POINT_STRIDE: usize = 18;
+
+/// Where the run writes its outputs; inserted by the run loop. Without it the recorder
+/// records nothing (a simulation driven from a test or a study).
+#[derive(Resource, Clone, Debug)]
+pub struct OutputDirectory(pub PathBuf);
+
+/// How the run ended, set before the finish schedule runs.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct RunOutcome {
+    /// `completed`, `unstable` or `interrupted`.
+    pub status: String,
+    /// Steps run.
+    pub steps: u64,
+    /// Simulated time reached (s).
+    pub time_s: f64,
+    /// The diagnosis as JSON, when not completed.
+    pub diagnosis: Option<String>,
+}
+
+enum Record {
+    Particles {
+        time_ns: u64,
+        count: usize,
+        data: Vec<u8>,
+    },
+    Metrics {
+        time_ns: u64,
+        json: String,
+    },
+    Finish {
+        metadata: BTreeMap<String, String>,
+    },
+}
+
+/// The recorder's end of the channel and the writer thread.
+#[derive(Resource)]
+pub struct Recorder {
+    state: Mutex<RecorderState>,
+    particles_every: u64,
+}
+
+enum RecorderState {
+    /// Not opened yet (no output directory seen).
+    Idle,
+    Open {
+        sender: SyncSender<Record>,
+        writer: JoinHandle<Result<(), String>>,
+    },
+    Closed,
+}
+
+/// `recorder`: writes `DIR/recording.mcap`.
+pub struct RecorderEffect;
+
+impl Plugin for RecorderEffect {
+    fn effect(&self) -> &'static str {
+        "recorder"
+    }
+    fn summary(&self) -> &'static str {
+        "MCAP recording for Foxglove: particles, walls, metrics, scene"
+    }
+    fn check(&self, scene: &crate::plugin::SceneContext) -> Result<(), String> {
+        let ratio =
+            scene.scene.output.recording.particles_interval_s / scene.scene.output.interval_s;
+        if !(ratio.is_finite() && ratio >= 1.0 - 1e-9 && (ratio - ratio.round()).abs() < 1e-6) {
+            return Err(format!(
+                "output.recording.particles_interval_s = {} s must be a whole multiple of output.interval_s = {} s",
+                scene.scene.output.recording.particles_interval_s, scene.scene.output.interval_s
+            ));
+        }
+        Ok(())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        let output = &builder.scene.output;
+        let particles_every =
+            (output.recording.particles_interval_s / output.interval_s).round() as u64;
+        builder.world.insert_resource(Recorder {
+            state: Mutex::new(RecorderState::Idle),
+            particles_every,
+        });
+        builder.add_systems(Stage::Record, record_frame);
+        builder.add_finish_systems(finish_recording);
+    }
+}
+
+/// System, record stage: sends this output's metrics row, and the particles when due.
+pub fn record_frame(
+    recorder: Res<Recorder>,
+    directory: Option<Res<OutputDirectory>>,
+    particles: Res<ParticleBuffers>,
+    metrics: Res<Metrics>,
+    clock: Res<StepClock>,
+    scene: Res<SceneResource>,
+    mut frames: Local<u64>,
+) {
+    let Some(directory) = directory else { return };
+    let mut state = recorder.state.lock().expect("recorder lock");
+    if matches!(*state, RecorderState::Idle) {
+        *state = open(directory.0.join("recording.mcap"), &scene, &metrics);
+    }
+    let RecorderState::Open { sender, .. } = &*state else {
+        return;
+    };
+    let time_ns = (clock.time_s * 1e9).round() as u64;
+    if (*frames).is_multiple_of(recorder.particles_every) {
+        let _ = sender.send(Record::Particles {
+            time_ns,
+            count: particles.len(),
+            data: pack_particles(&particles),
+        });
+    }
+    let _ = sender.send(Record::Metrics {
+        time_ns,
+        json: metrics_json(&metrics),
+    });
+    *frames += 1;
+}
+
+/// System, finish schedule: writes the run's end and finishes the file.
+pub fn finish_recording(recorder: Res<Recorder>, outcome: Res<RunOutcome>) {
+    let mut state = recorder.state.lock().expect("recorder lock");
+    if let RecorderState::Open { sender, writer } =
+        std::mem::replace(&mut *state, RecorderState::Closed)
+    {
+        let mut metadata = BTreeMap::new();
+        metadata.insert("status".to_owned(), outcome.status.clone());
+        metadata.insert("steps".to_owned(), outcome.steps.to_string());
+        metadata.insert("simulated_time_s".to_owned(), outcome.time_s.to_string());
+        if let Some(d) = &outcome.diagnosis {
+            metadata.insert("diagnosis".to_owned(), d.clone());
+        }
+        let _ = sender.send(Record::Finish { metadata });
+        drop(sender);
+        match writer.join() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => eprintln!("warning: recording: {e}"),
+            Err(_) => eprintln!("warning: recording: the writer thread panicked"),
+        }
+    }
+}
+
+/// The scene, for recorders and other outputs.
+#[derive(Resource, Clone, Debug)]
+pub struct SceneResource {
+    /// The scene, overrides applied.
+    pub scene: Scene,
+    /// Its file name.
+    pub file_name: String,
+    /// Its text.
+    pub text: String,
+}
+
+/// Packs every particle as `x, y, speed, pressure` (f32) and `phase, bed_bound` (u8).
+pub fn pack_particles(p: &ParticleBuffers) -> Vec<u8> {
+    let mut data = Vec::with_capacity(p.len() * POINT_STRIDE);
+    for i in 0..p.len() {
+        let x = p.position[i];
+        for value in [x.x, x.y, p.velocity[i].length(), p.pressure[i]] {
+            data.extend_from_slice(&(value as f32).to_le_bytes());
+        }
+        data.push(p.phase[i] as u8);
+        data.push(p.bed_bound[i] as u8);
+    }
+    data
+}
+
+fn metrics_json(metrics: &Metrics) -> String {
+    let row: serde_json::Map<String, serde_json::Value> = metrics
+        .columns()
+        .iter()
+        .zip(metrics.values())
+        .map(|(c, v)| {
+            (
+                c.clone(),
+                serde_json::Number::from_f64(*v).map_or(serde_json::Value::Null, Into::into),
+            )
+        })
+        .collect();
+    serde_json::Value::Object(row).to_string()
+}
+
+fn timestamp(time_ns: u64) -> Timestamp {
+    Timestamp::new(
+        (time_ns / 1_000_000_000) as u32,
+        (time_ns % 1_000_000_000) as u32,
+    )
+}
+
+fn identity_pose() -> Pose {
+    Pose {
+        position: Some(Vector3 {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+        }),
+        orientation: Some(Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 1.0,
+        }),
+    }
+}
+
+fn open(path: PathBuf, scene: &SceneResource, metrics: &Metrics) -> RecorderState {
+    let file = match File::create(&path) {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!(
+                "warning: cannot create {}: {e}; recording off",
+                path.display()
+            );
+            return RecorderState::Closed;
+        }
+    };
+    // Bounded: a slow disk slows the run instead of filling memory.
+    let (sender, receiver) = sync_channel(64);
+    let scene = scene.clone();
+    let columns = metrics.columns().to_vec();
+    let writer = std::thread::Builder::new()
+        .name("scour-recorder".into())
+        .spawn(move || write_recording(file, &scene, &columns, receiver).map_err(|e| e.to_string()))
+        .expect("spawn the recorder thread");
+    RecorderState::Open { sender, writer }
+}
+
+fn encode(message: &impl Encode) -> Vec<u8> {
+    let mut buffer = Vec::with_capacity(message.encoded_len().unwrap_or(1024));
+    message.encode(&mut buffer).expect("a Vec grows as needed");
+    buffer
+}
+
+fn schema_of<T: Encode>(writer: &mut mcap::Writer<BufWriter<File>>) -> mcap::McapResult<u16> {
+    let schema = T::get_schema().expect("foxglove schemas are known");
+    writer.add_schema(&schema.name, &schema.encoding, &schema.data)
+}
+
+/// The writer thread: header records, then one message per record until `Finish`.
+fn write_recording(
+    file: File,
+    scene: &SceneResource,
+    columns: &[String],
+    receiver: Receiver<Record>,
+) -> mcap::McapResult<()> {
+    let options = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .chunk_size(Some(1 << 20))
+        .profile("")
+        .library(format!("scour {}", env!("CARGO_PKG_VERSION")));
+    let mut writer = options.create(BufWriter::new(file))?;
+    let no_metadata = BTreeMap::new();
+    let particle_schema = schema_of::<PointCloud>(&mut writer)?;
+    let particles = writer.add_channel(particle_schema, "/particles", "protobuf", &no_metadata)?;
+    let scene_schema = schema_of::<SceneUpdate>(&mut writer)?;
+    let geometry = writer.add_channel(scene_schema, "/geometry", "protobuf", &no_metadata)?;
+    let properties: serde_json::Map<String, serde_json::Value> = columns
+        .iter()
+        .map(|c| (c.clone(), serde_json::json!({ "type": ["number", "null"] })))
+        .collect();
+    let json_schema = serde_json::json!({ "type": "object", "properties": properties }).to_string();
+    let metrics_schema =
+        writer.add_schema("scour.Metrics", "jsonschema", json_schema.as_bytes())?;
+    let metrics = writer.add_channel(metrics_schema, "/metrics", "json", &no_metadata)?;
+
+    writer.attach(&mcap::Attachment {
+        log_time: 0,
+        create_time: 0,
+        name: scene.file_name.clone(),
+        media_type: "text/plain".into(),
+        data: std::borrow::Cow::Borrowed(scene.text.as_bytes()),
+    })?;
+    writer.write_metadata(&mcap::records::Metadata {
+        name: "parameters".into(),
+        metadata: flatten_scene(&scene.scene),
+    })?;
+
+    let walls = SceneUpdate {
+        deletions: Vec::new(),
+        entities: vec![SceneEntity {
+            timestamp: Some(timestamp(0)),
+            frame_id: FRAME_ID.into(),
+            id: "walls".into(),
+            lines: scene
+                .scene
+                .walls
+                .iter()
+                .map(|w| LinePrimitive {
+                    r#type: line_primitive::Type::LineStrip as i32,
+                    pose: Some(identity_pose()),
+                    thickness: 2.0,
+                    scale_invariant: true,
+                    points: w
+                        .points
+                        .iter()
+                        .map(|&p| {
+                            let v = vector(p);
+                            Point3 {
+                                x: v.x,
+                                y: v.y,
+                                z: 0.0,
+                            }
+                        })
+                        .collect(),
+                    color: Some(Color {
+                        r: 0.6,
+                        g: 0.6,
+                        b: 0.6,
+                        a: 1.0,
+                    }),
+                    ..Default::default()
+                })
+                .collect(),
+            ..Default::default()
+        }],
+    };
+    let mut sequence = [0u32; 3];
+    let mut write =
+        |writer: &mut mcap::Writer<BufWriter<File>>, channel: u16, time_ns: u64, data: &[u8]| {
+            let k = channel as usize % 3;
+            sequence[k] += 1;
+            writer.write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: channel,
+                    sequence: sequence[k],
+                    log_time: time_ns,
+                    publish_time: time_ns,
+                },
+                data,
+            )
+        };
+    write(&mut writer, geometry, 0, &encode(&walls))?;
+
+    let fields = [
+        ("x", 0, NumericType::Float32),
+        ("y", 4, NumericType::Float32),
+        ("speed", 8, NumericType::Float32),
+        ("pressure", 12, NumericType::Float32),
+        ("phase", 16, NumericType::Uint8),
+        ("bed_bound", 17, NumericType::Uint8),
+    ]
+    .map(|(name, offset, kind)| PackedElementField {
+        name: name.into(),
+        offset,
+        r#type: kind as i32,
+    })
+    .to_vec();
+    for record in receiver {
+        match record {
+            Record::Particles {
+                time_ns,
+                count,
+                data,
+            } => {
+                debug_assert_eq!(data.len(), count * POINT_STRIDE);
+                let cloud = PointCloud {
+                    timestamp: Some(timestamp(time_ns)),
+                    frame_id: FRAME_ID.into(),
+                    pose: Some(identity_pose()),
+                    point_stride: POINT_STRIDE as u32,
+                    fields: fields.clone(),
+                    data: data.into(),
+                };
+                write(&mut writer, particles, time_ns, &encode(&cloud))?;
+            }
+            Record::Metrics { time_ns, json } => {
+                write(&mut writer, metrics, time_ns, json.as_bytes())?
+            }
+            Record::Finish { metadata } => {
+                writer.write_metadata(&mcap::records::Metadata {
+                    name: "run".into(),
+                    metadata,
+                })?;
+                break;
+            }
+        }
+    }
+    writer.finish()?;
+    Ok(())
+}
+
+/// The scene as `path = value` pairs (the paths `--set` accepts).
+fn flatten_scene(scene: &Scene) -> BTreeMap<String, String> {
+    fn walk(prefix: &str, value: &serde_json::Value, out: &mut BTreeMap<String, String>) {
+        match value {
+            serde_json::Value::Object(map) => {
+                for (k, v) in map {
+                    walk(
+                        &if prefix.is_empty() {
+                            k.clone()
+                        } else {
+                            format!("{prefix}.{k}")
+                        },
+                        v,
+                        out,
+                    );
+                }
+            }
+            serde_json::Value::Array(items) => {
+                for (k, v) in items.iter().enumerate() {
+                    walk(&format!("{prefix}.{k}"), v, out);
+                }
+            }
+            other => {
+                out.insert(prefix.to_owned(), other.to_string());
+            }
+        }
+    }
+    let mut out = BTreeMap::new();
+    walk(
+        "",
+        &serde_json::to_value(scene).expect("a scene serialises"),
+        &mut out,
+    );
+    out
+}

@@ -1,0 +1,170 @@
+//! The recording, read as Foxglove reads it: `tools/python/check_recording.py` decodes
+//! `recording.mcap` with the official readers and schemas (Python `mcap`,
+//! `mcap-protobuf-support`, `foxglove-schemas-protobuf`, installed by this test into a
+//! virtual environment under the target directory) and compares it with
+//! `metrics.csv` and `summary.json`. A completed run, a run stopped by SIGINT half-way
+//! and a run stopped by the stability monitor must all give valid, indexed files.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+use common::{repo_path, scratch_dir};
+
+/// The Python of a virtual environment with Foxglove's readers, made on first use.
+fn python() -> &'static Path {
+    static PYTHON: OnceLock<PathBuf> = OnceLock::new();
+    PYTHON.get_or_init(|| {
+        let venv = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("foxglove-venv");
+        let python = venv.join("bin/python");
+        let ready = |python: &Path| {
+            Command::new(python)
+                .args([
+                    "-c",
+                    "import mcap, mcap_protobuf, foxglove_schemas_protobuf",
+                ])
+                .status()
+                .is_ok_and(|s| s.success())
+        };
+        if !ready(&python) {
+            let status = Command::new("python3")
+                .arg("-m")
+                .arg("venv")
+                .arg(&venv)
+                .status()
+                .expect("python3 runs");
+            assert!(
+                status.success(),
+                "cannot create a virtual environment at {}",
+                venv.display()
+            );
+            let status = Command::new(&python)
+                .args([
+                    "-m",
+                    "pip",
+                    "install",
+                    "--quiet",
+                    "--disable-pip-version-check",
+                    "-r",
+                ])
+                .arg(repo_path("tools/python/requirements.txt"))
+                .status()
+                .expect("pip runs");
+            assert!(
+                status.success(),
+                "pip could not install tools/python/requirements.txt"
+            );
+            assert!(
+                ready(&python),
+                "the readers do not import after installation"
+            );
+        }
+        python
+    })
+}
+
+fn check_recording(run_dir: &Path, status: &str) {
+    let output = Command::new(python())
+        .arg(repo_path("tools/python/check_recording.py"))
+        .arg(run_dir)
+        .args(["--status", status])
+        .output()
+        .unwrap();
+    let report = String::from_utf8_lossy(&output.stdout);
+    println!("{report}");
+    assert!(
+        output.status.success(),
+        "the recording does not read back:\n{report}{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
+
+fn scour() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_scour"))
+}
+
+#[test]
+fn completed_run_reads_back_with_foxglove_readers() {
+    let out = scratch_dir("recording_completed").join("run");
+    let status = scour()
+        .args(["run", "--quiet", "--until", "0.1", "--out"])
+        .arg(&out)
+        .arg(repo_path("scenes/dam_break.ron"))
+        .status()
+        .unwrap();
+    assert!(status.success());
+    check_recording(&out, "completed");
+}
+
+#[test]
+fn run_stopped_by_sigint_half_way_leaves_a_valid_recording() {
+    let out = scratch_dir("recording_sigint").join("run");
+    let mut child = scour()
+        .args(["run", "--quiet", "--out"])
+        .arg(&out)
+        .arg(repo_path("scenes/hydrostatic.ron"))
+        .spawn()
+        .unwrap();
+    // Wait until the run is well under way (a few metrics rows), then interrupt.
+    let started = Instant::now();
+    let rows = |path: &Path| std::fs::read_to_string(path).map_or(0, |t| t.lines().count());
+    while rows(&out.join("metrics.csv")) < 30 {
+        assert!(
+            started.elapsed() < Duration::from_secs(120),
+            "the run does not progress"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let status = child.wait().unwrap();
+    assert_eq!(
+        status.code(),
+        Some(130),
+        "an interrupted run exits with 130"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "interrupted");
+    assert!(
+        summary["simulated_time_s"].as_f64().unwrap() < 4.0,
+        "the run was not stopped half-way"
+    );
+    check_recording(&out, "interrupted");
+}
+
+#[test]
+fn run_stopped_by_the_stability_monitor_leaves_a_valid_recording() {
+    let out = scratch_dir("recording_unstable").join("run");
+    let output = scour()
+        .args(["run", "--quiet", "--out"])
+        .arg(&out)
+        .arg(repo_path("scenes/dam_break.ron"))
+        .args([
+            "--set",
+            "numerics.max_courant_number=50",
+            "--set",
+            "numerics.time_step_s=2e-3",
+        ])
+        .args(["--set", "numerics.sound_speed_m_s=100"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(3), "{stderr}");
+    assert!(
+        stderr.contains("unstable: courant_bound") && stderr.contains("particle"),
+        "{stderr}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "unstable");
+    assert_eq!(summary["diagnosis"]["criterion"], "courant_bound");
+    assert!(summary["diagnosis"]["position_m"][0].as_f64().is_some());
+    check_recording(&out, "unstable");
+}
