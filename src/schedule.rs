@@ -61,21 +61,6 @@ pub enum Stage {
 }
 
 impl Stage {
-    /// The sets of the step schedule, in order.
-    pub const STEP: [Stage; 12] = [
-        Stage::Gather,
-        Stage::NeighborBuild,
-        Stage::BodyForces,
-        Stage::ViscousForces,
-        Stage::Predict,
-        Stage::Pressure,
-        Stage::DemContacts,
-        Stage::FluidForceTransfer,
-        Stage::BedRelease,
-        Stage::Integrate,
-        Stage::Check,
-        Stage::Scatter,
-    ];
     /// The sets of the observation schedule, in order.
     pub const OBSERVE: [Stage; 2] = [Stage::Measure, Stage::Record];
 

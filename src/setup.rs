@@ -217,44 +217,9 @@ pub fn validate(source: &SceneSource, known_effects: &[&str]) -> Result<(), Scen
         }
     }
     for (k, region) in scene.fluids.iter().enumerate() {
-        let field = format!("fluids.{k}.polygon");
         let polygon: Vec<Vector> = region.polygon.iter().map(|&p| vector(p)).collect();
-        if polygon.len() < 3 {
-            return bad(
-                &field,
-                format!("fluid region `{}` needs at least three points", region.name),
-            );
-        }
-        if !polygon.iter().all(|p| p.is_finite()) {
-            return bad(
-                &field,
-                format!("fluid region `{}` has a non-finite point", region.name),
-            );
-        }
-        if polygon_area(&polygon).abs() < 1e-12 {
-            return bad(
-                &field,
-                format!("fluid region `{}` has zero area", region.name),
-            );
-        }
-        if polygon_self_intersects(&polygon) {
-            return bad(
-                &field,
-                format!("fluid region `{}` intersects itself", region.name),
-            );
-        }
-        if let Some(p) = polygon
-            .iter()
-            .find(|p| p.x < lo.x || p.y < lo.y || p.x > hi.x || p.y > hi.y)
-        {
-            return bad(
-                &field,
-                format!(
-                    "fluid region `{}` reaches outside the domain at {p:?}",
-                    region.name
-                ),
-            );
-        }
+        let what = format!("fluid region `{}`", region.name);
+        validate_polygon(source, &format!("fluids.{k}.polygon"), &what, &polygon)?;
     }
     validate_sand(source)?;
     let mut names: Vec<&str> = Vec::new();
@@ -304,6 +269,33 @@ pub fn validate(source: &SceneSource, known_effects: &[&str]) -> Result<(), Scen
         }
     }
     Ok(())
+}
+
+/// Checks a region polygon: three or more finite points, non-zero area, no
+/// self-intersection, inside the domain. `what` names it in messages.
+fn validate_polygon(
+    source: &SceneSource,
+    field: &str,
+    what: &str,
+    polygon: &[Vector],
+) -> Result<(), SceneError> {
+    let domain = &source.scene.domain;
+    let (lo, hi) = (vector(domain.min_m), vector(domain.max_m));
+    let message = if polygon.len() < 3 {
+        Some(format!("{what} needs at least three points"))
+    } else if !polygon.iter().all(|p| p.is_finite()) {
+        Some(format!("{what} has a non-finite point"))
+    } else if polygon_area(polygon).abs() < 1e-12 {
+        Some(format!("{what} has zero area"))
+    } else if polygon_self_intersects(polygon) {
+        Some(format!("{what} intersects itself"))
+    } else {
+        polygon
+            .iter()
+            .find(|p| p.x < lo.x || p.y < lo.y || p.x > hi.x || p.y > hi.y)
+            .map(|p| format!("{what} reaches outside the domain at {p:?}"))
+    };
+    message.map_or(Ok(()), |m| Err(source.invalid(field, m)))
 }
 
 /// Checks the sand material, the sand beds, the grains and the settling.
@@ -422,35 +414,9 @@ fn validate_sand(source: &SceneSource) -> Result<(), SceneError> {
     }
     let (lo, hi) = (vector(scene.domain.min_m), vector(scene.domain.max_m));
     for (k, bed) in scene.sand_beds.iter().enumerate() {
-        let field = format!("sand_beds.{k}.polygon");
         let polygon: Vec<Vector> = bed.polygon.iter().map(|&p| vector(p)).collect();
-        if polygon.len() < 3
-            || !polygon.iter().all(|p| p.is_finite())
-            || polygon_area(&polygon).abs() < 1e-12
-        {
-            return bad(
-                &field,
-                format!(
-                    "sand bed `{}` needs a polygon of three or more finite points and non-zero area",
-                    bed.name
-                ),
-            );
-        }
-        if polygon_self_intersects(&polygon) {
-            return bad(&field, format!("sand bed `{}` intersects itself", bed.name));
-        }
-        if let Some(p) = polygon
-            .iter()
-            .find(|p| p.x < lo.x || p.y < lo.y || p.x > hi.x || p.y > hi.y)
-        {
-            return bad(
-                &field,
-                format!(
-                    "sand bed `{}` reaches outside the domain at {p:?}",
-                    bed.name
-                ),
-            );
-        }
+        let what = format!("sand bed `{}`", bed.name);
+        validate_polygon(source, &format!("sand_beds.{k}.polygon"), &what, &polygon)?;
     }
     for (k, grain) in scene.grains.iter().enumerate() {
         let p = vector(grain.at);
