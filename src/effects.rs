@@ -8,6 +8,8 @@
 //! | `viscosity` | `apply_viscosity` (eq. 12) | viscous forces |
 //! | `emps_pressure` | `solve_pressure` (eqs. 8–11) | pressure |
 //! | `stability_monitor` | `check_speed_bounds` (particle Courant bound, runaway speed) | check |
+//! | `bed_as_wall` | (bed-bound grains are walls for the water, eq. 8 scaling `n0/ns0`) | gather |
+//! | `drag`, `lift`, `near_bed_correction` | `transfer_fluid_forces` (eqs. 16–21) | fluid-force transfer |
 //! | `recorder` | `record_frame`, `finish_recording` (see [`crate::recorder`]) | record, finish |
 //! | `dem_contacts` | `gather_spin`, `step_sand` (eqs. 3–4, 13–15), `scatter_spin`, `measure_sand` | gather, DEM contacts, scatter, measure |
 
@@ -23,6 +25,7 @@ use crate::setup::STANDARD_COLUMNS;
 use scour_systems::clock::{Discretisation, StepClock};
 use scour_systems::components::ParticleId;
 use scour_systems::components::Phase;
+use scour_systems::coupling::{CouplingParameters, LocalFluidSamples, transfer_fluid_forces};
 use scour_systems::dem::linear_spring_dashpot::{
     ContactConstants, constants_from_damping_ratio, contact_duration, damping_ratio,
     no_pull_restitution, stiffness_for_duration,
@@ -31,10 +34,12 @@ use scour_systems::dem::{
     DemState, SandProperties, damping_ratio_of, gather_spin, grain_energies, scatter_spin,
     step_sand, wall_segments,
 };
+use scour_systems::emps::reference::hexagonal_lattice_sum;
 use scour_systems::emps::{self, EmpsParameters, ReferenceDensities};
 use scour_systems::gravity::{Gravity, apply_gravity};
 use scour_systems::health::{Instability, StabilityLimits, check_finite_state, check_speed_bounds};
 use scour_systems::kernels::{GradientWeight, NumberDensityWeight};
+use scour_systems::kernels::{SmoothWeight, Weight};
 use scour_systems::neighbors::{CellGrid, NeighborGrid, update_neighbor_grid};
 use scour_systems::particles::{ParticleBuffers, gather_particles, scatter_particles};
 use scour_systems::real::Vector;
@@ -48,7 +53,11 @@ pub fn register_builtin(registry: &mut Registry) {
         .register(EmpsPressureEffect)
         .register(DemContactsEffect)
         .register(crate::recorder::RecorderEffect)
-        .register(StabilityMonitorEffect);
+        .register(StabilityMonitorEffect)
+        .register(BedAsWallEffect)
+        .register(DragEffect)
+        .register(LiftEffect)
+        .register(NearBedCorrectionEffect);
 }
 
 fn requires_moving_particles(scene: &SceneContext, effect: &str) -> Result<(), String> {
@@ -220,8 +229,12 @@ impl Plugin for EmpsPressureEffect {
 pub struct DemContactsEffect;
 
 /// Sand properties and contact constants of a scene's sand material.
-pub fn sand_properties(sand: &Sand) -> SandProperties {
-    let (mass, inertia) = SandProperties::sphere(sand.diameter_m, sand.density_kg_m3);
+pub fn sand_properties(sand: &Sand, water_density: f64) -> SandProperties {
+    // Validated: exactly one of the two is given.
+    let density = sand
+        .density_kg_m3
+        .unwrap_or_else(|| sand.specific_gravity_in_water.unwrap_or(1.0) * water_density);
+    let (mass, inertia) = SandProperties::sphere(sand.diameter_m, density);
     let (grain_mass, wall_mass) = (0.5 * mass, mass);
     let mu = sand.friction_coefficient;
     let (grain, wall) = match sand.contact {
@@ -278,7 +291,7 @@ pub fn sand_properties(sand: &Sand) -> SandProperties {
     };
     SandProperties {
         diameter: sand.diameter_m,
-        density: sand.density_kg_m3,
+        density,
         mass,
         inertia,
         grain,
@@ -352,7 +365,7 @@ impl Plugin for DemContactsEffect {
             .sand
             .as_ref()
             .expect("checked: the scene has grains");
-        let properties = sand_properties(sand);
+        let properties = sand_properties(sand, scene.materials.water.density_kg_m3);
         let timing = dem_timing(
             &properties,
             sand.steps_per_contact,
@@ -444,5 +457,138 @@ impl Plugin for StabilityMonitorEffect {
             spacing: n.particle_spacing_m,
         });
         builder.add_systems(Stage::Check, check_speed_bounds.after(check_finite_state));
+    }
+}
+
+fn requires_fluid_and_sand(scene: &SceneContext, effect: &str) -> Result<(), String> {
+    requires_fluid(scene, effect)?;
+    if scene.count(Phase::Solid) == 0 {
+        return Err(format!(
+            "effect `{effect}` needs sand grains, and the scene has none"
+        ));
+    }
+    if !scene.scene.effects.iter().any(|e| e == "dem_contacts") {
+        return Err(format!(
+            "effect `{effect}` needs the `dem_contacts` effect, which moves the grains"
+        ));
+    }
+    Ok(())
+}
+
+/// `ns0` of eq. 8: number density of a hexagonal packing of the scene's grains at the
+/// number-density radius.
+pub fn packed_number_density(scene: &crate::scene::Scene) -> f64 {
+    let l0 = scene.numerics.particle_spacing_m;
+    let weight = NumberDensityWeight {
+        re: scene.numerics.number_density_radius_factor * l0,
+    };
+    let diameter = scene.materials.sand.as_ref().map_or(l0, |s| s.diameter_m);
+    hexagonal_lattice_sum(diameter, weight.re, |r| weight.weight(r))
+}
+
+/// `bed_as_wall`: bed-bound grains are wall particles for the water, their number
+/// density scaled by `n0/ns0` so that the packed bed looks as dense as a lattice wall
+/// (eq. 8).
+pub struct BedAsWallEffect;
+
+impl Plugin for BedAsWallEffect {
+    fn effect(&self) -> &'static str {
+        "bed_as_wall"
+    }
+    fn summary(&self) -> &'static str {
+        "bed-bound grains are walls for the water, scaled by n0/ns0 (eq. 8)"
+    }
+    fn check(&self, scene: &SceneContext) -> Result<(), String> {
+        requires_fluid_and_sand(scene, self.effect())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        let n0 = builder.world.resource::<EmpsParameters>().reference.n0;
+        let ns0 = packed_number_density(builder.scene);
+        let mut particles = builder.world.resource_mut::<ParticleBuffers>();
+        particles.bed_is_wall = true;
+        particles.bed_density_scale = n0 / ns0;
+    }
+}
+
+/// Adds the fluid-force transfer once, for whichever of `drag`, `lift` and
+/// `near_bed_correction` is built first, and returns its parameters.
+fn coupling<'a>(builder: &'a mut SimulationBuilder) -> Mut<'a, CouplingParameters> {
+    if !builder.world.contains_resource::<CouplingParameters>() {
+        let scene = builder.scene;
+        let l0 = scene.numerics.particle_spacing_m;
+        let water = &scene.materials.water;
+        builder.world.insert_resource(CouplingParameters {
+            drag: false,
+            lift: false,
+            near_bed_correction: false,
+            lift_coefficient: scene.coupling.lift_coefficient,
+            fluid_density: water.density_kg_m3,
+            kinematic_viscosity: water.kinematic_viscosity_m2_s,
+            velocity_weight: SmoothWeight {
+                re: scene.coupling.fluid_velocity_radius_factor * l0,
+            },
+            density_weight: NumberDensityWeight {
+                re: scene.numerics.number_density_radius_factor * l0,
+            },
+            packed_number_density: packed_number_density(scene),
+        });
+        builder.world.insert_resource(LocalFluidSamples::default());
+        builder.add_systems(Stage::FluidForceTransfer, transfer_fluid_forces);
+    }
+    builder.world.resource_mut::<CouplingParameters>()
+}
+
+/// `drag`: Schiller–Naumann drag on the grains (eqs. 16–17, 19–20).
+pub struct DragEffect;
+
+impl Plugin for DragEffect {
+    fn effect(&self) -> &'static str {
+        "drag"
+    }
+    fn summary(&self) -> &'static str {
+        "Schiller-Naumann drag on the grains (eqs. 16-17, fluid velocity eqs. 19-20)"
+    }
+    fn check(&self, scene: &SceneContext) -> Result<(), String> {
+        requires_fluid_and_sand(scene, self.effect())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        coupling(builder).drag = true;
+    }
+}
+
+/// `lift`: lift on the grains, perpendicular to the relative velocity, away from the
+/// bed (eq. 18).
+pub struct LiftEffect;
+
+impl Plugin for LiftEffect {
+    fn effect(&self) -> &'static str {
+        "lift"
+    }
+    fn summary(&self) -> &'static str {
+        "lift on the grains, C_L = 0.2, perpendicular to the relative velocity (eq. 18)"
+    }
+    fn check(&self, scene: &SceneContext) -> Result<(), String> {
+        requires_fluid_and_sand(scene, self.effect())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        coupling(builder).lift = true;
+    }
+}
+
+/// `near_bed_correction`: eq. 21 on the fluid velocity of grains at the bed.
+pub struct NearBedCorrectionEffect;
+
+impl Plugin for NearBedCorrectionEffect {
+    fn effect(&self) -> &'static str {
+        "near_bed_correction"
+    }
+    fn summary(&self) -> &'static str {
+        "bed-tangential fluid velocity at a bed grain scaled by n_s/ns0 (eq. 21)"
+    }
+    fn check(&self, scene: &SceneContext) -> Result<(), String> {
+        requires_fluid_and_sand(scene, self.effect())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        coupling(builder).near_bed_correction = true;
     }
 }

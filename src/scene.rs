@@ -64,6 +64,34 @@ pub struct Scene {
     pub probes: Vec<Probe>,
     /// The effects to simulate; only their systems are scheduled.
     pub effects: Vec<String>,
+    /// Constants of the fluid forces on the sand (effects `drag`, `lift`).
+    #[serde(default)]
+    pub coupling: Coupling,
+}
+
+/// Constants of the fluid–sand coupling.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Coupling {
+    /// Lift coefficient `C_L` of eq. 18.
+    #[serde(default = "default_lift_coefficient")]
+    pub lift_coefficient: Real,
+    /// Radius of the fluid-velocity average of eqs. 19–20, in particle spacings.
+    #[serde(default = "default_re_small")]
+    pub fluid_velocity_radius_factor: Real,
+}
+
+fn default_lift_coefficient() -> Real {
+    0.2
+}
+
+impl Default for Coupling {
+    fn default() -> Self {
+        Self {
+            lift_coefficient: default_lift_coefficient(),
+            fluid_velocity_radius_factor: default_re_small(),
+        }
+    }
 }
 
 fn default_gravity() -> Point {
@@ -103,8 +131,15 @@ pub struct Materials {
 pub struct Sand {
     /// Grain diameter `d` (m).
     pub diameter_m: Real,
-    /// Grain density (kg/m³), as the model sees it (eq. 3: `m = ρ π d³/6`).
-    pub density_kg_m3: Real,
+    /// Grain density (kg/m³), as the model sees it (eq. 3: `m = ρ π d³/6`). Give
+    /// either this or `specific_gravity_in_water`.
+    #[serde(default)]
+    pub density_kg_m3: Option<Real>,
+    /// The paper's convention for buoyancy (`F_P` of eq. 3): the grain density is its
+    /// specific gravity in water, `ρ_s = R ρ_w`, so that `m g` is the submerged weight
+    /// (the paper: `R = 0.25` for 5 mm grains, scaled from sand's 1.65 by 0.76/5).
+    #[serde(default)]
+    pub specific_gravity_in_water: Option<Real>,
     /// Coulomb friction coefficient `μ` of eq. 14, grain–grain and grain–wall.
     pub friction_coefficient: Real,
     /// Spring and dashpot constants.

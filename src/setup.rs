@@ -321,7 +321,34 @@ fn validate_sand(source: &SceneSource) -> Result<(), SceneError> {
         }
     };
     positive("materials.sand.diameter_m", sand.diameter_m)?;
-    positive("materials.sand.density_kg_m3", sand.density_kg_m3)?;
+    match (sand.density_kg_m3, sand.specific_gravity_in_water) {
+        (Some(density), None) => positive("materials.sand.density_kg_m3", density)?,
+        (None, Some(r)) => positive("materials.sand.specific_gravity_in_water", r)?,
+        _ => {
+            return bad(
+                "materials.sand.density_kg_m3",
+                "give exactly one of density_kg_m3 and specific_gravity_in_water".into(),
+            );
+        }
+    }
+    let coupling = &scene.coupling;
+    if !(coupling.lift_coefficient.is_finite() && coupling.lift_coefficient >= 0.0) {
+        return bad(
+            "coupling.lift_coefficient",
+            format!("must be ≥ 0, got {}", coupling.lift_coefficient),
+        );
+    }
+    if !(coupling.fluid_velocity_radius_factor > 1.0
+        && coupling.fluid_velocity_radius_factor <= 6.0)
+    {
+        return bad(
+            "coupling.fluid_velocity_radius_factor",
+            format!(
+                "must lie in (1, 6] particle spacings, got {}",
+                coupling.fluid_velocity_radius_factor
+            ),
+        );
+    }
     if !(sand.friction_coefficient.is_finite() && sand.friction_coefficient >= 0.0) {
         return bad(
             "materials.sand.friction_coefficient",

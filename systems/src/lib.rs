@@ -10,6 +10,7 @@
 
 pub mod clock;
 pub mod components;
+pub mod coupling;
 pub mod dem;
 pub mod emps;
 pub mod geometry;

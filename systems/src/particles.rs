@@ -79,13 +79,20 @@ pub struct ParticleBuffers {
     pub needs_regather: bool,
     /// `n0/ns0` of eq. 8: number-density factor of bed-bound sand.
     pub bed_density_scale: Real,
+    /// Whether bed-bound sand is a wall for the water (effect `bed_as_wall`).
+    pub bed_is_wall: bool,
 }
 
 /// Role in the fluid model and number-density factor of a particle (eq. 8): bed-bound
 /// sand is a wall for the water, released sand is not seen by it.
 #[inline]
-pub fn fluid_role(phase: Phase, bed_bound: bool, bed_density_scale: Real) -> (FluidRole, Real) {
-    match (phase, bed_bound) {
+pub fn fluid_role(
+    phase: Phase,
+    bed_bound: bool,
+    bed_density_scale: Real,
+    bed_is_wall: bool,
+) -> (FluidRole, Real) {
+    match (phase, bed_bound && bed_is_wall) {
         (Phase::Fluid, _) => (FluidRole::Fluid, 1.0),
         (Phase::Wall, _) => (FluidRole::Wall, 1.0),
         (Phase::DummyWall, _) => (FluidRole::Dummy, 1.0),
@@ -152,7 +159,7 @@ pub fn gather_particles(
         neighbors.force_rebuild = true;
         return;
     }
-    let scale = p.bed_density_scale;
+    let (scale, bed_is_wall) = (p.bed_density_scale, p.bed_is_wall);
     for (_, _, phases, beds, slots, positions, velocities) in
         query.contiguous_iter().expect(TABLE_COMPONENTS)
     {
@@ -162,7 +169,7 @@ pub fn gather_particles(
             p.velocity[s] = velocities[k].0;
             p.phase[s] = phases[k];
             p.bed_bound[s] = beds[k].0;
-            (p.role[s], p.density_scale[s]) = fluid_role(phases[k], beds[k].0, scale);
+            (p.role[s], p.density_scale[s]) = fluid_role(phases[k], beds[k].0, scale, bed_is_wall);
         }
     }
     p.acceleration.fill(Vector::ZERO);
@@ -186,7 +193,7 @@ fn regather(p: &mut ParticleBuffers, query: &mut GatherQuery) {
     });
     p.resize(n);
     p.entity.truncate(n);
-    let scale = p.bed_density_scale;
+    let (scale, bed_is_wall) = (p.bed_density_scale, p.bed_is_wall);
     for (new_slot, &(_, _, entity)) in all.iter().enumerate() {
         let (_, id, phase, bed, mut slot, position, velocity) =
             query.get_mut(entity).expect("entity was just listed");
@@ -195,7 +202,8 @@ fn regather(p: &mut ParticleBuffers, query: &mut GatherQuery) {
         p.id[new_slot] = id.0;
         p.phase[new_slot] = *phase;
         p.bed_bound[new_slot] = bed.0;
-        (p.role[new_slot], p.density_scale[new_slot]) = fluid_role(*phase, bed.0, scale);
+        (p.role[new_slot], p.density_scale[new_slot]) =
+            fluid_role(*phase, bed.0, scale, bed_is_wall);
         p.position[new_slot] = position.0;
         p.velocity[new_slot] = velocity.0;
     }

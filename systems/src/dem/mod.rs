@@ -45,6 +45,9 @@ pub const MAX_CONTACTS: usize = 12;
 /// Partner id of an empty history entry.
 pub const NO_PARTNER: u32 = u32::MAX;
 
+/// Slot of a grain that has left the simulation (removed at the outflow).
+pub const NO_SLOT: u32 = u32::MAX;
+
 /// Partner ids from here up are wall features: `WALL_PARTNER + 2 k` is the face of
 /// segment `k`, `WALL_PARTNER + 2 k + 1` its first vertex.
 pub const WALL_PARTNER: u32 = 0xF000_0000;
@@ -224,8 +227,10 @@ impl DemState {
         self.history.len()
     }
 
-    /// Re-reads the slot of every grain from the buffers.
+    /// Re-reads the slot of every grain from the buffers; grains no longer there get
+    /// [`NO_SLOT`] and take no further part.
     pub fn locate_grains(&mut self, particles: &ParticleBuffers) {
+        self.slot_of_grain.fill(NO_SLOT);
         for (slot, (&id, &phase)) in particles.id.iter().zip(&particles.phase).enumerate() {
             if phase == Phase::Solid {
                 let grain = self.grain_of_id[id as usize];
@@ -308,6 +313,13 @@ pub fn contact_forces(
         .with_min_len(MIN_PARTICLES_PER_TASK / 4)
         .enumerate()
         .for_each(|(grain, (((next, f), tau), overlap_max))| {
+            *next = ContactHistory::default();
+            *f = Vector::ZERO;
+            *tau = 0.0;
+            *overlap_max = 0.0;
+            if slot_of_grain[grain] == NO_SLOT {
+                return;
+            }
             let i = slot_of_grain[grain] as usize;
             let (xi, vi, wi) = (
                 particles.position[i],
@@ -315,10 +327,6 @@ pub fn contact_forces(
                 particles.angular_velocity[i],
             );
             let old = &history[grain];
-            *next = ContactHistory::default();
-            *f = Vector::ZERO;
-            *tau = 0.0;
-            *overlap_max = 0.0;
             let mut count = 0;
             let mut add = |partner: u32,
                            normal: Vector,
@@ -406,6 +414,9 @@ pub fn integrate_grains(
     let inverse_inertia = 1.0 / properties.inertia;
     // Grains are few next to the fluid and scattered over the slots: a plain loop.
     for (grain, &slot) in slot_of_grain.iter().enumerate() {
+        if slot == NO_SLOT {
+            continue;
+        }
         let i = slot as usize;
         let acceleration = (contact_force[grain] + external_force[grain]) * inverse_mass + gravity;
         particles.velocity[i] += acceleration * dt;
@@ -479,27 +490,29 @@ pub fn scatter_spin(particles: Res<ParticleBuffers>, mut query: SpinQuery) {
     }
 }
 
-/// Kinetic energy of translation and of rotation of the grains (J; spheres).
+/// Kinetic energy of translation and of rotation of the grains present (J; spheres).
 pub fn grain_energies(particles: &ParticleBuffers, dem: &DemState) -> (Real, Real) {
     let p = dem.properties;
     let slots = &dem.slot_of_grain;
-    let translation = 0.5
-        * p.mass
-        * deterministic_sum(slots.len(), |g| {
-            particles.velocity[slots[g] as usize].length_squared()
-        });
-    let rotation = 0.5
-        * p.inertia
-        * deterministic_sum(slots.len(), |g| {
-            particles.angular_velocity[slots[g] as usize].powi(2)
-        });
+    let sum = |term: &(dyn Fn(usize) -> Real + Sync)| {
+        deterministic_sum(slots.len(), |g| {
+            if slots[g] == NO_SLOT {
+                0.0
+            } else {
+                term(slots[g] as usize)
+            }
+        })
+    };
+    let translation = 0.5 * p.mass * sum(&|i| particles.velocity[i].length_squared());
+    let rotation = 0.5 * p.inertia * sum(&|i| particles.angular_velocity[i].powi(2));
     (translation, rotation)
 }
 
-/// Largest grain speed (m/s).
+/// Largest speed of the grains present (m/s).
 pub fn max_grain_speed(particles: &ParticleBuffers, dem: &DemState) -> Real {
     dem.slot_of_grain
         .iter()
+        .filter(|&&s| s != NO_SLOT)
         .map(|&s| particles.velocity[s as usize].length())
         .fold(0.0, Real::max)
 }

@@ -59,6 +59,25 @@ pub fn square_lattice_sum(spacing: Real, radius: Real, f: impl Fn(Real) -> Real)
     sum
 }
 
+/// `Σ f(|r|)` over the offsets `r ≠ 0` of a hexagonal (triangular) packing of spacing
+/// `spacing` with `|r| < radius`: `spacing (i + j/2, j √3/2)`. With the number-density
+/// weight this is `ns0` of eq. 8, the reference of a packed bed.
+pub fn hexagonal_lattice_sum(spacing: Real, radius: Real, f: impl Fn(Real) -> Real) -> Real {
+    let reach = (radius / spacing).ceil() as i32 + 2;
+    let mut sum = 0.0;
+    for i in -reach..=reach {
+        for j in -reach..=reach {
+            let x = spacing * (i as Real + 0.5 * j as Real);
+            let y = spacing * (j as Real * 3f64.sqrt() / 2.0);
+            let r = (x * x + y * y).sqrt();
+            if (i, j) != (0, 0) && r < radius {
+                sum += f(r);
+            }
+        }
+    }
+    sum
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -80,6 +99,14 @@ mod tests {
         let wg = |r: Real| re / r - r / re;
         let expected_g = 4.0 * (wg(l0) + wg(2f64.sqrt() * l0) + wg(2.0 * l0));
         assert!((refs.ng0 - expected_g).abs() < 1e-12 * expected_g);
+    }
+
+    #[test]
+    fn hexagonal_packing_has_six_nearest_neighbours() {
+        // Within 1.1 d: the six touching neighbours only; within 1.8 d, six more at √3 d.
+        assert_eq!(hexagonal_lattice_sum(1.0, 1.1, |_| 1.0), 6.0);
+        assert_eq!(hexagonal_lattice_sum(1.0, 1.8, |_| 1.0), 12.0);
+        assert_eq!(hexagonal_lattice_sum(1.0, 2.01, |_| 1.0), 18.0);
     }
 
     #[test]
