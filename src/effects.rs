@@ -10,6 +10,10 @@
 //! | `stability_monitor` | `check_speed_bounds` (particle Courant bound, runaway speed) | check |
 //! | `bed_as_wall` | (bed-bound grains are walls for the water, eq. 8 scaling `n0/ns0`) | gather |
 //! | `drag`, `lift`, `near_bed_correction` | `transfer_fluid_forces` (eqs. 16–21) | fluid-force transfer |
+//! | `bed_release` | `release_from_bed`, `measure_bed` | bed release, measure |
+//! | `inflow` | `feed_inflow` | integrate |
+//! | `outflow` | `drain_outflow` | integrate |
+//! | `scour_metrics` | `measure_scour`, `write_bed_profile` (see [`crate::scour_outputs`]) | measure, record |
 //! | `recorder` | `record_frame`, `finish_recording` (see [`crate::recorder`]) | record, finish |
 //! | `dem_contacts` | `gather_spin`, `step_sand` (eqs. 3–4, 13–15), `scatter_spin`, `measure_sand` | gather, DEM contacts, scatter, measure |
 
@@ -22,9 +26,13 @@ use crate::scene::vector;
 use crate::scene::{ContactLaw, Sand};
 use crate::schedule::Stage;
 use crate::setup::STANDARD_COLUMNS;
+use scour_systems::boundaries::ParticleIds;
+use scour_systems::boundaries::inflow::{Inflow, feed_inflow};
+use scour_systems::boundaries::outflow::{Outflow, drain_outflow};
 use scour_systems::clock::{Discretisation, StepClock};
 use scour_systems::components::ParticleId;
 use scour_systems::components::Phase;
+use scour_systems::coupling::bed_release::{BedRelease, ReleaseCriterion, release_from_bed};
 use scour_systems::coupling::{CouplingParameters, LocalFluidSamples, transfer_fluid_forces};
 use scour_systems::dem::linear_spring_dashpot::{
     ContactConstants, constants_from_damping_ratio, contact_duration, damping_ratio,
@@ -57,7 +65,11 @@ pub fn register_builtin(registry: &mut Registry) {
         .register(BedAsWallEffect)
         .register(DragEffect)
         .register(LiftEffect)
-        .register(NearBedCorrectionEffect);
+        .register(NearBedCorrectionEffect)
+        .register(BedReleaseEffect)
+        .register(InflowEffect)
+        .register(OutflowEffect)
+        .register(crate::scour_outputs::ScourMetricsEffect);
 }
 
 fn requires_moving_particles(scene: &SceneContext, effect: &str) -> Result<(), String> {
@@ -150,6 +162,12 @@ impl Plugin for Core {
         builder
             .world
             .insert_resource(ProbeSet(scene.probes.clone()));
+        let spawned = builder
+            .world
+            .query::<&ParticleId>()
+            .iter(builder.world)
+            .count() as u32;
+        builder.world.insert_resource(ParticleIds { next: spawned });
         for column in STANDARD_COLUMNS {
             builder.add_metric(column);
         }
@@ -591,4 +609,158 @@ impl Plugin for NearBedCorrectionEffect {
     fn build(&self, builder: &mut SimulationBuilder) {
         coupling(builder).near_bed_correction = true;
     }
+}
+
+/// `bed_release`: bed-bound grains that have moved more than a fraction of their
+/// diameter from rest leave the bed (and stop being walls for the water).
+pub struct BedReleaseEffect;
+
+impl Plugin for BedReleaseEffect {
+    fn effect(&self) -> &'static str {
+        "bed_release"
+    }
+    fn summary(&self) -> &'static str {
+        "bed-bound grains that lose contact with the bed (or move a fraction of d) leave it"
+    }
+    fn check(&self, scene: &SceneContext) -> Result<(), String> {
+        if scene.count(Phase::Solid) == 0
+            || !scene.scene.effects.iter().any(|e| e == "dem_contacts")
+        {
+            return Err(
+                "effect `bed_release` needs sand grains and the `dem_contacts` effect".into(),
+            );
+        }
+        Ok(())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        let criterion = match builder.scene.coupling.release {
+            crate::scene::Release::ContactLoss => ReleaseCriterion::ContactLoss,
+            crate::scene::Release::Displacement { fraction } => {
+                ReleaseCriterion::Displacement(fraction)
+            }
+        };
+        builder.world.insert_resource(BedRelease {
+            criterion,
+            rest_position: Vec::new(),
+            released_total: 0,
+        });
+        builder
+            .add_metric("n_bed_bound")
+            .add_metric("n_released_total");
+        builder
+            .add_systems(Stage::BedRelease, release_from_bed)
+            .add_systems(Stage::Measure, measure_bed.after(measure_sand));
+    }
+}
+
+/// System: grains still in the bed, and grains released so far.
+pub fn measure_bed(
+    particles: Res<ParticleBuffers>,
+    release: Res<BedRelease>,
+    mut metrics: ResMut<Metrics>,
+) {
+    let bed_bound = particles
+        .phase
+        .iter()
+        .zip(&particles.bed_bound)
+        .filter(|(phase, bed)| **phase == Phase::Solid && **bed)
+        .count();
+    metrics.set("n_bed_bound", bed_bound as f64);
+    metrics.set("n_released_total", release.released_total as f64);
+}
+
+/// `inflow`: water enters at the scene's unit discharge and depth.
+pub struct InflowEffect;
+
+impl Plugin for InflowEffect {
+    fn effect(&self) -> &'static str {
+        "inflow"
+    }
+    fn summary(&self) -> &'static str {
+        "inlet emitting water columns at a unit-width discharge"
+    }
+    fn check(&self, scene: &SceneContext) -> Result<(), String> {
+        let Some(inflow) = &scene.scene.inflow else {
+            return Err(
+                "effect `inflow` needs an `inflow: Some(InflowBoundary(...))` section".into(),
+            );
+        };
+        for (field, x) in [
+            ("depth_m", inflow.depth_m),
+            ("unit_discharge_m2_s", inflow.unit_discharge_m2_s),
+            ("buffer_length_factor", inflow.buffer_length_factor),
+        ] {
+            if !(x.is_finite() && x > 0.0) {
+                return Err(format!("inflow.{field} must be positive, got {x}"));
+            }
+        }
+        Ok(())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        let scene = builder.scene;
+        let b = scene.inflow.as_ref().expect("checked");
+        let l0 = scene.numerics.particle_spacing_m;
+        builder.world.insert_resource(Inflow::new(
+            b.x_m,
+            b.bottom_m,
+            b.depth_m,
+            b.unit_discharge_m2_s,
+            l0,
+            b.buffer_length_factor * l0,
+        ));
+        builder.add_metric("n_inflow_total");
+        builder
+            .add_systems(Stage::Integrate, feed_inflow)
+            .add_systems(Stage::Measure, measure_inflow.after(measure_state));
+    }
+}
+
+/// `outflow`: a free outfall that removes and counts what leaves the domain.
+pub struct OutflowEffect;
+
+impl Plugin for OutflowEffect {
+    fn effect(&self) -> &'static str {
+        "outflow"
+    }
+    fn summary(&self) -> &'static str {
+        "free outfall removing (and counting) particles that leave the domain"
+    }
+    fn check(&self, scene: &SceneContext) -> Result<(), String> {
+        if scene.scene.outflow.is_none() {
+            return Err(
+                "effect `outflow` needs an `outflow: Some(OutflowBoundary(...))` section".into(),
+            );
+        }
+        Ok(())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        let scene = builder.scene;
+        builder.world.insert_resource(Outflow {
+            x: scene.outflow.as_ref().expect("checked").x_m,
+            domain_min: vector(scene.domain.min_m),
+            domain_max: vector(scene.domain.max_m),
+            fluid_removed_total: 0,
+            grains_removed_total: 0,
+        });
+        builder
+            .add_metric("n_outflow_total")
+            .add_metric("n_grains_out_total");
+        builder
+            .add_systems(Stage::Integrate, drain_outflow.after(feed_inflow))
+            .add_systems(
+                Stage::Measure,
+                measure_outflow.after(measure_inflow).after(measure_state),
+            );
+    }
+}
+
+/// System: water emitted so far.
+pub fn measure_inflow(inflow: Res<Inflow>, mut metrics: ResMut<Metrics>) {
+    metrics.set("n_inflow_total", inflow.emitted_total as f64);
+}
+
+/// System: water and grains removed so far.
+pub fn measure_outflow(outflow: Res<Outflow>, mut metrics: ResMut<Metrics>) {
+    metrics.set("n_outflow_total", outflow.fluid_removed_total as f64);
+    metrics.set("n_grains_out_total", outflow.grains_removed_total as f64);
 }

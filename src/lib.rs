@@ -27,6 +27,7 @@ pub mod recorder;
 pub mod run;
 pub mod scene;
 pub mod schedule;
+pub mod scour_outputs;
 pub mod series;
 pub mod setup;
 pub mod simulation;

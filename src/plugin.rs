@@ -42,10 +42,18 @@ pub struct SimulationBuilder<'a> {
     pub(crate) observe: &'a mut Schedule,
     pub(crate) settle: &'a mut Schedule,
     pub(crate) finish: &'a mut Schedule,
+    pub(crate) output_slots: usize,
 }
+
+/// The k-th group of output systems (measure and record stages), chained in the order
+/// the plug-ins add them: outputs may re-sort the buffers, so their order is part of
+/// the result and must not be left to the scheduler.
+#[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct OutputSlot(pub usize);
 
 impl SimulationBuilder<'_> {
     /// Adds systems to a stage (a set of the step or the observation schedule).
+    /// Systems of the measure and record stages run in the order they are added.
     pub fn add_systems<M>(
         &mut self,
         stage: Stage,
@@ -53,7 +61,17 @@ impl SimulationBuilder<'_> {
     ) -> &mut Self {
         let configs: ScheduleConfigs<ScheduleSystem> = systems.into_configs().in_set(stage);
         match stage.schedule() {
-            ScheduleKind::Observe => self.observe.add_systems(configs),
+            ScheduleKind::Observe => {
+                let slot = OutputSlot(self.output_slots);
+                self.output_slots += 1;
+                if slot.0 == 0 {
+                    self.observe.configure_sets(slot.in_set(stage));
+                } else {
+                    self.observe
+                        .configure_sets(slot.in_set(stage).after(OutputSlot(slot.0 - 1)));
+                }
+                self.observe.add_systems(configs.in_set(slot))
+            }
             _ => self.step.add_systems(configs),
         };
         self

@@ -67,6 +67,43 @@ pub struct Scene {
     /// Constants of the fluid forces on the sand (effects `drag`, `lift`).
     #[serde(default)]
     pub coupling: Coupling,
+    /// The inlet (effect `inflow`).
+    #[serde(default)]
+    pub inflow: Option<InflowBoundary>,
+    /// The free outfall (effect `outflow`).
+    #[serde(default)]
+    pub outflow: Option<OutflowBoundary>,
+}
+
+/// An inlet that emits water at a unit-width discharge.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct InflowBoundary {
+    /// Inlet abscissa (m): columns of particles are emitted here.
+    pub x_m: Real,
+    /// Channel bottom at the inlet (m): the lowest row sits half a spacing above.
+    pub bottom_m: Real,
+    /// Inflow depth (m), rounded to whole particle rows.
+    pub depth_m: Real,
+    /// Unit-width discharge `q` (m²/s); the velocity is `q / depth`.
+    pub unit_discharge_m2_s: Real,
+    /// Length of the strip behind the inlet where the velocity is prescribed, in
+    /// particle spacings.
+    #[serde(default = "default_buffer")]
+    pub buffer_length_factor: Real,
+}
+
+fn default_buffer() -> Real {
+    4.0
+}
+
+/// A free outfall.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct OutflowBoundary {
+    /// Particles downstream of this abscissa (m) leave; so do particles outside the
+    /// domain anywhere.
+    pub x_m: Real,
 }
 
 /// Constants of the fluid–sand coupling.
@@ -79,6 +116,23 @@ pub struct Coupling {
     /// Radius of the fluid-velocity average of eqs. 19–20, in particle spacings.
     #[serde(default = "default_re_small")]
     pub fluid_velocity_radius_factor: Real,
+    /// Effect `bed_release`: when a bed-bound grain leaves the bed.
+    #[serde(default)]
+    pub release: Release,
+}
+
+/// Criterion of effect `bed_release`.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub enum Release {
+    /// The grain touches neither a bed-bound grain nor a wall any more (default).
+    #[default]
+    ContactLoss,
+    /// The grain has moved more than `fraction` of its diameter from its rest position.
+    Displacement {
+        /// Fraction of the diameter.
+        fraction: Real,
+    },
 }
 
 fn default_lift_coefficient() -> Real {
@@ -90,6 +144,7 @@ impl Default for Coupling {
         Self {
             lift_coefficient: default_lift_coefficient(),
             fluid_velocity_radius_factor: default_re_small(),
+            release: Release::default(),
         }
     }
 }

@@ -338,6 +338,14 @@ fn validate_sand(source: &SceneSource) -> Result<(), SceneError> {
             format!("must be ≥ 0, got {}", coupling.lift_coefficient),
         );
     }
+    if let crate::scene::Release::Displacement { fraction } = coupling.release
+        && !(fraction.is_finite() && fraction > 0.0)
+    {
+        return bad(
+            "coupling.release.fraction",
+            format!("must be positive, got {fraction}"),
+        );
+    }
     if !(coupling.fluid_velocity_radius_factor > 1.0
         && coupling.fluid_velocity_radius_factor <= 6.0)
     {

@@ -109,6 +109,7 @@ impl Simulation {
                 observe: &mut observe,
                 settle: &mut settle,
                 finish: &mut finish,
+                output_slots: 0,
             };
             for plugin in registry.core() {
                 plugin.build(&mut builder);
@@ -144,13 +145,16 @@ impl Simulation {
     }
 
     /// Runs the scene's settling (gravity and DEM only) until no grain moves faster
-    /// than its rest speed or its time is up; `report` is called now and then with the
+    /// than its rest speed (checked after a tenth of the allowed time) or its time is up; `report` is called now and then with the
     /// settling time (s) and the largest grain speed (m/s). Simulated time does not
     /// advance. `None` when the scene asks for no settling.
     pub fn settle(&mut self, mut report: impl FnMut(f64, f64)) -> Option<SettlingReport> {
         let settling = self.source.scene.settling.clone()?;
         let dt = self.source.scene.numerics.time_step_s;
         let max_steps = (settling.max_time_s / dt).ceil() as u64;
+        // Grains generated at rest pass the rest test before gravity has loaded the
+        // packing: settle for at least a tenth of the allowed time.
+        let min_steps = max_steps / 10;
         let mut steps = 0;
         let mut speed = self.max_grain_speed();
         while steps < max_steps {
@@ -158,7 +162,7 @@ impl Simulation {
             self.settle.run(&mut self.world);
             steps += 1;
             speed = self.max_grain_speed();
-            if speed < settling.rest_speed_m_s {
+            if steps >= min_steps && speed < settling.rest_speed_m_s {
                 break;
             }
             if steps.is_multiple_of(256) {

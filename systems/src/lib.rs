@@ -8,6 +8,7 @@
 //! E-MPS and DEM* (the "paper").
 #![warn(missing_docs)]
 
+pub mod boundaries;
 pub mod clock;
 pub mod components;
 pub mod coupling;
@@ -22,6 +23,7 @@ pub mod parallel;
 pub mod particles;
 pub mod probes;
 pub mod real;
+pub mod scour;
 
 /// The common surface: `use scour_systems::prelude::*;`.
 pub mod prelude {

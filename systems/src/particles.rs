@@ -125,6 +125,7 @@ pub type ScatterQuery<'w, 's> = Query<
         &'static mut Position,
         &'static mut Velocity,
         &'static mut Pressure,
+        &'static mut BedBound,
     ),
 >;
 
@@ -212,19 +213,25 @@ fn regather(p: &mut ParticleBuffers, query: &mut GatherQuery) {
     p.needs_regather = false;
 }
 
-/// System, last of the step: writes the state back to the components and moves each
-/// entity's slot along with this step's re-sorts.
+/// System, last of the step: writes the state (position, velocity, pressure, bed-bound
+/// flag) back to the components and moves each entity's slot along with this step's
+/// re-sorts.
 pub fn scatter_particles(mut particles: ResMut<ParticleBuffers>, mut query: ScatterQuery) {
     let p = &mut *particles;
     let remap = p.slot_remap.take();
-    for (mut slots, mut positions, mut velocities, mut pressures) in
+    for (mut slots, mut positions, mut velocities, mut pressures, mut beds) in
         query.contiguous_iter_mut().expect(TABLE_COMPONENTS)
     {
         let slots = slots.bypass_change_detection();
         let positions = positions.bypass_change_detection();
         let velocities = velocities.bypass_change_detection();
         let pressures = pressures.bypass_change_detection();
+        let beds = beds.bypass_change_detection();
         for k in 0..slots.len() {
+            // Spawned during this step (inflow): the next gather places it.
+            if slots[k] == BufferSlot::UNASSIGNED {
+                continue;
+            }
             if let Some(remap) = &remap {
                 slots[k].0 = remap[slots[k].0 as usize];
             }
@@ -232,6 +239,7 @@ pub fn scatter_particles(mut particles: ResMut<ParticleBuffers>, mut query: Scat
             positions[k].0 = p.position[s];
             velocities[k].0 = p.velocity[s];
             pressures[k].0 = p.pressure[s];
+            beds[k].0 = p.bed_bound[s];
         }
     }
 }

@@ -7,10 +7,12 @@
 //! | [`local_fluid_velocity`] | fluid velocity at a grain, near-bed correction | 19, 20 (corrected), 21 |
 //! | [`schiller_naumann_drag`] | drag with the Schiller–Naumann coefficient | 16, 17 |
 //! | [`lift`] | lift, perpendicular to the relative velocity, away from the bed | 18 |
+//! | [`bed_release`] | a grain leaves the bed (criterion of physics.md) | — |
 //!
 //! Buoyancy is the paper's: the grain density is its specific gravity in water,
 //! `ρ_s = R ρ_w`, so that `m g` is already the submerged weight (`F_P` of eq. 3).
 
+pub mod bed_release;
 pub mod lift;
 pub mod local_fluid_velocity;
 pub mod schiller_naumann_drag;

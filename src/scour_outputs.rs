@@ -1,0 +1,153 @@
+//! Effect `scour_metrics`: the bed surface, the scour depth `z_d` and length `L` every
+//! output interval (`scour_depth_m`, `scour_length_m` in metrics.csv), and the profile
+//! itself in `DIR/bed_profile.csv` (`time_s, x_m, bed_y_m, initial_bed_y_m`). The
+//! initial surface is the one of the first output, after any settling.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::sync::Mutex;
+
+use bevy_ecs::prelude::*;
+
+use crate::metrics::Metrics;
+use crate::plugin::{Plugin, SceneContext, SimulationBuilder};
+use crate::recorder::OutputDirectory;
+use crate::scene::vector;
+use crate::schedule::Stage;
+use scour_systems::clock::StepClock;
+
+use scour_systems::geometry::bounding_box;
+use scour_systems::particles::ParticleBuffers;
+use scour_systems::real::{Real, Vector};
+use scour_systems::scour::{BedProfile, bed_surface, scour_size};
+
+/// The bins of the bed and its initial and current surfaces.
+#[derive(Resource)]
+pub struct Scour {
+    x_min: Real,
+    bins: usize,
+    bin_width: Real,
+    floor: Real,
+    diameter: Real,
+    /// The surface at the first output.
+    pub initial: Option<BedProfile>,
+    /// The surface at the latest output.
+    pub current: Option<BedProfile>,
+    csv: Mutex<Option<BufWriter<File>>>,
+}
+
+/// `scour_metrics`: bed surface, scour depth and length, `bed_profile.csv`.
+pub struct ScourMetricsEffect;
+
+impl Plugin for ScourMetricsEffect {
+    fn effect(&self) -> &'static str {
+        "scour_metrics"
+    }
+    fn summary(&self) -> &'static str {
+        "bed surface, scour depth and length (metrics) and bed_profile.csv"
+    }
+    fn check(&self, scene: &SceneContext) -> Result<(), String> {
+        if scene.scene.sand_beds.is_empty() {
+            return Err("effect `scour_metrics` needs a sand bed".into());
+        }
+        Ok(())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        let scene = builder.scene;
+        let corners: Vec<Vector> = scene
+            .sand_beds
+            .iter()
+            .flat_map(|b| b.polygon.iter().map(|&p| vector(p)))
+            .collect();
+        let (lo, hi) = bounding_box(&corners);
+        let bin_width = scene.numerics.particle_spacing_m;
+        builder.world.insert_resource(Scour {
+            x_min: lo.x,
+            bins: ((hi.x - lo.x) / bin_width).ceil() as usize,
+            bin_width,
+            floor: lo.y,
+            diameter: scene
+                .materials
+                .sand
+                .as_ref()
+                .map_or(bin_width, |s| s.diameter_m),
+            initial: None,
+            current: None,
+            csv: Mutex::new(None),
+        });
+        builder
+            .add_metric("scour_depth_m")
+            .add_metric("scour_length_m");
+        builder
+            .add_systems(
+                Stage::Measure,
+                measure_scour.after(crate::measure::measure_probes),
+            )
+            .add_systems(Stage::Record, write_bed_profile)
+            .add_finish_systems(flush_bed_profile);
+    }
+}
+
+/// System: the bed surface and the size of the hole.
+pub fn measure_scour(
+    particles: Res<ParticleBuffers>,
+    mut scour: ResMut<Scour>,
+    mut metrics: ResMut<Metrics>,
+) {
+    let current = bed_surface(
+        &particles,
+        scour.diameter,
+        scour.x_min,
+        scour.bin_width,
+        scour.bins,
+        scour.floor,
+    );
+    let threshold = 0.5 * scour.diameter;
+    let initial = scour.initial.get_or_insert_with(|| current.clone());
+    let (depth, length) = scour_size(initial, &current, threshold);
+    metrics.set("scour_depth_m", depth);
+    metrics.set("scour_length_m", length);
+    scour.current = Some(current);
+}
+
+/// System: appends the current profile to `DIR/bed_profile.csv`.
+pub fn write_bed_profile(
+    scour: Res<Scour>,
+    directory: Option<Res<OutputDirectory>>,
+    clock: Res<StepClock>,
+) {
+    let Some(directory) = directory else { return };
+    let (Some(initial), Some(current)) = (&scour.initial, &scour.current) else {
+        return;
+    };
+    let mut csv = scour.csv.lock().expect("bed profile lock");
+    if csv.is_none() {
+        match File::create(directory.0.join("bed_profile.csv")) {
+            Ok(file) => {
+                let mut out = BufWriter::new(file);
+                let _ = writeln!(out, "time_s,x_m,bed_y_m,initial_bed_y_m");
+                *csv = Some(out);
+            }
+            Err(e) => {
+                eprintln!("warning: cannot create bed_profile.csv: {e}");
+                return;
+            }
+        }
+    }
+    let out = csv.as_mut().expect("opened above");
+    for ((x, y), y0) in current
+        .centres()
+        .zip(&current.surface)
+        .zip(&initial.surface)
+    {
+        let _ = writeln!(out, "{},{x},{y},{y0}", clock.time_s);
+    }
+    let _ = out.flush();
+}
+
+/// System, finish schedule: flushes `bed_profile.csv`.
+pub fn flush_bed_profile(scour: Res<Scour>) {
+    if let Some(out) = scour.csv.lock().expect("bed profile lock").as_mut() {
+        let _ = out.flush();
+    }
+}

@@ -1,0 +1,25 @@
+//! Open boundaries of the channel: the inflow that feeds the weir and the free
+//! outfall at the downstream end. Particles are created and removed as entities
+//! (through `Commands`), and counted, so that the water balance closes exactly:
+//! emitted = removed + present − initial.
+
+pub mod inflow;
+pub mod outflow;
+
+use bevy_ecs::prelude::*;
+
+/// Hands out particle ids for particles created during the run.
+#[derive(Resource, Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ParticleIds {
+    /// The next unused id.
+    pub next: u32,
+}
+
+impl ParticleIds {
+    /// Takes `count` consecutive ids and returns the first.
+    pub fn take(&mut self, count: u32) -> u32 {
+        let first = self.next;
+        self.next += count;
+        first
+    }
+}

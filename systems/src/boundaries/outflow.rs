@@ -1,0 +1,52 @@
+//! Free outfall: particles downstream of `x_out`, or outside the domain anywhere, are
+//! removed (despawned) and counted.
+
+use bevy_ecs::prelude::*;
+
+use crate::components::Phase;
+use crate::particles::ParticleBuffers;
+use crate::real::{Real, Vector};
+
+/// The outfall and its counts.
+#[derive(Resource, Clone, Debug, PartialEq)]
+pub struct Outflow {
+    /// Particles with `x > x_out` (m) leave.
+    pub x: Real,
+    /// Lower-left corner of the domain (m): particles below or left of it leave too.
+    pub domain_min: Vector,
+    /// Upper-right corner of the domain (m).
+    pub domain_max: Vector,
+    /// Fluid particles removed so far.
+    pub fluid_removed_total: u64,
+    /// Grains removed so far.
+    pub grains_removed_total: u64,
+}
+
+impl Outflow {
+    /// Whether a particle at `p` has left.
+    #[inline]
+    pub fn has_left(&self, p: Vector) -> bool {
+        !(p.x <= self.x && p.cmpge(self.domain_min).all() && p.cmple(self.domain_max).all())
+    }
+}
+
+/// System, integrate stage: despawns the fluid particles and grains that have left.
+pub fn drain_outflow(
+    mut commands: Commands,
+    particles: Res<ParticleBuffers>,
+    mut outflow: ResMut<Outflow>,
+) {
+    for i in 0..particles.len() {
+        let phase = particles.phase[i];
+        if !matches!(phase, Phase::Fluid | Phase::Solid) || !outflow.has_left(particles.position[i])
+        {
+            continue;
+        }
+        commands.entity(particles.entity[i]).despawn();
+        if phase == Phase::Fluid {
+            outflow.fluid_removed_total += 1;
+        } else {
+            outflow.grains_removed_total += 1;
+        }
+    }
+}

@@ -1,0 +1,160 @@
+//! Release of grains from the bed (the paper leaves the criterion open; physics.md).
+//!
+//! A bed-bound grain is released, and stops being a wall for the water, by one of two
+//! criteria (a scene parameter):
+//!
+//! - [`ReleaseCriterion::ContactLoss`] (default): it touches neither a bed-bound grain
+//!   nor a wall any more: it has left the bed;
+//! - [`ReleaseCriterion::Displacement`]: it has moved more than `fraction · d` from its
+//!   rest position, the position it had when the run started (after any settling).
+//!
+//! Released stays released.
+
+use bevy_ecs::prelude::*;
+
+use crate::components::Phase;
+use crate::dem::{DemState, NO_SLOT, wall_contact};
+use crate::neighbors::{CellGrid, NeighborGrid, refresh_neighbor_grid};
+use crate::particles::ParticleBuffers;
+use crate::real::{Real, Vector};
+
+/// When a grain leaves the bed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ReleaseCriterion {
+    /// No contact with a bed-bound grain or a wall.
+    ContactLoss,
+    /// Moved more than this fraction of the diameter from rest.
+    Displacement(Real),
+}
+
+/// Rest positions of the grains and the release criterion.
+#[derive(Resource, Clone, Debug)]
+pub struct BedRelease {
+    /// The criterion.
+    pub criterion: ReleaseCriterion,
+    /// Rest position of each grain (empty until the first step).
+    pub rest_position: Vec<Vector>,
+    /// Grains released so far.
+    pub released_total: u64,
+}
+
+/// Releases every bed-bound grain that has moved more than `limit` (m) from its rest
+/// position; returns how many it released.
+pub fn release_displaced_grains(
+    slot_of_grain: &[u32],
+    rest_position: &[Vector],
+    limit: Real,
+    particles: &mut ParticleBuffers,
+) -> u64 {
+    let mut released = 0;
+    for (grain, &slot) in slot_of_grain.iter().enumerate() {
+        if slot == NO_SLOT {
+            continue;
+        }
+        let i = slot as usize;
+        if particles.bed_bound[i] && (particles.position[i] - rest_position[grain]).length() > limit
+        {
+            particles.bed_bound[i] = false;
+            released += 1;
+        }
+    }
+    released
+}
+
+/// Contact tolerance of [`ReleaseCriterion::ContactLoss`]: grains of a packed bed
+/// sit exactly one diameter apart, so touching means closer than `1.01 d`.
+pub const TOUCH_TOLERANCE: Real = 1.01;
+
+/// Releases every bed-bound grain that touches (within [`TOUCH_TOLERANCE`]) neither a
+/// bed-bound grain nor a wall; returns how many it released. Decided on the flags
+/// before this call, so the outcome does not depend on the grains' order.
+pub fn release_detached_grains(
+    grid: &CellGrid,
+    dem: &DemState,
+    particles: &mut ParticleBuffers,
+) -> u64 {
+    let d = dem.properties.diameter;
+    let reach = TOUCH_TOLERANCE * d;
+    let detached: Vec<usize> = dem
+        .slot_of_grain
+        .iter()
+        .filter(|&&slot| slot != NO_SLOT && particles.bed_bound[slot as usize])
+        .map(|&slot| slot as usize)
+        .filter(|&i| {
+            let x = particles.position[i];
+            let on_wall = dem
+                .walls
+                .iter()
+                .enumerate()
+                .any(|(k, wall)| wall_contact(x, 0.5 * reach, k, wall).is_some());
+            let mut on_bed = false;
+            grid.for_each_neighbor(&particles.position, i, reach, |j, _, _| {
+                on_bed |= particles.phase[j] == Phase::Solid && particles.bed_bound[j];
+            });
+            !(on_wall || on_bed)
+        })
+        .collect();
+    for &i in &detached {
+        particles.bed_bound[i] = false;
+    }
+    detached.len() as u64
+}
+
+/// System, bed-release stage: records the rest positions at the first step, then
+/// releases the grains that meet the criterion.
+pub fn release_from_bed(
+    mut particles: ResMut<ParticleBuffers>,
+    mut neighbors: ResMut<NeighborGrid>,
+    mut dem: ResMut<DemState>,
+    mut release: ResMut<BedRelease>,
+) {
+    if refresh_neighbor_grid(&mut particles, &mut neighbors) {
+        dem.locate_grains(&particles);
+    }
+    let release = &mut *release;
+    if release.rest_position.is_empty() {
+        release.rest_position = dem
+            .slot_of_grain
+            .iter()
+            .map(|&s| {
+                if s == NO_SLOT {
+                    Vector::ZERO
+                } else {
+                    particles.position[s as usize]
+                }
+            })
+            .collect();
+    }
+    release.released_total += match release.criterion {
+        ReleaseCriterion::ContactLoss => {
+            release_detached_grains(&neighbors.grid, &dem, &mut particles)
+        }
+        ReleaseCriterion::Displacement(fraction) => release_displaced_grains(
+            &dem.slot_of_grain,
+            &release.rest_position,
+            fraction * dem.properties.diameter,
+            &mut particles,
+        ),
+    };
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_grain_moved_past_the_limit_is_released_and_stays_released() {
+        let mut p = ParticleBuffers::default();
+        p.resize(2);
+        p.phase = vec![Phase::Solid; 2];
+        p.bed_bound = vec![true, true];
+        p.position = vec![Vector::new(0.0, 0.0), Vector::new(0.01, 0.0)];
+        let rest = vec![Vector::new(0.0, 0.0), Vector::new(0.01, 0.0)];
+        p.position[1].y += 0.003; // 0.6 d of a 5 mm grain
+        assert_eq!(release_displaced_grains(&[0, 1], &rest, 0.0025, &mut p), 1);
+        assert_eq!(p.bed_bound, vec![true, false]);
+        p.position[1] = rest[1];
+        assert_eq!(release_displaced_grains(&[0, 1], &rest, 0.0025, &mut p), 0);
+        assert!(!p.bed_bound[1]);
+    }
+}
