@@ -179,10 +179,17 @@ impl Plugin for Core {
             .add_prepare_systems(Stage::NeighborBuild, update_neighbor_grid)
             .add_systems(Stage::Gather, gather_particles)
             .add_systems(Stage::NeighborBuild, update_neighbor_grid)
-            .add_systems(Stage::Predict, emps::predict_fluid)
             .add_systems(Stage::Check, check_finite_state)
             .add_systems(Stage::Scatter, scatter_particles)
-            .add_systems(Stage::Measure, (measure_state, measure_probes).chain());
+            .add_systems(Stage::Measure, measure_state);
+        // A dry scene (DEM only) schedules no fluid system.
+        let has_fluid = !scene.fluids.is_empty() || scene.inflow.is_some();
+        if has_fluid {
+            builder.add_systems(Stage::Predict, emps::predict_fluid);
+        }
+        if !scene.probes.is_empty() {
+            builder.add_systems(Stage::Measure, measure_probes);
+        }
     }
 }
 
@@ -201,8 +208,11 @@ impl Plugin for GravityEffect {
     }
     fn build(&self, builder: &mut SimulationBuilder) {
         let g = vector(builder.scene.gravity_m_s2);
+        // The grains take g inside the DEM step; the fluid here.
         builder.world.insert_resource(Gravity(g));
-        builder.add_systems(Stage::BodyForces, apply_gravity);
+        if !builder.scene.fluids.is_empty() || builder.scene.inflow.is_some() {
+            builder.add_systems(Stage::BodyForces, apply_gravity);
+        }
     }
 }
 
@@ -415,7 +425,7 @@ impl Plugin for DemContactsEffect {
             .add_systems(Stage::Gather, gather_spin.after(gather_particles))
             .add_systems(Stage::DemContacts, step_sand)
             .add_systems(Stage::Scatter, scatter_spin.after(scatter_particles))
-            .add_systems(Stage::Measure, measure_sand.after(measure_probes))
+            .add_systems(Stage::Measure, measure_sand)
             .add_settle_systems(
                 (
                     gather_particles,
@@ -649,7 +659,7 @@ impl Plugin for BedReleaseEffect {
             .add_metric("n_released_total");
         builder
             .add_systems(Stage::BedRelease, release_from_bed)
-            .add_systems(Stage::Measure, measure_bed.after(measure_sand));
+            .add_systems(Stage::Measure, measure_bed);
     }
 }
 
@@ -711,7 +721,7 @@ impl Plugin for InflowEffect {
         builder.add_metric("n_inflow_total");
         builder
             .add_systems(Stage::Integrate, feed_inflow)
-            .add_systems(Stage::Measure, measure_inflow.after(measure_state));
+            .add_systems(Stage::Measure, measure_inflow);
     }
 }
 
@@ -747,10 +757,7 @@ impl Plugin for OutflowEffect {
             .add_metric("n_grains_out_total");
         builder
             .add_systems(Stage::Integrate, drain_outflow.after(feed_inflow))
-            .add_systems(
-                Stage::Measure,
-                measure_outflow.after(measure_inflow).after(measure_state),
-            );
+            .add_systems(Stage::Measure, measure_outflow);
     }
 }
 

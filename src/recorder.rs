@@ -8,6 +8,8 @@
 //! - `/geometry` — `foxglove.SceneUpdate`, the walls as line strips, at t = 0;
 //! - `/metrics` — JSON with a JSON schema, one message per `metrics.csv` row, every
 //!   column;
+//! - `/bed` — `foxglove.SceneUpdate`, the current and the initial bed surface as line
+//!   strips, with every metrics row (when the scene has `scour_metrics`);
 //! - the scene file as an attachment, the resolved parameters as metadata
 //!   `parameters`, the run's end as metadata `run` (status, steps, diagnosis).
 //!
@@ -35,8 +37,10 @@ use crate::metrics::Metrics;
 use crate::plugin::{Plugin, SimulationBuilder};
 use crate::scene::{Scene, vector};
 use crate::schedule::Stage;
+use crate::scour_outputs::Scour;
 use scour_systems::clock::StepClock;
 use scour_systems::particles::ParticleBuffers;
+use scour_systems::scour::BedProfile;
 
 /// Coordinate frame of every message.
 pub const FRAME_ID: &str = "scour";
@@ -71,6 +75,11 @@ enum Record {
     Metrics {
         time_ns: u64,
         json: String,
+    },
+    Bed {
+        time_ns: u64,
+        current: Vec<Point3>,
+        initial: Vec<Point3>,
     },
     Finish {
         metadata: BTreeMap<String, String>,
@@ -136,12 +145,18 @@ pub fn record_frame(
     metrics: Res<Metrics>,
     clock: Res<StepClock>,
     scene: Res<SceneResource>,
+    scour: Option<Res<Scour>>,
     mut frames: Local<u64>,
 ) {
     let Some(directory) = directory else { return };
     let mut state = recorder.state.lock().expect("recorder lock");
     if matches!(*state, RecorderState::Idle) {
-        *state = open(directory.0.join("recording.mcap"), &scene, &metrics);
+        *state = open(
+            directory.0.join("recording.mcap"),
+            &scene,
+            &metrics,
+            scour.is_some(),
+        );
     }
     let RecorderState::Open { sender, .. } = &*state else {
         return;
@@ -158,6 +173,22 @@ pub fn record_frame(
         time_ns,
         json: metrics_json(&metrics),
     });
+    if let Some(scour) = scour
+        && let (Some(current), Some(initial)) = (&scour.current, &scour.initial)
+    {
+        let line = |profile: &BedProfile| -> Vec<Point3> {
+            profile
+                .centres()
+                .zip(&profile.surface)
+                .map(|(x, &y)| Point3 { x, y, z: 0.0 })
+                .collect()
+        };
+        let _ = sender.send(Record::Bed {
+            time_ns,
+            current: line(current),
+            initial: line(initial),
+        });
+    }
     *frames += 1;
 }
 
@@ -247,7 +278,7 @@ fn identity_pose() -> Pose {
     }
 }
 
-fn open(path: PathBuf, scene: &SceneResource, metrics: &Metrics) -> RecorderState {
+fn open(path: PathBuf, scene: &SceneResource, metrics: &Metrics, bed: bool) -> RecorderState {
     let file = match File::create(&path) {
         Ok(f) => f,
         Err(e) => {
@@ -264,7 +295,9 @@ fn open(path: PathBuf, scene: &SceneResource, metrics: &Metrics) -> RecorderStat
     let columns = metrics.columns().to_vec();
     let writer = std::thread::Builder::new()
         .name("scour-recorder".into())
-        .spawn(move || write_recording(file, &scene, &columns, receiver).map_err(|e| e.to_string()))
+        .spawn(move || {
+            write_recording(file, &scene, &columns, bed, receiver).map_err(|e| e.to_string())
+        })
         .expect("spawn the recorder thread");
     RecorderState::Open { sender, writer }
 }
@@ -285,6 +318,7 @@ fn write_recording(
     file: File,
     scene: &SceneResource,
     columns: &[String],
+    bed: bool,
     receiver: Receiver<Record>,
 ) -> mcap::McapResult<()> {
     let options = mcap::WriteOptions::new()
@@ -298,6 +332,11 @@ fn write_recording(
     let particles = writer.add_channel(particle_schema, "/particles", "protobuf", &no_metadata)?;
     let scene_schema = schema_of::<SceneUpdate>(&mut writer)?;
     let geometry = writer.add_channel(scene_schema, "/geometry", "protobuf", &no_metadata)?;
+    let bed_channel = if bed {
+        Some(writer.add_channel(scene_schema, "/bed", "protobuf", &no_metadata)?)
+    } else {
+        None
+    };
     let properties: serde_json::Map<String, serde_json::Value> = columns
         .iter()
         .map(|c| (c.clone(), serde_json::json!({ "type": ["number", "null"] })))
@@ -409,6 +448,52 @@ fn write_recording(
             }
             Record::Metrics { time_ns, json } => {
                 write(&mut writer, metrics, time_ns, json.as_bytes())?
+            }
+            Record::Bed {
+                time_ns,
+                current,
+                initial,
+            } => {
+                let Some(channel) = bed_channel else { continue };
+                let strip = |points: Vec<Point3>, color: Color| LinePrimitive {
+                    r#type: line_primitive::Type::LineStrip as i32,
+                    pose: Some(identity_pose()),
+                    thickness: 3.0,
+                    scale_invariant: true,
+                    points,
+                    color: Some(color),
+                    ..Default::default()
+                };
+                let update = SceneUpdate {
+                    deletions: Vec::new(),
+                    entities: vec![SceneEntity {
+                        timestamp: Some(timestamp(time_ns)),
+                        frame_id: FRAME_ID.into(),
+                        id: "bed".into(),
+                        lines: vec![
+                            strip(
+                                current,
+                                Color {
+                                    r: 0.85,
+                                    g: 0.65,
+                                    b: 0.3,
+                                    a: 1.0,
+                                },
+                            ),
+                            strip(
+                                initial,
+                                Color {
+                                    r: 0.5,
+                                    g: 0.5,
+                                    b: 0.9,
+                                    a: 0.8,
+                                },
+                            ),
+                        ],
+                        ..Default::default()
+                    }],
+                };
+                write(&mut writer, channel, time_ns, &encode(&update))?;
             }
             Record::Finish { metadata } => {
                 writer.write_metadata(&mcap::records::Metadata {

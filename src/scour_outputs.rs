@@ -79,10 +79,7 @@ impl Plugin for ScourMetricsEffect {
             .add_metric("scour_depth_m")
             .add_metric("scour_length_m");
         builder
-            .add_systems(
-                Stage::Measure,
-                measure_scour.after(crate::measure::measure_probes),
-            )
+            .add_systems(Stage::Measure, measure_scour)
             .add_systems(Stage::Record, write_bed_profile)
             .add_finish_systems(flush_bed_profile);
     }

@@ -311,6 +311,33 @@ fn check_shows_only_the_systems_of_listed_effects() {
 }
 
 #[test]
+fn dry_sand_pile_schedules_no_fluid_system() {
+    let output = scour(&["check", repo_path("scenes/sand_pile.ron").to_str().unwrap()]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        stdout.contains("\neffects: gravity, dem_contacts\n"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("step: step_sand") && stdout.contains("DEM: contact duration"),
+        "{stdout}"
+    );
+    for fluid_system in [
+        "predict_fluid",
+        "apply_viscosity",
+        "solve_pressure",
+        "transfer_fluid_forces",
+        "measure_probes",
+    ] {
+        assert!(
+            !stdout.contains(fluid_system),
+            "{fluid_system} scheduled for a dry scene:\n{stdout}"
+        );
+    }
+}
+
+#[test]
 fn run_writes_metrics_and_summary() {
     let dir = scratch_dir("cli_run");
     let out = dir.join("out");

@@ -66,7 +66,7 @@ fn python() -> &'static Path {
     })
 }
 
-fn check_recording(run_dir: &Path, status: &str) {
+fn check_recording(run_dir: &Path, status: &str) -> String {
     let output = Command::new(python())
         .arg(repo_path("tools/python/check_recording.py"))
         .arg(run_dir)
@@ -80,6 +80,7 @@ fn check_recording(run_dir: &Path, status: &str) {
         "the recording does not read back:\n{report}{}",
         String::from_utf8_lossy(&output.stderr)
     );
+    report.into_owned()
 }
 
 fn scour() -> Command {
@@ -97,6 +98,23 @@ fn completed_run_reads_back_with_foxglove_readers() {
         .unwrap();
     assert!(status.success());
     check_recording(&out, "completed");
+}
+
+#[test]
+fn weir_recording_carries_the_bed_surface() {
+    let out = scratch_dir("recording_weir").join("run");
+    let status = scour()
+        .args(["run", "--quiet", "--until", "0.2", "--out"])
+        .arg(&out)
+        .arg(repo_path("scenes/weir_case1.ron"))
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let report = check_recording(&out, "completed");
+    assert!(
+        report.contains("ok: /bed: 5 foxglove.SceneUpdate messages"),
+        "{report}"
+    );
 }
 
 #[test]

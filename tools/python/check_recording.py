@@ -5,7 +5,7 @@
 
 RUN_DIR holds recording.mcap, metrics.csv and summary.json. Checks that:
 - the file has its summary, statistics and chunk indexes, and reads back by index;
-- every channel decodes: /particles and /geometry with the official
+- every channel decodes: /particles, /geometry and /bed (when present) with the official
   foxglove-schemas-protobuf classes (and with the schema stored in the file), /metrics
   as JSON against its JSON schema's columns;
 - log time equals publish time, timestamps never decrease per channel, and /metrics
@@ -75,7 +75,7 @@ def main():
         ok("channels /particles, /geometry, /metrics with their schemas")
 
         last_time = {}
-        particle_frames = metrics_messages = 0
+        particle_frames = metrics_messages = bed_messages = 0
         metrics_by_time = {}
         columns = json.loads(summary.schemas[topics["/metrics"].schema_id].data)["properties"].keys()
         # Read by index (as Foxglove seeks), decoding each message.
@@ -108,6 +108,13 @@ def main():
                 if points != expected:
                     fail(f"{points} points at t = {row['time_s']} s, metrics.csv counts {expected}")
                 particle_frames += 1
+            elif channel.topic == "/bed":
+                update = SceneUpdate()
+                update.ParseFromString(message.data)
+                lines = update.entities[0].lines if update.entities else []
+                if len(lines) != 2 or not lines[0].points or len(lines[0].points) != len(lines[1].points):
+                    fail("/bed needs the current and the initial surface as two line strips of equal length")
+                bed_messages += 1
             elif channel.topic == "/geometry":
                 update = SceneUpdate()
                 update.ParseFromString(message.data)
@@ -122,6 +129,10 @@ def main():
         if particle_frames == 0:
             fail("no particle frame")
         ok(f"{particle_frames} particle frames decode with foxglove.PointCloud; counts match metrics.csv")
+        if "/bed" in topics:
+            if bed_messages != len(rows):
+                fail(f"{bed_messages} /bed messages, metrics.csv has {len(rows)} rows")
+            ok(f"/bed: {len(rows)} foxglove.SceneUpdate messages with the current and the initial bed")
         if metrics_messages != len(rows):
             fail(f"{metrics_messages} /metrics messages, metrics.csv has {len(rows)} rows")
         for row in rows:
