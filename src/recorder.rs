@@ -138,6 +138,10 @@ impl Plugin for RecorderEffect {
 }
 
 /// System, record stage: sends this output's metrics row, and the particles when due.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a system's parameters are its data access"
+)]
 pub fn record_frame(
     recorder: Res<Recorder>,
     directory: Option<Res<OutputDirectory>>,

@@ -1,0 +1,268 @@
+//! Figures of a weir run (PNG and SVG, with `plotters`):
+//!
+//! - `DIR/bed_profile.{png,svg}`: the bed surface at chosen times over the initial bed,
+//!   from `DIR/bed_profile.csv`;
+//! - `DIR/scour.{png,svg}`: scour depth `z_d` and length `L` against time, from
+//!   `DIR/metrics.csv`, with the experiment's values marked (24 s: 2.8 cm / 16.0 cm;
+//!   25 s: 2.3 cm / 18.5 cm; 3 min: 8.5 cm / 54.0 cm) as horizontal lines, since the
+//!   experiment's times lie far beyond a 20 s simulation.
+//!
+//! ```text
+//! cargo run --release -p scour-tools --bin plot_scour -- runs/weir_case1 [--times 0,1,2,5]
+//! ```
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+#[derive(Parser, Debug)]
+#[command(about = "Plots the bed profile and the scour size of a scour run directory")]
+struct Args {
+    /// Run directory with metrics.csv and bed_profile.csv.
+    run: PathBuf,
+    /// Times (s) of the bed profiles to draw; default: five evenly spread.
+    #[arg(long, value_delimiter = ',')]
+    times: Vec<f64>,
+}
+
+/// The experiment (paper, section 2.2): (label, z_d m, L m).
+const EXPERIMENT: [(&str, f64, f64); 3] = [
+    ("exp. 24 s", 0.028, 0.160),
+    ("exp. 25 s", 0.023, 0.185),
+    ("exp. 3 min", 0.085, 0.540),
+];
+
+fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>)> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<String> = lines
+        .next()
+        .context("empty file")?
+        .split(',')
+        .map(str::to_owned)
+        .collect();
+    let rows = lines
+        .map(|l| {
+            l.split(',')
+                .map(|v| v.parse::<f64>().unwrap_or(f64::NAN))
+                .collect()
+        })
+        .collect();
+    Ok((header, rows))
+}
+
+fn column(header: &[String], name: &str) -> Result<usize> {
+    header
+        .iter()
+        .position(|c| c == name)
+        .with_context(|| format!("no column {name}"))
+}
+
+fn main() -> Result<()> {
+    let args = Args::parse();
+    let (header, rows) = read_csv(&args.run.join("bed_profile.csv"))?;
+    let (t, x, y, y0) = (
+        column(&header, "time_s")?,
+        column(&header, "x_m")?,
+        column(&header, "bed_y_m")?,
+        column(&header, "initial_bed_y_m")?,
+    );
+    let mut profiles: BTreeMap<u64, Vec<(f64, f64, f64)>> = BTreeMap::new();
+    for r in &rows {
+        profiles
+            .entry((r[t] * 1e6).round() as u64)
+            .or_default()
+            .push((r[x], r[y], r[y0]));
+    }
+    if profiles.is_empty() {
+        bail!("bed_profile.csv holds no profile");
+    }
+    let available: Vec<u64> = profiles.keys().copied().collect();
+    let wanted: Vec<u64> = if args.times.is_empty() {
+        (0..5)
+            .map(|k| available[k * (available.len() - 1) / 4])
+            .collect()
+    } else {
+        args.times
+            .iter()
+            .map(|&s| {
+                *available
+                    .iter()
+                    .min_by_key(|&&a| (a as i64 - (s * 1e6) as i64).abs())
+                    .unwrap()
+            })
+            .collect()
+    };
+    for extension in ["png", "svg"] {
+        let path = args.run.join(format!("bed_profile.{extension}"));
+        if extension == "png" {
+            draw_profiles(
+                BitMapBackend::new(&path, (1200, 500)).into_drawing_area(),
+                &profiles,
+                &wanted,
+            )?;
+        } else {
+            draw_profiles(
+                SVGBackend::new(&path, (1200, 500)).into_drawing_area(),
+                &profiles,
+                &wanted,
+            )?;
+        }
+        println!("wrote {}", path.display());
+    }
+    let (header, rows) = read_csv(&args.run.join("metrics.csv"))?;
+    let (t, depth, length) = (
+        column(&header, "time_s")?,
+        column(&header, "scour_depth_m")?,
+        column(&header, "scour_length_m")?,
+    );
+    let series: Vec<(f64, f64, f64)> = rows.iter().map(|r| (r[t], r[depth], r[length])).collect();
+    for extension in ["png", "svg"] {
+        let path = args.run.join(format!("scour.{extension}"));
+        if extension == "png" {
+            draw_scour(
+                BitMapBackend::new(&path, (1200, 500)).into_drawing_area(),
+                &series,
+            )?;
+        } else {
+            draw_scour(
+                SVGBackend::new(&path, (1200, 500)).into_drawing_area(),
+                &series,
+            )?;
+        }
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+fn draw_profiles<B: DrawingBackend>(
+    area: DrawingArea<B, Shift>,
+    profiles: &BTreeMap<u64, Vec<(f64, f64, f64)>>,
+    times: &[u64],
+) -> Result<()>
+where
+    B::ErrorType: 'static,
+{
+    area.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let all = profiles.values().flatten();
+    let (x0, x1) = all
+        .clone()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p.0), b.max(p.0))
+        });
+    let (y0, y1) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+        (a.min(p.1.min(p.2)), b.max(p.1.max(p.2)))
+    });
+    let mut chart = ChartBuilder::on(&area)
+        .caption(
+            "bed surface (top of the bed-bound grains)",
+            ("sans-serif", 24),
+        )
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x0..x1, (y0 - 0.005)..(y1 + 0.005))
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    chart
+        .configure_mesh()
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .draw()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let first = &profiles[&times[0]];
+    chart
+        .draw_series(LineSeries::new(
+            first.iter().map(|p| (p.0, p.2)),
+            BLACK.stroke_width(2),
+        ))
+        .map_err(|e| anyhow::anyhow!("{e}"))?
+        .label("initial bed")
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK));
+    for (k, time) in times.iter().enumerate() {
+        let color = Palette99::pick(k).to_rgba();
+        chart
+            .draw_series(LineSeries::new(
+                profiles[time].iter().map(|p| (p.0, p.1)),
+                color.stroke_width(2),
+            ))
+            .map_err(|e| anyhow::anyhow!("{e}"))?
+            .label(format!("t = {:.2} s", *time as f64 * 1e-6))
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE)
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    area.present().map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(())
+}
+
+fn draw_scour<B: DrawingBackend>(
+    area: DrawingArea<B, Shift>,
+    series: &[(f64, f64, f64)],
+) -> Result<()>
+where
+    B::ErrorType: 'static,
+{
+    area.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (left, right) = area.split_horizontally(600);
+    let end = series.last().map_or(1.0, |s| s.0).max(1e-3);
+    for (panel, name, pick, experiment_index, top) in [
+        (left, "scour depth z_d (m)", 1usize, 1usize, 0.1),
+        (right, "scour length L (m)", 2, 2, 0.6),
+    ] {
+        let mut chart = ChartBuilder::on(&panel)
+            .caption(name, ("sans-serif", 22))
+            .margin(15)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..end, 0.0..top)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        chart
+            .configure_mesh()
+            .x_desc("t (s)")
+            .draw()
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        chart
+            .draw_series(LineSeries::new(
+                series
+                    .iter()
+                    .map(|s| (s.0, if pick == 1 { s.1 } else { s.2 })),
+                BLUE.stroke_width(2),
+            ))
+            .map_err(|e| anyhow::anyhow!("{e}"))?
+            .label("simulation")
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLUE));
+        for (k, experiment) in EXPERIMENT.iter().enumerate() {
+            let value = if experiment_index == 1 {
+                experiment.1
+            } else {
+                experiment.2
+            };
+            let color = Palette99::pick(k + 3).to_rgba();
+            chart
+                .draw_series(LineSeries::new(
+                    [(0.0, value), (end, value)],
+                    color.stroke_width(1),
+                ))
+                .map_err(|e| anyhow::anyhow!("{e}"))?
+                .label(experiment.0)
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE)
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    area.present().map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(())
+}
