@@ -93,6 +93,13 @@ fn measure(relative: &[f64], dt: f64, before: f64) -> (f64, f64) {
     (-relative[last] / before, (last - first + 1) as f64 * dt)
 }
 
+fn assert_within_one_percent(what: &str, measured: f64, expected: f64) {
+    assert!(
+        (measured / expected - 1.0).abs() < 0.01,
+        "{what}: {measured} against {expected}"
+    );
+}
+
 #[test]
 fn head_on_collision_matches_the_no_pull_closed_form() {
     for e in [0.1, 0.5, 0.9] {
@@ -119,14 +126,8 @@ fn head_on_collision_matches_the_no_pull_closed_form() {
         println!(
             "e = {e}: restitution {restitution:.4} (closed form {expected_e:.4}, textbook {e}), duration {duration:.4e} s (closed form {expected_t:.4e} s)"
         );
-        assert!(
-            (restitution / expected_e - 1.0).abs() < 0.01,
-            "restitution {restitution} vs {expected_e}"
-        );
-        assert!(
-            (duration / expected_t - 1.0).abs() < 0.01,
-            "duration {duration} vs {expected_t}"
-        );
+        assert_within_one_percent("restitution", restitution, expected_e);
+        assert_within_one_percent("contact duration", duration, expected_t);
         // Momentum is conserved exactly by the antisymmetric pair force.
         let (a, b) = history.last().unwrap();
         assert!((a.x + b.x).abs() < 1e-12);
@@ -151,14 +152,8 @@ fn wall_impact_matches_the_no_pull_closed_form() {
         println!(
             "wall, e = {e}: restitution {restitution:.4} ({expected_e:.4}), duration {duration:.4e} s ({expected_t:.4e} s)"
         );
-        assert!(
-            (restitution / expected_e - 1.0).abs() < 0.01,
-            "restitution {restitution} vs {expected_e}"
-        );
-        assert!(
-            (duration / expected_t - 1.0).abs() < 0.01,
-            "duration {duration} vs {expected_t}"
-        );
+        assert_within_one_percent("restitution", restitution, expected_e);
+        assert_within_one_percent("contact duration", duration, expected_t);
     }
 }
 

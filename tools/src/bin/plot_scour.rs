@@ -98,23 +98,14 @@ fn main() -> Result<()> {
             })
             .collect()
     };
-    for extension in ["png", "svg"] {
-        let path = args.run.join(format!("bed_profile.{extension}"));
-        if extension == "png" {
-            draw_profiles(
-                BitMapBackend::new(&path, (1200, 500)).into_drawing_area(),
-                &profiles,
-                &wanted,
-            )?;
-        } else {
-            draw_profiles(
-                SVGBackend::new(&path, (1200, 500)).into_drawing_area(),
-                &profiles,
-                &wanted,
-            )?;
-        }
-        println!("wrote {}", path.display());
-    }
+    save(
+        &Profiles {
+            profiles: &profiles,
+            times: &wanted,
+        },
+        &args.run,
+        "bed_profile",
+    )?;
     let (header, rows) = read_csv(&args.run.join("metrics.csv"))?;
     let (t, depth, length) = (
         column(&header, "time_s")?,
@@ -122,22 +113,54 @@ fn main() -> Result<()> {
         column(&header, "scour_length_m")?,
     );
     let series: Vec<(f64, f64, f64)> = rows.iter().map(|r| (r[t], r[depth], r[length])).collect();
-    for extension in ["png", "svg"] {
-        let path = args.run.join(format!("scour.{extension}"));
-        if extension == "png" {
-            draw_scour(
-                BitMapBackend::new(&path, (1200, 500)).into_drawing_area(),
-                &series,
-            )?;
-        } else {
-            draw_scour(
-                SVGBackend::new(&path, (1200, 500)).into_drawing_area(),
-                &series,
-            )?;
-        }
-        println!("wrote {}", path.display());
-    }
+    save(&ScourSize { series: &series }, &args.run, "scour")?;
     Ok(())
+}
+
+/// A figure drawn the same way on any plotters backend.
+trait Figure {
+    fn draw<B: DrawingBackend>(&self, area: DrawingArea<B, Shift>) -> Result<()>
+    where
+        B::ErrorType: 'static;
+}
+
+/// Writes `DIR/STEM.png` and `DIR/STEM.svg`.
+fn save(figure: &impl Figure, dir: &Path, stem: &str) -> Result<()> {
+    let png = dir.join(format!("{stem}.png"));
+    figure.draw(BitMapBackend::new(&png, (1200, 500)).into_drawing_area())?;
+    let svg = dir.join(format!("{stem}.svg"));
+    figure.draw(SVGBackend::new(&svg, (1200, 500)).into_drawing_area())?;
+    println!("wrote {} and {}", png.display(), svg.display());
+    Ok(())
+}
+
+/// Bed profiles at chosen times over the initial bed.
+struct Profiles<'a> {
+    profiles: &'a BTreeMap<u64, Vec<(f64, f64, f64)>>,
+    times: &'a [u64],
+}
+
+impl Figure for Profiles<'_> {
+    fn draw<B: DrawingBackend>(&self, area: DrawingArea<B, Shift>) -> Result<()>
+    where
+        B::ErrorType: 'static,
+    {
+        draw_profiles(area, self.profiles, self.times)
+    }
+}
+
+/// Scour depth and length against time.
+struct ScourSize<'a> {
+    series: &'a [(f64, f64, f64)],
+}
+
+impl Figure for ScourSize<'_> {
+    fn draw<B: DrawingBackend>(&self, area: DrawingArea<B, Shift>) -> Result<()>
+    where
+        B::ErrorType: 'static,
+    {
+        draw_scour(area, self.series)
+    }
 }
 
 fn draw_profiles<B: DrawingBackend>(
