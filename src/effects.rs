@@ -125,10 +125,17 @@ impl Plugin for Core {
             gradient_weight,
             laplacian_weight,
         );
+        // The grid answers every query of every model: the fluid radii, grain contacts
+        // (with the bed-release touch tolerance) and the coupling's velocity average.
+        let grain_reach = scene.materials.sand.as_ref().map_or(0.0, |s| {
+            s.diameter_m * scour_systems::coupling::bed_release::TOUCH_TOLERANCE
+        });
         let max_radius = density_weight
             .re
             .max(gradient_weight.re)
-            .max(laplacian_weight.re);
+            .max(laplacian_weight.re)
+            .max(grain_reach)
+            .max(scene.coupling.fluid_velocity_radius_factor * l0);
         let grow = Vector::splat((n.wall_layers + n.dummy_layers + 1) as f64 * l0);
         let grid = CellGrid::new(
             vector(scene.domain.min_m) - grow,

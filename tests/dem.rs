@@ -365,3 +365,45 @@ fn tangential_history_survives_neighbour_rebuilds_and_resorting() {
         "the test never exercised a tangential displacement"
     );
 }
+
+/// The neighbour grid must cover grains larger than the fluid's effective radii
+/// (here d = 8 l0, beyond the 3 × 3 cells of a grid sized for the fluid alone): two
+/// such grains collide instead of passing through each other.
+#[test]
+fn grains_larger_than_the_fluid_radius_still_collide() {
+    let grains = vec![
+        Grain {
+            at: (0.05, 0.05),
+            velocity_m_s: (0.5, 0.0),
+            angular_velocity_rad_s: 0.0,
+            bed_bound: false,
+        },
+        Grain {
+            at: (0.10, 0.05),
+            velocity_m_s: (-0.5, 0.0),
+            angular_velocity_rad_s: 0.0,
+            bed_bound: false,
+        },
+    ];
+    let mut source = collision_scene(0.5, grains);
+    source
+        .apply_overrides(&["materials.sand.diameter_m=0.04".into()])
+        .unwrap();
+    let mut simulation = Simulation::new(source, &Registry::default()).unwrap();
+    let history = velocities(&mut simulation, 40000);
+    let (a, b) = history.last().unwrap();
+    // A proper rebound: momentum kept, separation at the effective restitution of the
+    // nominal 0.5 (0.5503). A grid too small finds the partner only deep in overlap,
+    // and the grains fly apart at many times their impact speed.
+    assert!(
+        (a.x + b.x).abs() < 1e-9,
+        "momentum not conserved: {a:?} {b:?}"
+    );
+    // The restitution depends on the damping ratio alone, not on the grain's mass.
+    let (expected, _) = closed_form(0.5, 0.5 * grain_mass());
+    assert!(
+        ((b.x - a.x) / expected - 1.0).abs() < 0.01,
+        "rebound {} against {expected}",
+        b.x - a.x
+    );
+}
