@@ -1,0 +1,103 @@
+//! Effects `inflow` and `outflow`: the inlet and the free outfall.
+
+use bevy_ecs::prelude::*;
+
+use crate::metrics::Metrics;
+use crate::plugin::{Plugin, SceneContext, SimulationBuilder};
+use crate::scene::vector;
+use crate::schedule::Stage;
+use scour_systems::boundaries::inflow::{Inflow, feed_inflow};
+use scour_systems::boundaries::outflow::{Outflow, drain_outflow};
+
+/// `inflow`: water enters at the scene's unit discharge and depth.
+pub struct InflowEffect;
+
+impl Plugin for InflowEffect {
+    fn effect(&self) -> &'static str {
+        "inflow"
+    }
+    fn summary(&self) -> &'static str {
+        "inlet emitting water columns at a unit-width discharge"
+    }
+    fn check(&self, scene: &SceneContext) -> Result<(), String> {
+        let Some(inflow) = &scene.scene.inflow else {
+            return Err(
+                "effect `inflow` needs an `inflow: Some(InflowBoundary(...))` section".into(),
+            );
+        };
+        for (field, x) in [
+            ("depth_m", inflow.depth_m),
+            ("unit_discharge_m2_s", inflow.unit_discharge_m2_s),
+            ("buffer_length_factor", inflow.buffer_length_factor),
+        ] {
+            if !(x.is_finite() && x > 0.0) {
+                return Err(format!("inflow.{field} must be positive, got {x}"));
+            }
+        }
+        Ok(())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        let scene = builder.scene;
+        let b = scene.inflow.as_ref().expect("checked");
+        let l0 = scene.numerics.particle_spacing_m;
+        builder.world.insert_resource(Inflow::new(
+            b.x_m,
+            b.bottom_m,
+            b.depth_m,
+            b.unit_discharge_m2_s,
+            l0,
+            b.buffer_length_factor * l0,
+        ));
+        builder.add_metric("n_inflow_total");
+        builder
+            .add_systems(Stage::Integrate, feed_inflow)
+            .add_systems(Stage::Measure, measure_inflow);
+    }
+}
+
+/// `outflow`: a free outfall that removes and counts what leaves the domain.
+pub struct OutflowEffect;
+
+impl Plugin for OutflowEffect {
+    fn effect(&self) -> &'static str {
+        "outflow"
+    }
+    fn summary(&self) -> &'static str {
+        "free outfall removing (and counting) particles that leave the domain"
+    }
+    fn check(&self, scene: &SceneContext) -> Result<(), String> {
+        if scene.scene.outflow.is_none() {
+            return Err(
+                "effect `outflow` needs an `outflow: Some(OutflowBoundary(...))` section".into(),
+            );
+        }
+        Ok(())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        let scene = builder.scene;
+        builder.world.insert_resource(Outflow {
+            x: scene.outflow.as_ref().expect("checked").x_m,
+            domain_min: vector(scene.domain.min_m),
+            domain_max: vector(scene.domain.max_m),
+            fluid_removed_total: 0,
+            grains_removed_total: 0,
+        });
+        builder
+            .add_metric("n_outflow_total")
+            .add_metric("n_grains_out_total");
+        builder
+            .add_systems(Stage::Integrate, drain_outflow.after(feed_inflow))
+            .add_systems(Stage::Measure, measure_outflow);
+    }
+}
+
+/// System: water emitted so far.
+pub fn measure_inflow(inflow: Res<Inflow>, mut metrics: ResMut<Metrics>) {
+    metrics.set("n_inflow_total", inflow.emitted_total as f64);
+}
+
+/// System: water and grains removed so far.
+pub fn measure_outflow(outflow: Res<Outflow>, mut metrics: ResMut<Metrics>) {
+    metrics.set("n_outflow_total", outflow.fluid_removed_total as f64);
+    metrics.set("n_grains_out_total", outflow.grains_removed_total as f64);
+}

@@ -1,0 +1,207 @@
+//! Effects of the fluid–sand coupling: `bed_as_wall` (eq. 8), `drag`, `lift`, `near_bed_correction` (eqs. 16–21), `bed_release`.
+
+use bevy_ecs::prelude::*;
+
+use super::requires_fluid;
+use crate::metrics::Metrics;
+use crate::plugin::{Plugin, SceneContext, SimulationBuilder};
+use crate::schedule::Stage;
+use scour_systems::components::Phase;
+use scour_systems::coupling::bed_release::{BedRelease, ReleaseCriterion, release_from_bed};
+use scour_systems::coupling::{CouplingParameters, LocalFluidSamples, transfer_fluid_forces};
+use scour_systems::emps::EmpsParameters;
+use scour_systems::emps::reference::hexagonal_lattice_sum;
+use scour_systems::kernels::NumberDensityWeight;
+use scour_systems::kernels::{SmoothWeight, Weight};
+use scour_systems::particles::ParticleBuffers;
+
+fn requires_fluid_and_sand(scene: &SceneContext, effect: &str) -> Result<(), String> {
+    requires_fluid(scene, effect)?;
+    if scene.count(Phase::Solid) == 0 {
+        return Err(format!(
+            "effect `{effect}` needs sand grains, and the scene has none"
+        ));
+    }
+    if !scene.scene.effects.iter().any(|e| e == "dem_contacts") {
+        return Err(format!(
+            "effect `{effect}` needs the `dem_contacts` effect, which moves the grains"
+        ));
+    }
+    Ok(())
+}
+
+/// `ns0` of eq. 8: number density of a hexagonal packing of the scene's grains at the
+/// number-density radius.
+pub fn packed_number_density(scene: &crate::scene::Scene) -> f64 {
+    let l0 = scene.numerics.particle_spacing_m;
+    let weight = NumberDensityWeight {
+        re: scene.numerics.number_density_radius_factor * l0,
+    };
+    let diameter = scene.materials.sand.as_ref().map_or(l0, |s| s.diameter_m);
+    hexagonal_lattice_sum(diameter, weight.re, |r| weight.weight(r))
+}
+
+/// `bed_as_wall`: bed-bound grains are wall particles for the water, their number
+/// density scaled by `n0/ns0` so that the packed bed looks as dense as a lattice wall
+/// (eq. 8).
+pub struct BedAsWallEffect;
+
+impl Plugin for BedAsWallEffect {
+    fn effect(&self) -> &'static str {
+        "bed_as_wall"
+    }
+    fn summary(&self) -> &'static str {
+        "bed-bound grains are walls for the water, scaled by n0/ns0 (eq. 8)"
+    }
+    fn check(&self, scene: &SceneContext) -> Result<(), String> {
+        requires_fluid_and_sand(scene, self.effect())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        let n0 = builder.world.resource::<EmpsParameters>().reference.n0;
+        let ns0 = packed_number_density(builder.scene);
+        let mut particles = builder.world.resource_mut::<ParticleBuffers>();
+        particles.bed_is_wall = true;
+        particles.bed_density_scale = n0 / ns0;
+    }
+}
+
+/// Adds the fluid-force transfer once, for whichever of `drag`, `lift` and
+/// `near_bed_correction` is built first, and returns its parameters.
+fn coupling<'a>(builder: &'a mut SimulationBuilder) -> Mut<'a, CouplingParameters> {
+    if !builder.world.contains_resource::<CouplingParameters>() {
+        let scene = builder.scene;
+        let l0 = scene.numerics.particle_spacing_m;
+        let water = &scene.materials.water;
+        builder.world.insert_resource(CouplingParameters {
+            drag: false,
+            lift: false,
+            near_bed_correction: false,
+            lift_coefficient: scene.coupling.lift_coefficient,
+            fluid_density: water.density_kg_m3,
+            kinematic_viscosity: water.kinematic_viscosity_m2_s,
+            velocity_weight: SmoothWeight {
+                re: scene.coupling.fluid_velocity_radius_factor * l0,
+            },
+            density_weight: NumberDensityWeight {
+                re: scene.numerics.number_density_radius_factor * l0,
+            },
+            packed_number_density: packed_number_density(scene),
+        });
+        builder.world.insert_resource(LocalFluidSamples::default());
+        builder.add_systems(Stage::FluidForceTransfer, transfer_fluid_forces);
+    }
+    builder.world.resource_mut::<CouplingParameters>()
+}
+
+/// `drag`: Schiller–Naumann drag on the grains (eqs. 16–17, 19–20).
+pub struct DragEffect;
+
+impl Plugin for DragEffect {
+    fn effect(&self) -> &'static str {
+        "drag"
+    }
+    fn summary(&self) -> &'static str {
+        "Schiller-Naumann drag on the grains (eqs. 16-17, fluid velocity eqs. 19-20)"
+    }
+    fn check(&self, scene: &SceneContext) -> Result<(), String> {
+        requires_fluid_and_sand(scene, self.effect())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        coupling(builder).drag = true;
+    }
+}
+
+/// `lift`: lift on the grains, perpendicular to the relative velocity, away from the
+/// bed (eq. 18).
+pub struct LiftEffect;
+
+impl Plugin for LiftEffect {
+    fn effect(&self) -> &'static str {
+        "lift"
+    }
+    fn summary(&self) -> &'static str {
+        "lift on the grains, C_L = 0.2, perpendicular to the relative velocity (eq. 18)"
+    }
+    fn check(&self, scene: &SceneContext) -> Result<(), String> {
+        requires_fluid_and_sand(scene, self.effect())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        coupling(builder).lift = true;
+    }
+}
+
+/// `near_bed_correction`: eq. 21 on the fluid velocity of grains at the bed.
+pub struct NearBedCorrectionEffect;
+
+impl Plugin for NearBedCorrectionEffect {
+    fn effect(&self) -> &'static str {
+        "near_bed_correction"
+    }
+    fn summary(&self) -> &'static str {
+        "bed-tangential fluid velocity at a bed grain scaled by n_s/ns0 (eq. 21)"
+    }
+    fn check(&self, scene: &SceneContext) -> Result<(), String> {
+        requires_fluid_and_sand(scene, self.effect())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        coupling(builder).near_bed_correction = true;
+    }
+}
+
+/// `bed_release`: bed-bound grains that have moved more than a fraction of their
+/// diameter from rest leave the bed (and stop being walls for the water).
+pub struct BedReleaseEffect;
+
+impl Plugin for BedReleaseEffect {
+    fn effect(&self) -> &'static str {
+        "bed_release"
+    }
+    fn summary(&self) -> &'static str {
+        "bed-bound grains that lose contact with the bed (or move a fraction of d) leave it"
+    }
+    fn check(&self, scene: &SceneContext) -> Result<(), String> {
+        if scene.count(Phase::Solid) == 0
+            || !scene.scene.effects.iter().any(|e| e == "dem_contacts")
+        {
+            return Err(
+                "effect `bed_release` needs sand grains and the `dem_contacts` effect".into(),
+            );
+        }
+        Ok(())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        let criterion = match builder.scene.coupling.release {
+            crate::scene::Release::ContactLoss => ReleaseCriterion::ContactLoss,
+            crate::scene::Release::Displacement { fraction } => {
+                ReleaseCriterion::Displacement(fraction)
+            }
+        };
+        builder.world.insert_resource(BedRelease {
+            criterion,
+            rest_position: Vec::new(),
+            released_total: 0,
+        });
+        builder
+            .add_metric("n_bed_bound")
+            .add_metric("n_released_total");
+        builder
+            .add_systems(Stage::BedRelease, release_from_bed)
+            .add_systems(Stage::Measure, measure_bed);
+    }
+}
+
+/// System: grains still in the bed, and grains released so far.
+pub fn measure_bed(
+    particles: Res<ParticleBuffers>,
+    release: Res<BedRelease>,
+    mut metrics: ResMut<Metrics>,
+) {
+    let bed_bound = particles
+        .phase
+        .iter()
+        .zip(&particles.bed_bound)
+        .filter(|(phase, bed)| **phase == Phase::Solid && **bed)
+        .count();
+    metrics.set("n_bed_bound", bed_bound as f64);
+    metrics.set("n_released_total", release.released_total as f64);
+}

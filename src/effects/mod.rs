@@ -1,0 +1,80 @@
+//! The engine core and the built-in effects, registered through the public plug-in
+//! API like any researcher's plug-in.
+//!
+//! | effect | systems | stage |
+//! |---|---|---|
+//! | (core) | `gather_particles`, `update_neighbor_grid`, `predict_fluid`, `check_finite_state`, `scatter_particles`, `measure_state`, `measure_probes` | every stage it names |
+//! | `gravity` | `apply_gravity` | body forces |
+//! | `viscosity` | `apply_viscosity` (eq. 12) | viscous forces |
+//! | `emps_pressure` | `solve_pressure` (eqs. 8–11) | pressure |
+//! | `stability_monitor` | `check_speed_bounds` (particle Courant bound, runaway speed) | check |
+//! | `bed_as_wall` | (bed-bound grains are walls for the water, eq. 8 scaling `n0/ns0`) | gather |
+//! | `drag`, `lift`, `near_bed_correction` | `transfer_fluid_forces` (eqs. 16–21) | fluid-force transfer |
+//! | `bed_release` | `release_from_bed`, `measure_bed` | bed release, measure |
+//! | `inflow` | `feed_inflow` | integrate |
+//! | `outflow` | `drain_outflow` | integrate |
+//! | `scour_metrics` | `measure_scour`, `write_bed_profile` (see [`crate::scour_outputs`]) | measure, record |
+//! | `recorder` | `record_frame`, `finish_recording` (see [`crate::recorder`]) | record, finish |
+//! | `dem_contacts` | `gather_spin`, `step_sand` (eqs. 3–4, 13–15), `scatter_spin`, `measure_sand` | gather, DEM contacts, scatter, measure |
+
+mod boundaries;
+mod core;
+mod coupling;
+mod fluid;
+mod sand;
+mod stability;
+
+pub use boundaries::{InflowEffect, OutflowEffect, measure_inflow, measure_outflow};
+pub use core::Core;
+pub use coupling::{
+    BedAsWallEffect, BedReleaseEffect, DragEffect, LiftEffect, NearBedCorrectionEffect,
+    measure_bed, packed_number_density,
+};
+pub use fluid::{EmpsPressureEffect, GravityEffect, ViscosityEffect};
+pub use sand::{
+    DemContactsEffect, DemTiming, SAND_COLUMNS, dem_timing, measure_sand, sand_properties,
+};
+pub use stability::StabilityMonitorEffect;
+
+use crate::plugin::{Registry, SceneContext};
+use scour_systems::components::Phase;
+
+/// Registers the core and every built-in effect.
+pub fn register_builtin(registry: &mut Registry) {
+    registry
+        .register_core(Core)
+        .register(GravityEffect)
+        .register(ViscosityEffect)
+        .register(EmpsPressureEffect)
+        .register(DemContactsEffect)
+        .register(crate::recorder::RecorderEffect)
+        .register(StabilityMonitorEffect)
+        .register(BedAsWallEffect)
+        .register(DragEffect)
+        .register(LiftEffect)
+        .register(NearBedCorrectionEffect)
+        .register(BedReleaseEffect)
+        .register(InflowEffect)
+        .register(OutflowEffect)
+        .register(crate::scour_outputs::ScourMetricsEffect);
+}
+
+fn requires_moving_particles(scene: &SceneContext, effect: &str) -> Result<(), String> {
+    if scene.count(Phase::Fluid) == 0 && scene.count(Phase::Solid) == 0 {
+        Err(format!(
+            "effect `{effect}` needs fluid particles or sand grains, and the scene has neither"
+        ))
+    } else {
+        Ok(())
+    }
+}
+
+fn requires_fluid(scene: &SceneContext, effect: &str) -> Result<(), String> {
+    if scene.count(Phase::Fluid) == 0 {
+        Err(format!(
+            "effect `{effect}` needs fluid particles, and the scene has none (add a fluid region)"
+        ))
+    } else {
+        Ok(())
+    }
+}
