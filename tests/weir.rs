@@ -105,3 +105,39 @@ fn weir_case2_short_run_writes_every_output_and_the_hole_deepens() {
     // One row per bin (5 mm over the 0.79 m bed) per output time (0, 0.05, ..., 0.5 s).
     assert_eq!(profile.lines().count() - 1, 158 * 11);
 }
+
+/// A coupled run with inflow, outflow, DEM and bed release writes the same bytes with
+/// one and with two threads (spawning, despawning and re-sorting included).
+#[test]
+fn weir_case1_outputs_are_byte_identical_with_one_and_two_threads() {
+    let dir = scratch_dir("weir_threads");
+    let mut outputs = Vec::new();
+    for threads in ["1", "2"] {
+        let out = dir.join(format!("threads{threads}"));
+        let status = Command::new(env!("CARGO_BIN_EXE_scour"))
+            .args([
+                "run",
+                "--quiet",
+                "--until",
+                "0.3",
+                "--threads",
+                threads,
+                "--out",
+            ])
+            .arg(&out)
+            .arg(repo_path("scenes/weir_case1.ron"))
+            .status()
+            .unwrap();
+        assert!(status.success());
+        let read = |name: &str| std::fs::read(out.join(name)).unwrap();
+        outputs.push((read("metrics.csv"), read("bed_profile.csv")));
+    }
+    assert!(
+        outputs[0].0 == outputs[1].0,
+        "metrics.csv differs between 1 and 2 threads"
+    );
+    assert!(
+        outputs[0].1 == outputs[1].1,
+        "bed_profile.csv differs between 1 and 2 threads"
+    );
+}
