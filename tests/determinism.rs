@@ -1,0 +1,66 @@
+//! Regression hash of the state: the dam break after 2 000 steps, hashed bit for bit
+//! (FNV-1a over every particle's id, position and velocity in id order) against a
+//! stored value. Any change of the numbers fails here.
+
+mod common;
+
+use common::{scene, with_threads};
+use scour::prelude::*;
+use scour_systems::components::{ParticleId, Position, Velocity};
+
+/// Update this, deliberately, when the physics changes on purpose: run
+/// `cargo test --release --test determinism -- --nocapture` and copy the hash it
+/// prints, saying in the commit message why the numbers changed.
+const EXPECTED_HASH: u64 = 0x83f49cb369cdb632;
+
+fn fnv1a(hash: u64, bytes: &[u8]) -> u64 {
+    bytes
+        .iter()
+        .fold(hash, |h, &b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3))
+}
+
+fn state_hash(simulation: &mut Simulation) -> u64 {
+    let mut query = simulation
+        .world_mut()
+        .query::<(&ParticleId, &Position, &Velocity)>();
+    let mut state: Vec<(u32, [u64; 4])> = query
+        .iter(simulation.world())
+        .map(|(id, x, u)| {
+            (
+                id.0,
+                [
+                    x.0.x.to_bits(),
+                    x.0.y.to_bits(),
+                    u.0.x.to_bits(),
+                    u.0.y.to_bits(),
+                ],
+            )
+        })
+        .collect();
+    state.sort_unstable_by_key(|s| s.0);
+    state.iter().fold(0xcbf2_9ce4_8422_2325, |h, (id, bits)| {
+        bits.iter().fold(fnv1a(h, &id.to_le_bytes()), |h, b| {
+            fnv1a(h, &b.to_le_bytes())
+        })
+    })
+}
+
+#[test]
+fn dam_break_state_after_2000_steps_matches_the_stored_hash() {
+    for threads in [1, 2] {
+        let hash = with_threads(threads, || {
+            let mut simulation =
+                Simulation::new(scene("scenes/dam_break.ron"), &Registry::default()).unwrap();
+            for _ in 0..2000 {
+                simulation.step();
+            }
+            state_hash(&mut simulation)
+        });
+        println!("state hash with {threads} thread(s): {hash:#018x}");
+        assert_eq!(
+            hash, EXPECTED_HASH,
+            "the dam-break state changed ({threads} thread(s)): if the physics changed on purpose, set \
+             EXPECTED_HASH in tests/determinism.rs to {hash:#018x} and say why in the commit"
+        );
+    }
+}
