@@ -9,9 +9,7 @@
 
 mod common;
 
-use std::process::Command;
-
-use common::{repo_path, scene, scratch_dir, simulate, with_threads};
+use common::{repo_path, run_outputs, scene, scratch_dir, simulate, with_threads};
 
 const COLUMN_WIDTH_M: f64 = 0.146;
 
@@ -57,29 +55,15 @@ fn surge_front_within_15_percent_of_koshizuka_oka_up_to_t_3() {
 #[test]
 fn metrics_are_byte_identical_with_one_and_two_threads() {
     let dir = scratch_dir("dam_break_threads");
-    let mut outputs = Vec::new();
-    for threads in [1, 2] {
-        let out = dir.join(format!("threads{threads}"));
-        let status = Command::new(env!("CARGO_BIN_EXE_scour"))
-            .args([
-                "run",
-                "--quiet",
-                "--until",
-                "0.1",
-                "--threads",
-                &threads.to_string(),
-                "--out",
-            ])
-            .arg(&out)
-            .arg(repo_path("scenes/dam_break.ron"))
-            .status()
-            .unwrap();
-        assert!(status.success());
-        outputs.push(std::fs::read(out.join("metrics.csv")).unwrap());
-    }
-    assert!(outputs[0].len() > 1000);
-    assert!(
-        outputs[0] == outputs[1],
-        "metrics.csv differs between 1 and 2 threads"
-    );
+    let [one, two] = [1, 2].map(|threads| {
+        run_outputs(
+            "scenes/dam_break.ron",
+            0.1,
+            threads,
+            &dir.join(format!("threads{threads}")),
+            &["metrics.csv"],
+        )
+    });
+    assert!(one[0].len() > 1000);
+    assert!(one == two, "metrics.csv differs between 1 and 2 threads");
 }

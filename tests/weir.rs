@@ -12,7 +12,7 @@ mod common;
 
 use std::process::Command;
 
-use common::{repo_path, scene, scratch_dir, simulate, with_threads};
+use common::{repo_path, run_outputs, scene, scratch_dir, simulate, with_threads};
 
 #[test]
 fn weir_case1_balances_the_water_exactly_and_the_jet_erodes_the_bed() {
@@ -111,33 +111,22 @@ fn weir_case2_short_run_writes_every_output_and_the_hole_deepens() {
 #[test]
 fn weir_case1_outputs_are_byte_identical_with_one_and_two_threads() {
     let dir = scratch_dir("weir_threads");
-    let mut outputs = Vec::new();
-    for threads in ["1", "2"] {
+    let [one, two] = [1, 2].map(|threads| {
         let out = dir.join(format!("threads{threads}"));
-        let status = Command::new(env!("CARGO_BIN_EXE_scour"))
-            .args([
-                "run",
-                "--quiet",
-                "--until",
-                "0.3",
-                "--threads",
-                threads,
-                "--out",
-            ])
-            .arg(&out)
-            .arg(repo_path("scenes/weir_case1.ron"))
-            .status()
-            .unwrap();
-        assert!(status.success());
-        let read = |name: &str| std::fs::read(out.join(name)).unwrap();
-        outputs.push((read("metrics.csv"), read("bed_profile.csv")));
-    }
+        run_outputs(
+            "scenes/weir_case1.ron",
+            0.3,
+            threads,
+            &out,
+            &["metrics.csv", "bed_profile.csv"],
+        )
+    });
     assert!(
-        outputs[0].0 == outputs[1].0,
+        one[0] == two[0],
         "metrics.csv differs between 1 and 2 threads"
     );
     assert!(
-        outputs[0].1 == outputs[1].1,
+        one[1] == two[1],
         "bed_profile.csv differs between 1 and 2 threads"
     );
 }

@@ -44,3 +44,33 @@ pub fn scratch_dir(name: &str) -> PathBuf {
     std::fs::create_dir_all(&dir).unwrap();
     dir
 }
+
+/// Runs `scour run` on a shipped scene up to `until_s` with `threads` threads into
+/// `out`, and returns the bytes of each of `files` written there.
+pub fn run_outputs(
+    scene: &str,
+    until_s: f64,
+    threads: usize,
+    out: &std::path::Path,
+    files: &[&str],
+) -> Vec<Vec<u8>> {
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_scour"))
+        .args([
+            "run",
+            "--quiet",
+            "--until",
+            &until_s.to_string(),
+            "--threads",
+            &threads.to_string(),
+            "--out",
+        ])
+        .arg(out)
+        .arg(repo_path(scene))
+        .status()
+        .expect("scour runs");
+    assert!(status.success(), "scour run {scene} failed");
+    files
+        .iter()
+        .map(|f| std::fs::read(out.join(f)).unwrap_or_else(|e| panic!("{f}: {e}")))
+        .collect()
+}
