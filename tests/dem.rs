@@ -51,6 +51,16 @@ fn closed_form(nominal_e: f64, effective_mass: f64) -> (f64, f64) {
     (-velocity_ratio, duration)
 }
 
+/// A free grain at `at` (m) moving at `velocity` (m/s).
+fn moving_grain(at: (f64, f64), velocity: (f64, f64)) -> Grain {
+    Grain {
+        at,
+        velocity_m_s: velocity,
+        angular_velocity_rad_s: 0.0,
+        bed_bound: false,
+    }
+}
+
 /// The collision scene with one nominal restitution, resolved finely (1 µs steps).
 fn collision_scene(e: f64, grains: Vec<Grain>) -> SceneSource {
     let mut source = scene("scenes/dem_collision.ron");
@@ -104,18 +114,8 @@ fn assert_within_one_percent(what: &str, measured: f64, expected: f64) {
 fn head_on_collision_matches_the_no_pull_closed_form() {
     for e in [0.1, 0.5, 0.9] {
         let grains = vec![
-            Grain {
-                at: (0.05, 0.05),
-                velocity_m_s: (0.5, 0.0),
-                angular_velocity_rad_s: 0.0,
-                bed_bound: false,
-            },
-            Grain {
-                at: (0.0555, 0.05),
-                velocity_m_s: (-0.5, 0.0),
-                angular_velocity_rad_s: 0.0,
-                bed_bound: false,
-            },
+            moving_grain((0.05, 0.05), (0.5, 0.0)),
+            moving_grain((0.0555, 0.05), (-0.5, 0.0)),
         ];
         let mut simulation =
             Simulation::new(collision_scene(e, grains), &Registry::default()).unwrap();
@@ -137,12 +137,7 @@ fn head_on_collision_matches_the_no_pull_closed_form() {
 #[test]
 fn wall_impact_matches_the_no_pull_closed_form() {
     for e in [0.1, 0.5, 0.9] {
-        let grains = vec![Grain {
-            at: (0.145, 0.05),
-            velocity_m_s: (0.5, 0.0),
-            angular_velocity_rad_s: 0.0,
-            bed_bound: false,
-        }];
+        let grains = vec![moving_grain((0.145, 0.05), (0.5, 0.0))];
         let mut simulation =
             Simulation::new(collision_scene(e, grains), &Registry::default()).unwrap();
         let history = velocities(&mut simulation, 8000);
@@ -181,12 +176,7 @@ fn floor_scene(gravity: Vector, v0: f64) -> SceneSource {
     let omega = phase / (CONTACT_DURATION * (1.0 - zeta * zeta).sqrt());
     let stiffness = 0.5 * grain_mass() * omega * omega;
     let overlap = grain_mass() * -gravity.y / stiffness;
-    source.scene.grains = vec![Grain {
-        at: (0.0, 0.5 * DIAMETER - overlap),
-        velocity_m_s: (v0, 0.0),
-        angular_velocity_rad_s: 0.0,
-        bed_bound: false,
-    }];
+    source.scene.grains = vec![moving_grain((0.0, 0.5 * DIAMETER - overlap), (v0, 0.0))];
     source
 }
 
@@ -372,18 +362,8 @@ fn tangential_history_survives_neighbour_rebuilds_and_resorting() {
 #[test]
 fn grains_larger_than_the_fluid_radius_still_collide() {
     let grains = vec![
-        Grain {
-            at: (0.05, 0.05),
-            velocity_m_s: (0.5, 0.0),
-            angular_velocity_rad_s: 0.0,
-            bed_bound: false,
-        },
-        Grain {
-            at: (0.10, 0.05),
-            velocity_m_s: (-0.5, 0.0),
-            angular_velocity_rad_s: 0.0,
-            bed_bound: false,
-        },
+        moving_grain((0.05, 0.05), (0.5, 0.0)),
+        moving_grain((0.10, 0.05), (-0.5, 0.0)),
     ];
     let mut source = collision_scene(0.5, grains);
     source
@@ -406,4 +386,36 @@ fn grains_larger_than_the_fluid_radius_still_collide() {
         "rebound {} against {expected}",
         b.x - a.x
     );
+}
+
+/// Grain metrics follow a re-sort made by an earlier measurement (a probe refreshing
+/// the grid): the energies of the same state must not change when the buffers are
+/// reversed and the grid rebuilt during the observation.
+#[test]
+fn sand_metrics_after_a_resort_by_a_probe_read_the_right_grains() {
+    let mut source = scene("scenes/sand_pile.ron");
+    source.scene.probes.push(scour::scene::Probe::SurgeFront {
+        name: "front".into(),
+    });
+    let mut simulation = Simulation::new(source, &Registry::default()).unwrap();
+    for _ in 0..2000 {
+        simulation.step();
+    }
+    let energy = |s: &mut Simulation| {
+        let m = s.observe();
+        (
+            m.get("solid_kinetic_energy_j").unwrap(),
+            m.get("solid_rotational_energy_j").unwrap(),
+        )
+    };
+    let before = energy(&mut simulation);
+    assert!(before.0 > 0.0, "the pile should still be moving");
+    {
+        let world = simulation.world_mut();
+        let n = world.resource::<ParticleBuffers>().len();
+        let reverse: Vec<u32> = (0..n as u32).rev().collect();
+        world.resource_mut::<ParticleBuffers>().permute(&reverse);
+        world.resource_mut::<NeighborGrid>().force_rebuild = true;
+    }
+    assert_eq!(energy(&mut simulation), before);
 }

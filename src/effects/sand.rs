@@ -17,6 +17,7 @@ use scour_systems::dem::{
     DemState, SandProperties, damping_ratio_of, gather_spin, grain_energies, scatter_spin,
     step_sand, wall_segments,
 };
+use scour_systems::neighbors::NeighborGrid;
 use scour_systems::neighbors::update_neighbor_grid;
 use scour_systems::particles::{ParticleBuffers, gather_particles, scatter_particles};
 use scour_systems::real::Vector;
@@ -220,9 +221,12 @@ pub const SAND_COLUMNS: [&str; 4] = [
 /// energies of translation and rotation (J, spheres).
 pub fn measure_sand(
     particles: Res<ParticleBuffers>,
-    dem: Res<DemState>,
+    neighbors: Res<NeighborGrid>,
+    mut dem: ResMut<DemState>,
     mut metrics: ResMut<Metrics>,
 ) {
+    // A measurement before this one (probes) may have re-sorted the buffers.
+    dem.follow_grid(&particles, &neighbors);
     let (translation, rotation) = grain_energies(&particles, &dem);
     let overlap = dem.max_overlap.iter().copied().fold(0.0, f64::max);
     metrics.set("contact_count", dem.contact_count() as f64);

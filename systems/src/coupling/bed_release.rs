@@ -108,9 +108,8 @@ pub fn release_from_bed(
     mut dem: ResMut<DemState>,
     mut release: ResMut<BedRelease>,
 ) {
-    if refresh_neighbor_grid(&mut particles, &mut neighbors) {
-        dem.locate_grains(&particles);
-    }
+    refresh_neighbor_grid(&mut particles, &mut neighbors);
+    dem.follow_grid(&particles, &neighbors);
     let release = &mut *release;
     if release.rest_position.is_empty() {
         release.rest_position = dem

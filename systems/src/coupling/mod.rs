@@ -98,9 +98,8 @@ pub fn transfer_fluid_forces(
     parameters: Res<CouplingParameters>,
     mut samples: ResMut<LocalFluidSamples>,
 ) {
-    if refresh_neighbor_grid(&mut particles, &mut neighbors) {
-        dem.locate_grains(&particles);
-    }
+    refresh_neighbor_grid(&mut particles, &mut neighbors);
+    dem.follow_grid(&particles, &neighbors);
     let dem = &mut *dem;
     samples.0.resize(dem.grains(), LocalFluid::default());
     sample_local_fluid(

@@ -227,6 +227,16 @@ impl DemState {
         self.history.len()
     }
 
+    /// Brings the grain slots up to date after any re-sort of the buffers since the last
+    /// call (every user of [`Self::slot_of_grain`] calls this first: any stage may
+    /// rebuild the grid).
+    pub fn follow_grid(&mut self, particles: &ParticleBuffers, neighbors: &NeighborGrid) {
+        if self.grid_builds_seen != neighbors.builds {
+            self.locate_grains(particles);
+            self.grid_builds_seen = neighbors.builds;
+        }
+    }
+
     /// Re-reads the slot of every grain from the buffers; grains no longer there get
     /// [`NO_SLOT`] and take no further part.
     pub fn locate_grains(&mut self, particles: &ParticleBuffers) {
@@ -439,10 +449,7 @@ pub fn step_sand(
     let dt = clock.dt_s / dem.substeps as Real;
     for _ in 0..dem.substeps {
         refresh_neighbor_grid(&mut particles, &mut neighbors);
-        if dem.grid_builds_seen != neighbors.builds {
-            dem.locate_grains(&particles);
-            dem.grid_builds_seen = neighbors.builds;
-        }
+        dem.follow_grid(&particles, &neighbors);
         contact_forces(
             &neighbors.grid,
             &particles,
