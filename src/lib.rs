@@ -18,6 +18,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod cli;
 pub mod effects;
 pub mod error;
 pub mod measure;

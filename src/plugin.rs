@@ -2,16 +2,83 @@
 //!
 //! Every effect of a scene's `effects` list is provided by a [`Plugin`] found by name
 //! in the [`Registry`]. The built-in effects are registered through the same API as a
-//! researcher's own: there is no privileged path. A plug-in checks that the scene can
-//! support it, then adds its resources, metrics columns and systems to the named
-//! [`Stage`]s of the schedule.
+//! researcher's own: there is no privileged path. A plug-in names the effects it
+//! [requires](Plugin::requires), may declare a typed [section](Plugin::parameters) of
+//! the scene's `parameters` map, checks that the scene can support it, then adds its
+//! resources, metrics columns and systems to the named [`Stage`]s of the schedule.
+//!
+//! ```
+//! use bevy_ecs::prelude::*;
+//! use scour::plugin::{EffectParameters, ParameterSection};
+//! use scour::prelude::*;
+//! use scour::physics::particles::ParticleBuffers;
+//!
+//! /// `parameters: {"damping": (factor_per_step: 0.99)}`
+//! #[derive(Resource, Clone, Debug, serde::Serialize, serde::Deserialize)]
+//! #[serde(deny_unknown_fields)]
+//! struct DampingParameters {
+//!     /// Velocity factor per step (1).
+//!     factor_per_step: f64,
+//! }
+//!
+//! impl Default for DampingParameters {
+//!     fn default() -> Self {
+//!         Self { factor_per_step: 0.99 }
+//!     }
+//! }
+//!
+//! impl EffectParameters for DampingParameters {
+//!     fn validate(&self) -> Result<(), (&'static str, String)> {
+//!         if (0.0..=1.0).contains(&self.factor_per_step) {
+//!             Ok(())
+//!         } else {
+//!             Err(("factor_per_step", "must lie in [0, 1]".into()))
+//!         }
+//!     }
+//! }
+//!
+//! struct Damping;
+//!
+//! fn damp(mut particles: ResMut<ParticleBuffers>, parameters: Res<DampingParameters>) {
+//!     for u in &mut particles.velocity {
+//!         *u *= parameters.factor_per_step;
+//!     }
+//! }
+//!
+//! impl Plugin for Damping {
+//!     fn effect(&self) -> &'static str {
+//!         "damping"
+//!     }
+//!     fn summary(&self) -> &'static str {
+//!         "damps every velocity by a factor per step"
+//!     }
+//!     fn requires(&self) -> &'static [&'static str] {
+//!         &["gravity"]
+//!     }
+//!     fn parameters(&self) -> Option<ParameterSection> {
+//!         Some(ParameterSection::of::<DampingParameters>())
+//!     }
+//!     fn build(&self, builder: &mut SimulationBuilder) {
+//!         let parameters: DampingParameters = builder.parameters();
+//!         builder.world.insert_resource(parameters);
+//!         builder.add_systems(Stage::Integrate, damp);
+//!     }
+//! }
+//!
+//! let mut registry = Registry::with_builtin_effects();
+//! registry.register(Damping);
+//! ```
 
 use bevy_ecs::prelude::*;
 use bevy_ecs::schedule::ScheduleConfigs;
 use bevy_ecs::system::ScheduleSystem;
 
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+
+use crate::error::SceneError;
 use crate::metrics::Metrics;
-use crate::scene::Scene;
+use crate::scene::{Scene, SceneSource};
 use crate::schedule::{ScheduleKind, Stage};
 use crate::setup::InitialParticles;
 use scour_systems::components::Phase;
@@ -42,15 +109,17 @@ pub struct SimulationBuilder<'a> {
     pub(crate) observe: &'a mut Schedule,
     pub(crate) settle: &'a mut Schedule,
     pub(crate) finish: &'a mut Schedule,
-    pub(crate) output_slots: usize,
+    /// Output slots taken so far in [`Stage::Measure`] and [`Stage::Record`].
+    pub(crate) output_slots: [usize; 2],
+    /// The effect being built (empty for the core).
+    pub(crate) effect: &'static str,
 }
 
-/// The k-th group of output systems (measure and record stages), chained in the order
-/// the plug-ins add them: outputs may re-sort the buffers, so their order is part of
-/// the result and must not be left to the scheduler.
+/// The k-th group of output systems of a stage (measure or record), chained in the
+/// order the plug-ins add them: outputs may re-sort the buffers, so their order is
+/// part of the result and must not be left to the scheduler.
 #[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub struct OutputSlot(pub usize);
-
+pub struct OutputSlot(pub Stage, pub usize);
 impl SimulationBuilder<'_> {
     /// Adds systems to a stage (a set of the step or the observation schedule).
     /// Systems of the measure and record stages run in the order they are added.
@@ -62,13 +131,14 @@ impl SimulationBuilder<'_> {
         let configs: ScheduleConfigs<ScheduleSystem> = systems.into_configs().in_set(stage);
         match stage.schedule() {
             ScheduleKind::Observe => {
-                let slot = OutputSlot(self.output_slots);
-                self.output_slots += 1;
-                if slot.0 == 0 {
+                let taken = &mut self.output_slots[usize::from(stage == Stage::Record)];
+                let slot = OutputSlot(stage, *taken);
+                *taken += 1;
+                if slot.1 == 0 {
                     self.observe.configure_sets(slot.in_set(stage));
                 } else {
                     self.observe
-                        .configure_sets(slot.in_set(stage).after(OutputSlot(slot.0 - 1)));
+                        .configure_sets(slot.in_set(stage).after(OutputSlot(stage, slot.1 - 1)));
                 }
                 self.observe.add_systems(configs.in_set(slot))
             }
@@ -109,6 +179,21 @@ impl SimulationBuilder<'_> {
         self
     }
 
+    /// The parameters of the effect being built: its section of the scene's
+    /// `parameters` map, or the defaults when the scene has none. The section was
+    /// checked against `T` when the scene was validated.
+    ///
+    /// # Panics
+    /// If `T` is not the type the effect declared in [`Plugin::parameters`].
+    pub fn parameters<T: EffectParameters>(&self) -> T {
+        parse_section::<T>(self.scene.parameters.get(self.effect)).unwrap_or_else(|e| {
+            panic!(
+                "effect `{}` reads parameters of a type other than the one it declared: {}",
+                self.effect, e.message
+            )
+        })
+    }
+
     /// Registers a `metrics.csv` column.
     pub fn add_metric(&mut self, name: &str) -> &mut Self {
         self.world.resource_mut::<Metrics>().register(name);
@@ -124,6 +209,17 @@ pub trait Plugin: Send + Sync + 'static {
     /// One line for `scour check` and the list of known effects.
     fn summary(&self) -> &'static str;
 
+    /// Effects that must be listed with this one (checked before anything is built).
+    fn requires(&self) -> &'static [&'static str] {
+        &[]
+    }
+
+    /// The typed section of the scene's `parameters` map that configures the effect,
+    /// if it has one (read in [`Plugin::build`] with [`SimulationBuilder::parameters`]).
+    fn parameters(&self) -> Option<ParameterSection> {
+        None
+    }
+
     /// Refuses a scene that cannot support the effect (e.g. no fluid for a fluid
     /// model). The message is reported against the scene's `effects` field.
     fn check(&self, _scene: &SceneContext) -> Result<(), String> {
@@ -132,6 +228,138 @@ pub trait Plugin: Send + Sync + 'static {
 
     /// Adds the effect's resources, metrics and systems.
     fn build(&self, builder: &mut SimulationBuilder);
+}
+
+/// The typed parameters of an effect: a serde struct (with
+/// `#[serde(deny_unknown_fields)]`, so that a misspelt field is an error) with defaults
+/// for a scene that gives no section.
+pub trait EffectParameters: Serialize + DeserializeOwned + Default + Send + Sync + 'static {
+    /// Checks what the types cannot (ranges, relations): `Err((field, message))`.
+    fn validate(&self) -> Result<(), (&'static str, String)> {
+        Ok(())
+    }
+}
+
+/// What is wrong with a section of `parameters`.
+#[derive(Clone, Debug)]
+pub struct ParameterError {
+    /// The field inside the section, when known.
+    pub field: Option<String>,
+    /// What is wrong.
+    pub message: String,
+}
+
+/// How the engine checks and shows an effect's section of `parameters`; made by
+/// [`ParameterSection::of`] from the section's type.
+#[derive(Clone, Copy)]
+pub struct ParameterSection {
+    resolve: fn(Option<&ron::Value>) -> Result<String, ParameterError>,
+}
+
+impl ParameterSection {
+    /// The section of type `T`.
+    pub fn of<T: EffectParameters>() -> Self {
+        Self {
+            resolve: |value| {
+                parse_section::<T>(value)
+                    .map(|parameters| ron::to_string(&parameters).expect("parameters serialise"))
+            },
+        }
+    }
+
+    /// Checks a section (`None`: the scene gives none) and returns the parameters in
+    /// effect, defaults filled in, as RON.
+    pub fn resolve(&self, value: Option<&ron::Value>) -> Result<String, ParameterError> {
+        (self.resolve)(value)
+    }
+}
+
+fn parse_section<T: EffectParameters>(value: Option<&ron::Value>) -> Result<T, ParameterError> {
+    let parameters = match value {
+        None => T::default(),
+        Some(value) => value.clone().into_rust::<T>().map_err(|e| {
+            let field = match &e {
+                ron::Error::NoSuchStructField { found, .. } => Some(found.clone()),
+                ron::Error::MissingStructField { field, .. } => Some((*field).to_owned()),
+                _ => None,
+            };
+            ParameterError {
+                field,
+                message: e.to_string(),
+            }
+        })?,
+    };
+    parameters
+        .validate()
+        .map_err(|(field, message)| ParameterError {
+            field: Some(field.to_owned()),
+            message,
+        })?;
+    Ok(parameters)
+}
+
+/// Checks the scene's effects against the registry: every effect is known and listed
+/// once, the effects it requires are listed, every section of `parameters` belongs to
+/// a listed effect that declares one and has the declared type.
+pub fn check_effects(source: &SceneSource, registry: &Registry) -> Result<(), SceneError> {
+    let scene = &source.scene;
+    let known = registry.known_effects();
+    for (k, effect) in scene.effects.iter().enumerate() {
+        let Some(plugin) = registry.get(effect) else {
+            return Err(crate::setup::effect_invalid(
+                source,
+                k,
+                format!(
+                    "unknown effect `{effect}`; known effects: {}",
+                    known.join(", ")
+                ),
+            ));
+        };
+        if scene.effects[..k].contains(effect) {
+            return Err(crate::setup::effect_invalid(
+                source,
+                k,
+                format!("effect `{effect}` is listed twice"),
+            ));
+        }
+        if let Some(missing) = plugin
+            .requires()
+            .iter()
+            .find(|r| !scene.effects.iter().any(|e| e == *r))
+        {
+            return Err(crate::setup::effect_invalid(
+                source,
+                k,
+                format!("effect `{effect}` requires the effect `{missing}`; add it to `effects`"),
+            ));
+        }
+    }
+    for (name, value) in &scene.parameters {
+        let field = format!("parameters.{name}");
+        let Some(plugin) = registry.get(name) else {
+            return Err(source.invalid(
+                &field,
+                format!(
+                    "no effect `{name}` is known; known effects: {}",
+                    known.join(", ")
+                ),
+            ));
+        };
+        if !scene.effects.iter().any(|e| e == name) {
+            return Err(source.invalid(
+                &field,
+                format!("parameters of effect `{name}`, which `effects` does not list"),
+            ));
+        }
+        let Some(section) = plugin.parameters() else {
+            return Err(source.invalid(&field, format!("effect `{name}` takes no parameters")));
+        };
+        section.resolve(Some(value)).map_err(|e| match e.field {
+            Some(inner) => source.invalid(&format!("{field}.{inner}"), e.message),
+            None => source.invalid(&field, e.message),
+        })?;
+    }
+    Ok(())
 }
 
 /// The plug-ins a simulation can use: the engine core, which every simulation runs,

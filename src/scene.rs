@@ -6,6 +6,7 @@
 //! `scenes/README.md`. Loading is strict: unknown fields, wrong types and values that
 //! cannot be simulated are errors that name the file, the line and the field path.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -73,6 +74,12 @@ pub struct Scene {
     /// The free outfall (effect `outflow`).
     #[serde(default)]
     pub outflow: Option<OutflowBoundary>,
+    /// Parameters of the effects that declare a section (see
+    /// [`crate::plugin::Plugin::parameters`]), keyed by effect name, e.g.
+    /// `parameters: {"redeposition": (dwell_time_s: 0.05)}`. Each section is checked
+    /// against its plug-in's type when the scene is validated.
+    #[serde(default)]
+    pub parameters: BTreeMap<String, ron::Value>,
 }
 
 /// An inlet that emits water at a unit-width discharge.
@@ -651,6 +658,8 @@ fn find_key(text: &str, key: &str) -> Option<usize> {
         let before_ok =
             at == 0 || !(bytes[at - 1].is_ascii_alphanumeric() || bytes[at - 1] == b'_');
         let rest = text[at + key.len()..].trim_start();
+        // A map key is quoted: `"redeposition": (...)`.
+        let rest = rest.strip_prefix('"').map_or(rest, str::trim_start);
         if before_ok && (rest.starts_with(':') || rest.starts_with('(')) {
             return Some(at);
         }

@@ -83,7 +83,7 @@ pub fn diffusion_number(source: &SceneSource) -> Real {
 }
 
 /// Checks every value that the engine needs, naming the offending field.
-pub fn validate(source: &SceneSource, known_effects: &[&str]) -> Result<(), SceneError> {
+pub fn validate(source: &SceneSource) -> Result<(), SceneError> {
     let scene = &source.scene;
     let bad = |field: &str, message: String| Err(source.invalid(field, message));
     let positive = |field: &str, x: Real| -> Result<(), SceneError> {
@@ -247,25 +247,6 @@ pub fn validate(source: &SceneSource, known_effects: &[&str]) -> Result<(), Scen
                     format!("probe `{name}` at {p:?} lies outside the domain"),
                 );
             }
-        }
-    }
-    for (k, effect) in scene.effects.iter().enumerate() {
-        if !known_effects.contains(&effect.as_str()) {
-            return Err(effect_invalid(
-                source,
-                k,
-                format!(
-                    "unknown effect `{effect}`; known effects: {}",
-                    known_effects.join(", ")
-                ),
-            ));
-        }
-        if scene.effects[..k].contains(effect) {
-            return Err(effect_invalid(
-                source,
-                k,
-                format!("effect `{effect}` is listed twice"),
-            ));
         }
     }
     Ok(())

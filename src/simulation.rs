@@ -4,7 +4,7 @@ use bevy_ecs::prelude::*;
 
 use crate::error::SceneError;
 use crate::metrics::Metrics;
-use crate::plugin::{Registry, SceneContext, SimulationBuilder};
+use crate::plugin::{Registry, SceneContext, SimulationBuilder, check_effects};
 use crate::recorder::{OutputDirectory, RunOutcome, SceneResource};
 use crate::scene::SceneSource;
 use crate::schedule::{ScheduleKind, new_schedule};
@@ -71,7 +71,8 @@ impl Simulation {
     /// Validates the scene, generates its particles, and builds the schedules of the
     /// core and of the scene's effects (in the scene's order).
     pub fn new(source: SceneSource, registry: &Registry) -> Result<Self, BuildError> {
-        validate(&source, &registry.known_effects())?;
+        validate(&source)?;
+        check_effects(&source, registry)?;
         let particles = generate_particles(&source)?;
         let context = SceneContext {
             scene: &source.scene,
@@ -109,13 +110,16 @@ impl Simulation {
                 observe: &mut observe,
                 settle: &mut settle,
                 finish: &mut finish,
-                output_slots: 0,
+                output_slots: [0, 0],
+                effect: "",
             };
             for plugin in registry.core() {
                 plugin.build(&mut builder);
             }
             for effect in &source.scene.effects {
-                registry.get(effect).expect("validated").build(&mut builder);
+                let plugin = registry.get(effect).expect("validated");
+                builder.effect = plugin.effect();
+                plugin.build(&mut builder);
             }
         }
         for schedule in [

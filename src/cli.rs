@@ -1,0 +1,256 @@
+//! The `scour` command line: `scour run`, `scour check`.
+//!
+//! A researcher's own binary gets the same command line with their plug-ins
+//! registered: `scour::cli::main(registry)`.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use crate::effects::dem_timing;
+use crate::prelude::*;
+use crate::schedule::ScheduleKind;
+use crate::setup::{courant_number, diffusion_number};
+use scour_systems::components::Phase;
+use scour_systems::dem::DemState;
+use scour_systems::emps::EmpsParameters;
+
+/// E-MPS/DEM simulation of local scour below weirs and groundsills.
+#[derive(Parser, Debug)]
+#[command(name = "scour", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run a scene; writes DIR/metrics.csv and DIR/summary.json.
+    Run {
+        /// The scene file (RON).
+        scene: PathBuf,
+        /// Output directory (default: runs/<scene file stem>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Stop at this simulated time (s) instead of the scene's end time.
+        #[arg(long)]
+        until: Option<f64>,
+        /// Override a scalar scene field by its path, e.g. numerics.particle_spacing_m=0.004.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Worker threads (default: all cores). Results do not depend on it.
+        #[arg(long)]
+        threads: Option<usize>,
+        /// No progress output.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Validate a scene and print what would run, without running it.
+    Check {
+        /// The scene file (RON).
+        scene: PathBuf,
+        /// Override a scalar scene field by its path.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+}
+
+/// Runs the command line with the plug-ins of `registry`; the exit status is 0 on
+/// success, 2 for a scene the user must fix, 3 for an unstable run, 130 for an
+/// interrupted one, 1 for anything else.
+pub fn main(registry: Registry) -> ExitCode {
+    let cli = Cli::parse();
+    match execute(cli.command, &registry) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("error: {error}");
+            // Bad input is the user's to fix (exit 2); anything else is ours (exit 1).
+            let scene_error = matches!(
+                error.downcast_ref::<BuildError>(),
+                Some(BuildError::Scene(_))
+            ) || error.downcast_ref::<SceneError>().is_some();
+            ExitCode::from(if scene_error { 2 } else { 1 })
+        }
+    }
+}
+
+fn load(scene: &Path, set: &[String], registry: &Registry) -> anyhow::Result<Simulation> {
+    let mut source = SceneSource::load(scene)?;
+    source.apply_overrides(set)?;
+    Ok(Simulation::new(source, registry)?)
+}
+
+fn execute(command: Command, registry: &Registry) -> anyhow::Result<()> {
+    match command {
+        Command::Check { scene, set } => {
+            let simulation = load(&scene, &set, registry)?;
+            print_check(&simulation, registry);
+            Ok(())
+        }
+        Command::Run {
+            scene,
+            out,
+            until,
+            set,
+            threads,
+            quiet,
+        } => {
+            let threads = threads
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()?;
+            let out_dir = out.unwrap_or_else(|| {
+                let stem = scene
+                    .file_stem()
+                    .map_or("scene".into(), |s| s.to_string_lossy().into_owned());
+                PathBuf::from("runs").join(stem)
+            });
+            let options = RunOptions {
+                out_dir,
+                until_s: until,
+                progress: if quiet {
+                    Progress::Quiet
+                } else {
+                    Progress::Auto
+                },
+                threads,
+            };
+            crate::run::install_interrupt_handler();
+            let summary = pool.install(|| -> anyhow::Result<Summary> {
+                let mut simulation = load(&scene, &set, registry)?;
+                run(&mut simulation, &options)
+            })?;
+            eprintln!(
+                "{}: {:?} after {} steps, t = {:.4} s, wall {:.1} s, {:.3e} particle-steps/s; outputs in {}",
+                summary.scene,
+                summary.status,
+                summary.steps,
+                summary.simulated_time_s,
+                summary.wall_time_s,
+                summary.particle_steps_per_s,
+                options.out_dir.display()
+            );
+            if let Some(d) = &summary.diagnosis
+                && summary.status == RunStatus::Unstable
+            {
+                eprintln!(
+                    "unstable: {} at step {} (t = {:.6} s): particle {} ({:?}) at ({:.5}, {:.5}) m: {}",
+                    d.criterion,
+                    d.step,
+                    d.time_s,
+                    d.particle_id,
+                    d.phase,
+                    d.position_m[0],
+                    d.position_m[1],
+                    d.detail
+                );
+                std::process::exit(3);
+            }
+            if summary.status == RunStatus::Interrupted {
+                eprintln!(
+                    "interrupted: outputs finished up to t = {:.4} s",
+                    summary.simulated_time_s
+                );
+                std::process::exit(130);
+            }
+            Ok(())
+        }
+    }
+}
+
+fn print_check(simulation: &Simulation, registry: &Registry) {
+    let source = simulation.source();
+    let scene = &source.scene;
+    let n = &scene.numerics;
+    let counts = simulation.initial_counts();
+    println!("scene: {} ({})", scene.name, source.path.display());
+    let per_phase: Vec<String> = Phase::ALL
+        .iter()
+        .map(|p| format!("{} {}", p.name(), counts[*p as usize]))
+        .collect();
+    println!(
+        "particles: {} (total {})",
+        per_phase.join(", "),
+        counts.iter().sum::<usize>()
+    );
+    let emps = simulation.world().resource::<EmpsParameters>();
+    println!(
+        "particle spacing: {} m; effective radii: number density {} l0, gradient {} l0, Laplacian {} l0",
+        n.particle_spacing_m,
+        n.number_density_radius_factor,
+        n.gradient_radius_factor,
+        n.laplacian_radius_factor
+    );
+    println!(
+        "reference densities: n0 = {:.6}, ng0 = {:.6}, n0 (Laplacian) = {:.6}, lambda0 = {:.6e} m^2",
+        emps.reference.n0, emps.reference.ng0, emps.reference.n0_laplacian, emps.reference.lambda0
+    );
+    println!(
+        "time step: {:e} s; Courant number c*dt/l0 = {:.4} (bound {}); viscous diffusion number nu*dt/l0^2 = {:.3e} (bound {})",
+        n.time_step_s,
+        courant_number(source),
+        n.max_courant_number,
+        diffusion_number(source),
+        n.max_diffusion_number
+    );
+    println!(
+        "sound speed: {} m/s; end time: {} s ({} steps); output every {} s",
+        n.sound_speed_m_s,
+        scene.end_time_s,
+        (scene.end_time_s / n.time_step_s).round(),
+        scene.output.interval_s
+    );
+    if let (Some(sand), Some(dem)) = (
+        &scene.materials.sand,
+        simulation.world().get_resource::<DemState>(),
+    ) {
+        let p = &dem.properties;
+        let timing = dem_timing(p, sand.steps_per_contact, n.time_step_s);
+        println!(
+            "sand: d = {} m, m = {:.4e} kg, I = {:.4e} kg m^2, mu = {}",
+            p.diameter, p.mass, p.inertia, p.grain.friction
+        );
+        for (label, c, (zeta, e)) in [
+            ("grain-grain", &p.grain, timing.grain_zeta_restitution),
+            ("grain-wall", &p.wall, timing.wall_zeta_restitution),
+        ] {
+            println!(
+                "contact {label}: kn = {:.4e} N/m, ks = {:.4e} N/m, eta_n = {:.4e} N s/m, eta_s = {:.4e} N s/m, damping ratio {:.4}, effective restitution {:.4}",
+                c.normal_stiffness,
+                c.tangential_stiffness,
+                c.normal_damping,
+                c.tangential_damping,
+                zeta,
+                e
+            );
+        }
+        println!(
+            "DEM: contact duration {:.4e} s (grain-grain), {:.4e} s (grain-wall); DEM step {:.4e} s; {} sub-steps per step",
+            timing.grain_contact_s, timing.wall_contact_s, timing.dem_step_s, timing.substeps
+        );
+    }
+    println!("effects: {}", scene.effects.join(", "));
+    for effect in &scene.effects {
+        if let Some(section) = registry.get(effect).and_then(|p| p.parameters()) {
+            let parameters = section
+                .resolve(scene.parameters.get(effect))
+                .expect("checked when the simulation was built");
+            println!("parameters of {effect}: {parameters}");
+        }
+    }
+    println!("systems:");
+    for (kind, names) in simulation.system_names() {
+        let label = match kind {
+            ScheduleKind::Prepare => "prepare (once)",
+            ScheduleKind::Step => "step",
+            ScheduleKind::Observe => "observe (output times)",
+            ScheduleKind::Settle => "settle (before the run)",
+            ScheduleKind::Finish => "finish (at the end)",
+        };
+        for name in names {
+            println!("  {label}: {name}");
+        }
+    }
+}
