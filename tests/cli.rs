@@ -366,3 +366,34 @@ fn run_writes_metrics_and_summary() {
     assert!(summary["particle_steps_per_s"].as_f64().unwrap() > 0.0);
     assert!(summary["diagnosis"].is_null());
 }
+
+#[test]
+fn check_shows_the_redeposition_systems_and_parameters_only_when_listed() {
+    let bed = repo_path("scenes/bed_still_water.ron");
+    let without = scour(&["check", bed.to_str().unwrap()]);
+    assert!(without.status.success(), "{}", stderr(&without));
+    let stdout = String::from_utf8_lossy(&without.stdout);
+    assert!(
+        !stdout.contains("redeposit") && !stdout.contains("parameters of"),
+        "{stdout}"
+    );
+    let dir = scratch_dir("cli_redeposition");
+    let text = std::fs::read_to_string(&bed).unwrap().replacen(
+        "\"recorder\",",
+        "\"recorder\", \"redeposition\",",
+        1,
+    );
+    let path = dir.join("with_redeposition.ron");
+    std::fs::write(&path, text).unwrap();
+    let with = scour(&["check", path.to_str().unwrap()]);
+    assert!(with.status.success(), "{}", stderr(&with));
+    let stdout = String::from_utf8_lossy(&with.stdout);
+    for needle in [
+        "parameters of redeposition: (rest_speed_m_s:0.02,dwell_time_s:0.05,min_bed_contacts:2,growth_time_s:0.05)",
+        "step: grow_redeposited_grains",
+        "step: redeposit_grains",
+        "observe (output times): measure_redeposition",
+    ] {
+        assert!(stdout.contains(needle), "`{needle}` missing: {stdout}");
+    }
+}

@@ -1,18 +1,23 @@
-//! Effects of the fluid–sand coupling: `bed_as_wall` (eq. 8), `drag`, `lift`, `near_bed_correction` (eqs. 16–21), `bed_release`.
+//! Effects of the fluid–sand coupling: `bed_as_wall` (eq. 8), `drag`, `lift`,
+//! `near_bed_correction` (eqs. 16–21), `bed_release`, and the plug-in `redeposition`.
 
 use bevy_ecs::prelude::*;
 
 use super::requires_fluid;
 use crate::metrics::Metrics;
-use crate::plugin::{Plugin, SceneContext, SimulationBuilder};
+use crate::plugin::{EffectParameters, ParameterSection, Plugin, SceneContext, SimulationBuilder};
 use crate::schedule::Stage;
 use scour_systems::components::Phase;
 use scour_systems::coupling::bed_release::{BedRelease, ReleaseCriterion, release_from_bed};
+use scour_systems::coupling::redeposition::{
+    Redeposition, RestCriterion, grow_redeposited_grains, redeposit_grains,
+};
 use scour_systems::coupling::{CouplingParameters, LocalFluidSamples, transfer_fluid_forces};
 use scour_systems::emps::EmpsParameters;
 use scour_systems::emps::reference::hexagonal_lattice_sum;
 use scour_systems::kernels::NumberDensityWeight;
 use scour_systems::kernels::{SmoothWeight, Weight};
+use scour_systems::neighbors::update_neighbor_grid;
 use scour_systems::particles::ParticleBuffers;
 
 fn requires_fluid_and_sand(scene: &SceneContext, effect: &str) -> Result<(), String> {
@@ -204,4 +209,100 @@ pub fn measure_bed(
         .count();
     metrics.set("n_bed_bound", bed_bound as f64);
     metrics.set("n_released_total", release.released_total as f64);
+}
+
+/// `parameters: {"redeposition": (...)}`: when a released grain counts as at rest on
+/// the bed.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RedepositionParameters {
+    /// Speed below which a grain is at rest (m/s).
+    pub rest_speed_m_s: f64,
+    /// Time it must rest on the bed before it re-joins it (s).
+    pub dwell_time_s: f64,
+    /// Bed contacts (bed-bound grains and walls) it must touch.
+    pub min_bed_contacts: usize,
+    /// Time over which a re-deposited grain grows into a full wall for the water (s).
+    pub growth_time_s: f64,
+}
+
+impl Default for RedepositionParameters {
+    fn default() -> Self {
+        // About a tenth of the settling speed of a 5 mm grain, held for a few contact
+        // durations (1 ms): a grain rolling over the bed does not re-join it.
+        Self {
+            rest_speed_m_s: 0.02,
+            dwell_time_s: 0.05,
+            min_bed_contacts: 2,
+            growth_time_s: 0.05,
+        }
+    }
+}
+
+impl EffectParameters for RedepositionParameters {
+    fn validate(&self) -> Result<(), (&'static str, String)> {
+        if !(self.rest_speed_m_s.is_finite() && self.rest_speed_m_s > 0.0) {
+            return Err(("rest_speed_m_s", "must be a positive speed (m/s)".into()));
+        }
+        if !(self.dwell_time_s.is_finite() && self.dwell_time_s >= 0.0) {
+            return Err(("dwell_time_s", "must be a non-negative time (s)".into()));
+        }
+        if !(self.growth_time_s.is_finite() && self.growth_time_s >= 0.0) {
+            return Err(("growth_time_s", "must be a non-negative time (s)".into()));
+        }
+        if self.min_bed_contacts == 0 {
+            return Err((
+                "min_bed_contacts",
+                "must be at least 1, or a grain re-joins the bed in mid-water".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// `redeposition`: a released grain that rests on the bed re-joins it (a wall for the
+/// water again, eq. 8), with hysteresis against flicker
+/// ([`scour_systems::coupling::redeposition`]).
+pub struct RedepositionEffect;
+
+impl Plugin for RedepositionEffect {
+    fn effect(&self) -> &'static str {
+        "redeposition"
+    }
+    fn summary(&self) -> &'static str {
+        "released grains at rest on the bed for a dwell time re-join it (not in the paper)"
+    }
+    fn requires(&self) -> &'static [&'static str] {
+        &["bed_release"]
+    }
+    fn parameters(&self) -> Option<ParameterSection> {
+        Some(ParameterSection::of::<RedepositionParameters>())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        let parameters: RedepositionParameters = builder.parameters();
+        builder
+            .world
+            .insert_resource(Redeposition::new(RestCriterion {
+                rest_speed: parameters.rest_speed_m_s,
+                dwell_time: parameters.dwell_time_s,
+                min_bed_contacts: parameters.min_bed_contacts,
+                growth_time: parameters.growth_time_s,
+            }));
+        builder
+            .add_metric("n_redeposited_total")
+            .add_metric("max_state_changes");
+        builder
+            .add_systems(
+                Stage::NeighborBuild,
+                grow_redeposited_grains.after(update_neighbor_grid),
+            )
+            .add_systems(Stage::BedRelease, redeposit_grains.after(release_from_bed))
+            .add_systems(Stage::Measure, measure_redeposition);
+    }
+}
+
+/// System: grains re-deposited so far, and the most state changes of any grain.
+pub fn measure_redeposition(redeposition: Res<Redeposition>, mut metrics: ResMut<Metrics>) {
+    metrics.set("n_redeposited_total", redeposition.redeposited_total as f64);
+    metrics.set("max_state_changes", redeposition.max_state_changes() as f64);
 }

@@ -11,6 +11,7 @@
 //! | `bed_as_wall` | (bed-bound grains are walls for the water, eq. 8 scaling `n0/ns0`) | gather |
 //! | `drag`, `lift`, `near_bed_correction` | `transfer_fluid_forces` (eqs. 16–21) | fluid-force transfer |
 //! | `bed_release` | `release_from_bed`, `measure_bed` | bed release, measure |
+//! | `redeposition` (plug-in, `parameters`) | `redeposit_grains`, `measure_redeposition` | bed release, measure |
 //! | `inflow` | `feed_inflow` | integrate |
 //! | `outflow` | `drain_outflow` | integrate |
 //! | `scour_metrics` | `measure_scour`, `write_bed_profile` (see [`crate::scour_outputs`]) | measure, record |
@@ -28,7 +29,8 @@ pub use boundaries::{InflowEffect, OutflowEffect, measure_inflow, measure_outflo
 pub use core::Core;
 pub use coupling::{
     BedAsWallEffect, BedReleaseEffect, DragEffect, LiftEffect, NearBedCorrectionEffect,
-    measure_bed, packed_number_density,
+    RedepositionEffect, RedepositionParameters, measure_bed, measure_redeposition,
+    packed_number_density,
 };
 pub use fluid::{EmpsPressureEffect, GravityEffect, ViscosityEffect};
 pub use sand::{
@@ -54,6 +56,7 @@ pub fn register_builtin(registry: &mut Registry) {
         .register(LiftEffect)
         .register(NearBedCorrectionEffect)
         .register(BedReleaseEffect)
+        .register(RedepositionEffect)
         .register(InflowEffect)
         .register(OutflowEffect)
         .register(crate::scour_outputs::ScourMetricsEffect);

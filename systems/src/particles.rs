@@ -57,6 +57,11 @@ pub struct ParticleBuffers {
     /// Factor on the particle's contribution to number density (eq. 8): 1 for fluid and
     /// wall particles, `n0/ns0` for bed-bound sand, 0 for the ignored.
     pub density_scale: Vec<Real>,
+    /// Share of its full influence that the particle exerts on the fluid, in the number
+    /// density and the pressure gradient: 1, except while a re-deposited grain grows
+    /// into the bed (0 → 1, [`crate::coupling::redeposition`]), so that a wall never
+    /// appears at once inside the water.
+    pub wall_presence: Vec<Real>,
     /// Bed-bound flag (sand).
     pub bed_bound: Vec<bool>,
     /// Position (m).
@@ -171,6 +176,7 @@ pub fn gather_particles(
             p.phase[s] = phases[k];
             p.bed_bound[s] = beds[k].0;
             (p.role[s], p.density_scale[s]) = fluid_role(phases[k], beds[k].0, scale, bed_is_wall);
+            p.wall_presence[s] = 1.0;
         }
     }
     p.acceleration.fill(Vector::ZERO);
@@ -205,6 +211,7 @@ fn regather(p: &mut ParticleBuffers, query: &mut GatherQuery) {
         p.bed_bound[new_slot] = bed.0;
         (p.role[new_slot], p.density_scale[new_slot]) =
             fluid_role(*phase, bed.0, scale, bed_is_wall);
+        p.wall_presence[new_slot] = 1.0;
         p.position[new_slot] = position.0;
         p.velocity[new_slot] = velocity.0;
     }
@@ -262,6 +269,7 @@ impl ParticleBuffers {
         self.phase.resize(n, Phase::Fluid);
         self.role.resize(n, FluidRole::Fluid);
         self.density_scale.resize(n, 1.0);
+        self.wall_presence.resize(n, 1.0);
         self.bed_bound.resize(n, false);
         self.position.resize(n, Vector::ZERO);
         self.velocity.resize(n, Vector::ZERO);
@@ -282,6 +290,7 @@ impl ParticleBuffers {
         permute(&mut self.phase, order);
         permute(&mut self.role, order);
         permute(&mut self.density_scale, order);
+        permute(&mut self.wall_presence, order);
         permute(&mut self.bed_bound, order);
         permute(&mut self.position, order);
         permute(&mut self.velocity, order);

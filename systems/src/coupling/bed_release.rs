@@ -8,7 +8,8 @@
 //! - [`ReleaseCriterion::Displacement`]: it has moved more than `fraction · d` from its
 //!   rest position, the position it had when the run started (after any settling).
 //!
-//! Released stays released.
+//! Released stays released, unless the `redeposition` plug-in
+//! ([`super::redeposition`]) re-binds the grain.
 
 use bevy_ecs::prelude::*;
 
@@ -32,7 +33,8 @@ pub enum ReleaseCriterion {
 pub struct BedRelease {
     /// The criterion.
     pub criterion: ReleaseCriterion,
-    /// Rest position of each grain (empty until the first step).
+    /// Rest position of each grain (empty until the first step), by grain index; a
+    /// re-deposited grain's is where it re-joined the bed.
     pub rest_position: Vec<Vector>,
     /// Grains released so far.
     pub released_total: u64,

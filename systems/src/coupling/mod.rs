@@ -8,6 +8,7 @@
 //! | [`schiller_naumann_drag`] | drag with the Schiller–Naumann coefficient | 16, 17 |
 //! | [`lift`] | lift, perpendicular to the relative velocity, away from the bed | 18 |
 //! | [`bed_release`] | a grain leaves the bed (criterion of physics.md) | — |
+//! | [`redeposition`] | a released grain at rest on the bed re-joins it (plug-in) | — |
 //!
 //! Buoyancy is the paper's: the grain density is its specific gravity in water,
 //! `ρ_s = R ρ_w`, so that `m g` is already the submerged weight (`F_P` of eq. 3).
@@ -15,6 +16,7 @@
 pub mod bed_release;
 pub mod lift;
 pub mod local_fluid_velocity;
+pub mod redeposition;
 pub mod schiller_naumann_drag;
 
 use bevy_ecs::prelude::*;

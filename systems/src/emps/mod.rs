@@ -113,6 +113,7 @@ pub fn solve_pressure(
         grid,
         &p.position,
         &p.role,
+        &p.wall_presence,
         &p.pressure,
         emps.gradient_weight,
         emps.reference.ng0,

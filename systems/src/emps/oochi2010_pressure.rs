@@ -5,7 +5,9 @@
 //!   makes the free surface without a detection step;
 //! - eq. 10: `wg(r) = re/r − r/re`;
 //! - eq. 11: `⟨∇P⟩_i = d/ng0 Σ_{j≠i} (P_j + P_i)(r_j − r_i)/|r_j − r_i|² wg(|r_j − r_i|)`,
-//!   summed over the pressure-carrying neighbours (fluid and wall, not dummy).
+//!   summed over the pressure-carrying neighbours (fluid and wall, not dummy), each
+//!   term weighted by the neighbour's wall presence (1 but for a re-deposited grain
+//!   growing into the bed, [`crate::coupling::redeposition`]).
 //!
 //! The `(P_i + P_j)` form is repulsive for any positive pressures, which keeps
 //! particles apart; physics.md notes that it over-pushes where neighbourhoods are
@@ -63,6 +65,7 @@ pub fn pressure_acceleration(
     grid: &CellGrid,
     position: &[Vector],
     role: &[FluidRole],
+    wall_presence: &[Real],
     pressure: &[Real],
     weight: GradientWeight,
     ng0: Real,
@@ -83,7 +86,8 @@ pub fn pressure_acceleration(
             let mut gradient = Vector::ZERO;
             grid.for_each_neighbor(position, i, weight.re, |j, offset, r| {
                 if role[j].carries_pressure() {
-                    gradient += offset * ((pressure[j] + pi) * weight.weight(r) / (r * r));
+                    gradient += offset
+                        * (wall_presence[j] * (pressure[j] + pi) * weight.weight(r) / (r * r));
                 }
             });
             *a = gradient * factor;
@@ -126,7 +130,8 @@ mod tests {
             .collect();
         let role = vec![FluidRole::Fluid; pos.len()];
         let mut acc = vec![Vector::ZERO; pos.len()];
-        pressure_acceleration(&grid, &pos, &role, &p, w, ng0, 1000.0, &mut acc);
+        let presence = vec![1.0; pos.len()];
+        pressure_acceleration(&grid, &pos, &role, &presence, &p, w, ng0, 1000.0, &mut acc);
         let c = pos
             .iter()
             .position(|x| (*x - centre_at).length() < 1e-9)

@@ -1,0 +1,224 @@
+//! Re-deposition of eroded sand: a released grain that comes to rest on the bed joins
+//! it again (a plug-in; the paper has no such model and names its absence as the cause
+//! of its excessive downstream degradation, Sec. 4.2).
+//!
+//! A released grain is re-deposited when, for a dwell time `t_dwell` without
+//! interruption,
+//!
+//! ```text
+//! |u_s| < u_rest   and   #{bed-bound grains j : |x_j − x_s| < d} + #{walls touched} ≥ k_min
+//! ```
+//!
+//! It then becomes bed-bound again: a wall for the water with the eq. 8 factor
+//! `n0/ns0` (applied at the next gather, [`crate::particles::fluid_role`]), and a
+//! candidate for release again.
+//!
+//! Released grains are not seen by the water, so water particles sit where the grain
+//! re-joins the bed, as close as a tenth of the spacing. A wall that appeared there at
+//! once would push them with the `1/r` weights of eqs. 8 and 11 and blow the water up.
+//! The grain therefore grows into the bed: for a growth time `t_grow` after it
+//! re-binds, its wall presence `α = t / t_grow` scales its terms in the number density
+//! and the pressure gradient of its fluid neighbours
+//! ([`crate::particles::ParticleBuffers::wall_presence`]), and the water moves aside
+//! smoothly.
+//!
+//! Hysteresis keeps a grain from flickering between the states: binding needs actual
+//! contact (`|x_j − x_s| < d`) with `k_min` partners, slow motion and the dwell, while
+//! release ([`super::bed_release`]) needs the loss of every contact within `1.01 d`,
+//! or a displacement of a fraction of `d` from the position where it was re-bound.
+
+use bevy_ecs::prelude::*;
+
+use crate::clock::StepClock;
+use crate::components::Phase;
+use crate::coupling::bed_release::BedRelease;
+use crate::dem::{DemState, NO_SLOT, wall_contact};
+use crate::neighbors::{CellGrid, NeighborGrid, refresh_neighbor_grid};
+use crate::particles::ParticleBuffers;
+use crate::real::Real;
+
+/// When a released grain counts as at rest on the bed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RestCriterion {
+    /// Speed below which a grain is at rest, `u_rest` (m/s).
+    pub rest_speed: Real,
+    /// Time it must stay at rest on the bed, `t_dwell` (s).
+    pub dwell_time: Real,
+    /// Bed contacts (bed-bound grains and walls) it must have, `k_min`.
+    pub min_bed_contacts: usize,
+    /// Time over which a re-bound grain grows into a full wall for the water,
+    /// `t_grow` (s).
+    pub growth_time: Real,
+}
+
+/// State of the re-deposition: how long each grain has rested, and how often each has
+/// changed state (bound ↔ released), to show that nothing flickers.
+#[derive(Resource, Clone, Debug)]
+pub struct Redeposition {
+    /// The criterion.
+    pub criterion: RestCriterion,
+    /// Time each grain has been at rest on the bed while released (s), by grain index.
+    pub resting_time: Vec<Real>,
+    /// Time since each grain re-joined the bed while it grows into it (s), by grain
+    /// index; infinite when it is not growing.
+    pub growing_for: Vec<Real>,
+    /// Bed-bound flag of each grain at the previous step, by grain index.
+    pub was_bound: Vec<bool>,
+    /// State changes of each grain so far, by grain index.
+    pub state_changes: Vec<u32>,
+    /// Grains re-deposited so far.
+    pub redeposited_total: u64,
+}
+
+impl Redeposition {
+    /// No grain has rested or changed state yet.
+    pub fn new(criterion: RestCriterion) -> Self {
+        Self {
+            criterion,
+            resting_time: Vec::new(),
+            growing_for: Vec::new(),
+            was_bound: Vec::new(),
+            state_changes: Vec::new(),
+            redeposited_total: 0,
+        }
+    }
+
+    /// The most state changes of any grain.
+    pub fn max_state_changes(&self) -> u32 {
+        self.state_changes.iter().copied().max().unwrap_or(0)
+    }
+}
+
+/// Bed contacts of grain `i`: bed-bound grains closer than `diameter` (overlapping)
+/// and wall segments it touches.
+pub fn bed_contacts(
+    grid: &CellGrid,
+    dem: &DemState,
+    particles: &ParticleBuffers,
+    i: usize,
+) -> usize {
+    let d = dem.properties.diameter;
+    let x = particles.position[i];
+    let walls = dem
+        .walls
+        .iter()
+        .enumerate()
+        .filter(|(k, wall)| wall_contact(x, 0.5 * d, *k, wall).is_some())
+        .count();
+    let mut grains = 0;
+    grid.for_each_neighbor(&particles.position, i, d, |j, _, _| {
+        grains += usize::from(particles.phase[j] == Phase::Solid && particles.bed_bound[j]);
+    });
+    walls + grains
+}
+
+/// Advances the resting time of every released grain by `dt` (s), or resets it, and
+/// returns the grain indices whose resting time reached the dwell. Decided on the
+/// flags before the call, so the outcome does not depend on the grains' order.
+pub fn resting_grains(
+    grid: &CellGrid,
+    dem: &DemState,
+    particles: &ParticleBuffers,
+    dt: Real,
+    redeposition: &mut Redeposition,
+) -> Vec<usize> {
+    let criterion = redeposition.criterion;
+    let mut settled = Vec::new();
+    for (grain, &slot) in dem.slot_of_grain.iter().enumerate() {
+        let resting = &mut redeposition.resting_time[grain];
+        if slot == NO_SLOT || particles.bed_bound[slot as usize] {
+            *resting = 0.0;
+            continue;
+        }
+        let i = slot as usize;
+        let at_rest = particles.velocity[i].length() < criterion.rest_speed
+            && bed_contacts(grid, dem, particles, i) >= criterion.min_bed_contacts;
+        *resting = if at_rest { *resting + dt } else { 0.0 };
+        if *resting >= criterion.dwell_time {
+            settled.push(grain);
+        }
+    }
+    settled
+}
+
+/// System, bed-release stage (after the release): re-binds the grains that have
+/// rested on the bed for the dwell time, and counts every grain's state changes.
+pub fn redeposit_grains(
+    mut particles: ResMut<ParticleBuffers>,
+    mut neighbors: ResMut<NeighborGrid>,
+    mut dem: ResMut<DemState>,
+    mut release: ResMut<BedRelease>,
+    mut redeposition: ResMut<Redeposition>,
+    clock: Res<StepClock>,
+) {
+    refresh_neighbor_grid(&mut particles, &mut neighbors);
+    dem.follow_grid(&particles, &neighbors);
+    let grains = dem.slot_of_grain.len();
+    let redeposition = &mut *redeposition;
+    if redeposition.resting_time.len() != grains {
+        redeposition.resting_time.resize(grains, 0.0);
+        redeposition.growing_for.resize(grains, Real::INFINITY);
+        redeposition.state_changes.resize(grains, 0);
+        let bound = |&slot: &u32| slot != NO_SLOT && particles.bed_bound[slot as usize];
+        redeposition.was_bound = dem.slot_of_grain.iter().map(bound).collect();
+    }
+    for (grain, growing) in redeposition.growing_for.iter_mut().enumerate() {
+        let slot = dem.slot_of_grain[grain];
+        if slot == NO_SLOT || !particles.bed_bound[slot as usize] {
+            *growing = Real::INFINITY;
+        } else if *growing < redeposition.criterion.growth_time {
+            *growing += clock.dt_s;
+        }
+    }
+    let settled = resting_grains(&neighbors.grid, &dem, &particles, clock.dt_s, redeposition);
+    for &grain in &settled {
+        let i = dem.slot_of_grain[grain] as usize;
+        particles.bed_bound[i] = true;
+        redeposition.resting_time[grain] = 0.0;
+        redeposition.growing_for[grain] = 0.0;
+        // The displacement criterion measures from where the grain re-joined the bed.
+        if let Some(rest) = release.rest_position.get_mut(grain) {
+            *rest = particles.position[i];
+        }
+    }
+    redeposition.redeposited_total += settled.len() as u64;
+    for (grain, &slot) in dem.slot_of_grain.iter().enumerate() {
+        let bound = slot != NO_SLOT && particles.bed_bound[slot as usize];
+        if bound != redeposition.was_bound[grain] {
+            redeposition.state_changes[grain] += 1;
+            redeposition.was_bound[grain] = bound;
+        }
+    }
+}
+
+/// Wall presence `α = t / t_grow` of a grain that re-joined the bed `t` (s) ago.
+#[inline]
+pub fn wall_presence(growing_for: Real, growth_time: Real) -> Real {
+    if growing_for >= growth_time {
+        1.0
+    } else {
+        growing_for / growth_time
+    }
+}
+
+/// System, neighbour-build stage (after the build): scales the fluid-side terms of
+/// the grains still growing into the bed by their wall presence.
+pub fn grow_redeposited_grains(
+    mut particles: ResMut<ParticleBuffers>,
+    neighbors: Res<NeighborGrid>,
+    mut dem: ResMut<DemState>,
+    redeposition: Res<Redeposition>,
+) {
+    dem.follow_grid(&particles, &neighbors);
+    let growth_time = redeposition.criterion.growth_time;
+    for (grain, &growing) in redeposition.growing_for.iter().enumerate() {
+        let slot = dem.slot_of_grain[grain];
+        if growing >= growth_time || slot == NO_SLOT {
+            continue;
+        }
+        let i = slot as usize;
+        let presence = wall_presence(growing, growth_time);
+        particles.wall_presence[i] = presence;
+        particles.density_scale[i] *= presence;
+    }
+}
