@@ -359,6 +359,21 @@ pub struct Numerics {
     /// fraction of the sound speed.
     #[serde(default = "default_runaway")]
     pub max_speed_over_sound_speed: Real,
+    /// Effect `stability_monitor`: the run stops when a water particle or a grain
+    /// centre lies deeper than this many `l0` behind a wall line.
+    #[serde(default = "default_wall_penetration")]
+    pub max_wall_penetration_factor: Real,
+    /// Effect `stability_monitor`: the run stops when two particles seen by the water
+    /// come closer than this many `l0`.
+    #[serde(default = "default_pair_distance")]
+    pub min_pair_distance_factor: Real,
+}
+
+fn default_wall_penetration() -> Real {
+    0.5
+}
+fn default_pair_distance() -> Real {
+    0.05
 }
 
 fn default_particle_courant() -> Real {

@@ -275,7 +275,10 @@ fn check_prints_counts_numbers_effects_and_ordered_systems() {
             "predict_fluid",
             "solve_pressure",
             "check_finite_state",
+            "remove_escaped_particles",
+            "apply_deferred",
             "check_speed_bounds",
+            "check_particle_placement",
             "scatter_particles"
         ]
     );
@@ -355,7 +358,7 @@ fn run_writes_metrics_and_summary() {
     let mut lines = csv.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "time_s,step,dt_s,n_fluid,n_wall,n_dummy_wall,n_solid,kinetic_energy_j,max_speed_m_s,front_x_m"
+        "time_s,step,dt_s,n_fluid,n_wall,n_dummy_wall,n_solid,kinetic_energy_j,max_speed_m_s,n_escaped_total,front_x_m,max_wall_penetration_over_l0,min_pair_distance_over_l0"
     );
     assert_eq!(lines.count(), 3, "rows at 0, 0.005 and 0.01 s");
     let summary: serde_json::Value =

@@ -1,11 +1,14 @@
 //! The engine core: buffers, neighbour grid, fluid predictor, finiteness check, standard metrics and probes.
 
+use bevy_ecs::prelude::*;
+
 use crate::measure::{ProbeSet, measure_probes, measure_state};
 use crate::plugin::{Plugin, SimulationBuilder};
 use crate::scene::vector;
 use crate::schedule::Stage;
 use crate::setup::STANDARD_COLUMNS;
 use scour_systems::boundaries::ParticleIds;
+use scour_systems::boundaries::domain::{DomainExits, remove_escaped_particles};
 use scour_systems::clock::{Discretisation, StepClock};
 use scour_systems::components::ParticleId;
 use scour_systems::emps::{self, EmpsParameters, ReferenceDensities};
@@ -89,6 +92,12 @@ impl Plugin for Core {
             ..Default::default()
         });
         builder.world.insert_resource(Instability::default());
+        builder.world.insert_resource(DomainExits {
+            min: vector(scene.domain.min_m),
+            max: vector(scene.domain.max_m),
+            fluid_total: 0,
+            grains_total: 0,
+        });
         builder
             .world
             .insert_resource(ProbeSet(scene.probes.clone()));
@@ -101,6 +110,7 @@ impl Plugin for Core {
         for column in STANDARD_COLUMNS {
             builder.add_metric(column);
         }
+        builder.add_metric("n_escaped_total");
         for probe in &scene.probes {
             builder.add_metric(probe.name());
         }
@@ -109,9 +119,12 @@ impl Plugin for Core {
             .add_prepare_systems(Stage::NeighborBuild, update_neighbor_grid)
             .add_systems(Stage::Gather, gather_particles)
             .add_systems(Stage::NeighborBuild, update_neighbor_grid)
-            .add_systems(Stage::Check, check_finite_state)
+            .add_systems(
+                Stage::Check,
+                (check_finite_state, remove_escaped_particles).chain(),
+            )
             .add_systems(Stage::Scatter, scatter_particles)
-            .add_systems(Stage::Measure, measure_state);
+            .add_systems(Stage::Measure, (measure_state, measure_escapes).chain());
         // A dry scene (DEM only) schedules no fluid system.
         let has_fluid = !scene.fluids.is_empty() || scene.inflow.is_some();
         if has_fluid {
@@ -121,4 +134,12 @@ impl Plugin for Core {
             builder.add_systems(Stage::Measure, measure_probes);
         }
     }
+}
+
+/// System: particles that left the domain so far.
+pub fn measure_escapes(exits: Res<DomainExits>, mut metrics: ResMut<crate::metrics::Metrics>) {
+    metrics.set(
+        "n_escaped_total",
+        (exits.fluid_total + exits.grains_total) as f64,
+    );
 }

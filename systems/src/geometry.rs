@@ -56,6 +56,48 @@ pub fn depth_behind_polyline(polyline: &[Vector], p: Vector) -> Option<Real> {
     best
 }
 
+/// Signed distance (m) from `p` to `polyline` (solid on the right): positive on the
+/// open side, negative inside the solid. The side is that of the closest feature; at
+/// a vertex it is decided by the sum of the two segments' normals, so that the
+/// extension of one segment never claims the open side of the other (the corner of a
+/// pit under a slope). Beyond the free ends of the polyline is the open side: a wall
+/// has no solid past its ends.
+pub fn signed_distance_to_polyline(polyline: &[Vector], p: Vector) -> Real {
+    let left_normal = |a: Vector, b: Vector| {
+        let ab = (b - a).normalize_or_zero();
+        Vector::new(-ab.y, ab.x)
+    };
+    let mut best = (Real::INFINITY, 1.0);
+    for (k, seg) in polyline.windows(2).enumerate() {
+        let (a, b) = (seg[0], seg[1]);
+        let ab = b - a;
+        let len2 = ab.length_squared();
+        if len2 == 0.0 {
+            continue;
+        }
+        let t = ((p - a).dot(ab) / len2).clamp(0.0, 1.0);
+        let closest = a + ab * t;
+        let distance = (p - closest).length();
+        if distance >= best.0 {
+            continue;
+        }
+        let free_end = (t == 0.0 && k == 0) || (t == 1.0 && k + 2 == polyline.len());
+        let mut normal = left_normal(a, b);
+        if t == 0.0 && k > 0 {
+            normal += left_normal(polyline[k - 1], a);
+        } else if t == 1.0 && k + 2 < polyline.len() {
+            normal += left_normal(b, polyline[k + 2]);
+        }
+        let side = if !free_end && (p - closest).dot(normal) < 0.0 {
+            -1.0
+        } else {
+            1.0
+        };
+        best = (distance, side);
+    }
+    best.0 * best.1
+}
+
 /// Even–odd point-in-polygon test (the polygon is closed implicitly).
 pub fn polygon_contains(polygon: &[Vector], p: Vector) -> bool {
     let mut inside = false;
@@ -164,6 +206,30 @@ mod tests {
 
     fn v(x: Real, y: Real) -> Vector {
         Vector::new(x, y)
+    }
+
+    #[test]
+    fn signed_distance_takes_the_side_of_the_closest_feature() {
+        let tank = [v(0.0, 1.0), v(0.0, 0.0), v(1.0, 0.0), v(1.0, 1.0)];
+        assert!((signed_distance_to_polyline(&tank, v(0.5, 0.2)) - 0.2).abs() < 1e-12);
+        assert!((signed_distance_to_polyline(&tank, v(0.5, -0.15)) + 0.15).abs() < 1e-12);
+        // Outside the corner: inside the solid, at the distance to the vertex.
+        assert!((signed_distance_to_polyline(&tank, v(-0.03, -0.04)) + 0.05).abs() < 1e-12);
+        // Above the top of a wall: open.
+        assert!(signed_distance_to_polyline(&tank, v(-0.1, 1.2)) > 0.0);
+        // A pit under a slope (Case 1): the slope's extension does not claim the pit.
+        let pit = [
+            v(0.13, -0.04),
+            v(0.42, -0.04),
+            v(0.42, -0.01),
+            v(0.92, -0.05),
+        ];
+        let in_pit = signed_distance_to_polyline(&pit, v(0.4185, -0.0289));
+        assert!((in_pit - 0.0015).abs() < 1e-12, "{in_pit}");
+        let under_slope = signed_distance_to_polyline(&pit, v(0.5, -0.04));
+        // 2.36 cm below the slope line at x = 0.5, measured across the 1/12.5 slope.
+        let expected = -(0.04 - 0.01 - 0.04 * 0.08 / 0.5) * (0.08f64).atan().cos();
+        assert!((under_slope - expected).abs() < 1e-12, "{under_slope}");
     }
 
     #[test]

@@ -2,13 +2,27 @@
 //!
 //! The step stops at the first sign: a diagnosis names the criterion, the particle and
 //! where it was, and the engine finishes every output up to that point.
+//!
+//! | criterion | failed when | system |
+//! |---|---|---|
+//! | `non_finite_state` | a position or velocity is not finite | [`check_finite_state`] (core) |
+//! | `runaway_speed` | `|u| > f_u c` | [`check_speed_bounds`] |
+//! | `courant_bound` | `|u| Δt / l0 > C_max` | [`check_speed_bounds`] |
+//! | `wall_penetration` | a water particle or grain centre lies deeper than `f_w l0` behind a wall line (within the wall's particle band) | [`check_particle_placement`] |
+//! | `clustering` | two particles seen by the water (fluid with fluid, wall or dummy) closer than `f_c l0` | [`check_particle_placement`] |
 
 use bevy_ecs::prelude::*;
 use serde::Serialize;
 
+use rayon::prelude::*;
+
 use crate::clock::StepClock;
 use crate::components::Phase;
-use crate::particles::ParticleBuffers;
+use crate::geometry::signed_distance_to_polyline;
+use crate::neighbors::{CellGrid, NeighborGrid, refresh_neighbor_grid};
+use crate::parallel::{MIN_PARTICLES_PER_TASK, arg_max};
+use crate::particles::{FluidRole, ParticleBuffers};
+use crate::real::{Real, Vector};
 
 /// What went wrong, where, and when.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -71,6 +85,154 @@ pub struct StabilityLimits {
     pub max_speed: f64,
     /// Particle spacing `l0` (m).
     pub spacing: f64,
+    /// Deepest a water particle or grain centre may lie behind a wall line (m).
+    pub max_wall_penetration: f64,
+    /// Thickness of the walls' particle band (m): deeper points are beyond the wall,
+    /// not in it.
+    pub wall_thickness: f64,
+    /// Closest two particles seen by the water may come (m).
+    pub min_pair_distance: f64,
+}
+
+/// The wall polylines (solid on the right) that particles must stay out of.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct WallLines(pub Vec<Vec<Vector>>);
+
+/// How close the state came to the placement criteria at the last check.
+#[derive(Resource, Clone, Copy, Debug, PartialEq)]
+pub struct PlacementMargins {
+    /// Depth of the deepest particle behind a wall line (m; 0 when none).
+    pub max_wall_penetration: Real,
+    /// Distance of the closest pair seen by the water within the search radius (m;
+    /// the radius when none is closer).
+    pub min_pair_distance: Real,
+}
+
+/// Slot and depth (m) of the particle (fluid or grain) deepest behind a wall line,
+/// counting depths up to `band` only; `None` when no particle is behind any.
+pub fn deepest_wall_penetration(
+    position: &[Vector],
+    phase: &[Phase],
+    walls: &[Vec<Vector>],
+    band: Real,
+) -> Option<(usize, Real)> {
+    let depth = |i: usize| {
+        if !matches!(phase[i], Phase::Fluid | Phase::Solid) {
+            return 0.0;
+        }
+        walls
+            .iter()
+            .map(|wall| -signed_distance_to_polyline(wall, position[i]))
+            .filter(|&d| d <= band)
+            .fold(0.0, Real::max)
+    };
+    arg_max(position.len(), depth).filter(|&(_, d)| d > 0.0)
+}
+
+/// Slot of the fluid particle with the closest neighbour seen by the water (fluid,
+/// wall or dummy) within `radius` (m), and that distance; `None` when no pair is
+/// closer than `radius`.
+pub fn closest_fluid_pair(
+    grid: &CellGrid,
+    position: &[Vector],
+    role: &[FluidRole],
+    radius: Real,
+) -> Option<(usize, Real)> {
+    let nearest: Vec<Real> = (0..position.len())
+        .into_par_iter()
+        .with_min_len(MIN_PARTICLES_PER_TASK)
+        .map(|i| {
+            let mut nearest = radius;
+            if role[i] == FluidRole::Fluid {
+                grid.for_each_neighbor(position, i, radius, |j, _, r| {
+                    if role[j] != FluidRole::Ignored {
+                        nearest = nearest.min(r);
+                    }
+                });
+            }
+            nearest
+        })
+        .collect();
+    arg_max(nearest.len(), |i| radius - nearest[i])
+        .filter(|&(_, closeness)| closeness > 0.0)
+        .map(|(i, closeness)| (i, radius - closeness))
+}
+
+/// System, stability monitor: stops the run when a particle lies inside a wall
+/// (`wall_penetration`) or two particles seen by the water cluster (`clustering`),
+/// and records the margins for the metrics.
+pub fn check_particle_placement(
+    mut particles: ResMut<ParticleBuffers>,
+    mut neighbors: ResMut<NeighborGrid>,
+    walls: Res<WallLines>,
+    clock: Res<StepClock>,
+    limits: Res<StabilityLimits>,
+    mut margins: ResMut<PlacementMargins>,
+    mut instability: ResMut<Instability>,
+) {
+    if instability.0.is_some() {
+        return;
+    }
+    refresh_neighbor_grid(&mut particles, &mut neighbors);
+    let p = &*particles;
+    let penetration =
+        deepest_wall_penetration(&p.position, &p.phase, &walls.0, limits.wall_thickness);
+    // The cost is the cell scan, whatever the radius: search out to l0 so that the
+    // metrics show the margin.
+    let radius = limits
+        .spacing
+        .max(limits.min_pair_distance)
+        .min(neighbors.grid.max_radius());
+    let cluster = closest_fluid_pair(&neighbors.grid, &p.position, &p.role, radius);
+    *margins = PlacementMargins {
+        max_wall_penetration: penetration.map_or(0.0, |(_, d)| d),
+        min_pair_distance: cluster.map_or(radius, |(_, r)| r),
+    };
+    let l0 = limits.spacing;
+    let failed = match (penetration, cluster) {
+        (Some((i, depth)), _) if depth > limits.max_wall_penetration => Some((
+            i,
+            "wall_penetration",
+            format!(
+                "{:.3} l0 behind a wall line (limit {:.3} l0)",
+                depth / l0,
+                limits.max_wall_penetration / l0
+            ),
+        )),
+        (_, Some((i, r))) if r < limits.min_pair_distance => Some((
+            i,
+            "clustering",
+            format!(
+                "a neighbour at {:.4} l0 (limit {:.4} l0)",
+                r / l0,
+                limits.min_pair_distance / l0
+            ),
+        )),
+        _ => None,
+    };
+    if let Some((i, criterion, detail)) = failed {
+        instability.0 = Some(diagnose(p, &clock, i, criterion, detail));
+    }
+}
+
+/// The diagnosis of particle slot `i` at the end of the current step.
+pub fn diagnose(
+    particles: &ParticleBuffers,
+    clock: &StepClock,
+    i: usize,
+    criterion: &str,
+    detail: String,
+) -> Diagnosis {
+    let x = particles.position[i];
+    Diagnosis {
+        criterion: criterion.into(),
+        step: clock.step + 1,
+        time_s: clock.time_s + clock.dt_s,
+        particle_id: particles.id[i],
+        phase: particles.phase[i],
+        position_m: [x.x, x.y],
+        detail,
+    }
 }
 
 /// System, stability monitor: stops the run at the fastest particle when it breaks the

@@ -1,8 +1,10 @@
 //! Open boundaries of the channel: the inflow that feeds the weir and the free
 //! outfall at the downstream end. Particles are created and removed as entities
 //! (through `Commands`), and counted, so that the water balance closes exactly:
-//! emitted = removed + present − initial.
+//! emitted = removed + present − initial. The domain edge ([`domain`]) removes and
+//! counts what leaves elsewhere.
 
+pub mod domain;
 pub mod inflow;
 pub mod outflow;
 

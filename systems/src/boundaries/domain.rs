@@ -1,0 +1,53 @@
+//! The edge of the domain: a water particle or grain that leaves the domain box is
+//! removed and counted, so that no particle escapes uncounted and none drifts outside
+//! the neighbour grid. (The `outflow` effect removes what leaves through the outfall
+//! first, and counts it as outflow.)
+
+use bevy_ecs::prelude::*;
+
+use crate::components::Phase;
+use crate::particles::ParticleBuffers;
+use crate::real::Vector;
+
+/// The domain box and the particles that left it.
+#[derive(Resource, Clone, Debug, PartialEq)]
+pub struct DomainExits {
+    /// Lower-left corner of the domain (m).
+    pub min: Vector,
+    /// Upper-right corner of the domain (m).
+    pub max: Vector,
+    /// Water particles that left so far.
+    pub fluid_total: u64,
+    /// Grains that left so far.
+    pub grains_total: u64,
+}
+
+impl DomainExits {
+    /// Whether `p` lies outside the domain (a non-finite position is left to the
+    /// finiteness check).
+    #[inline]
+    pub fn is_outside(&self, p: Vector) -> bool {
+        p.is_finite() && !(p.cmpge(self.min).all() && p.cmple(self.max).all())
+    }
+}
+
+/// System, check stage (core): despawns the moving particles outside the domain and
+/// counts them.
+pub fn remove_escaped_particles(
+    mut commands: Commands,
+    particles: Res<ParticleBuffers>,
+    mut exits: ResMut<DomainExits>,
+) {
+    for i in 0..particles.len() {
+        let phase = particles.phase[i];
+        if !matches!(phase, Phase::Fluid | Phase::Solid) || !exits.is_outside(particles.position[i])
+        {
+            continue;
+        }
+        commands.entity(particles.entity[i]).despawn();
+        match phase {
+            Phase::Fluid => exits.fluid_total += 1,
+            _ => exits.grains_total += 1,
+        }
+    }
+}
