@@ -8,11 +8,13 @@ use crate::scene::{Probe, vector};
 use scour_systems::clock::{Discretisation, StepClock};
 use scour_systems::components::Phase;
 use scour_systems::emps::EmpsParameters;
+use scour_systems::gravity::Gravity;
 use scour_systems::kernels::SmoothWeight;
 use scour_systems::neighbors::{NeighborGrid, refresh_neighbor_grid};
 use scour_systems::parallel::{arg_max, deterministic_sum};
 use scour_systems::particles::{FluidRole, ParticleBuffers};
 use scour_systems::probes::{pressure_at, surge_front};
+use scour_systems::real::Vector;
 
 /// Link radius of the surge-front cluster, in particle spacings: the reference front
 /// of physics.md (neighbours within 1.5 `l0`).
@@ -22,16 +24,28 @@ pub const SURGE_FRONT_LINK_FACTOR: f64 = 1.5;
 #[derive(Resource, Clone, Debug)]
 pub struct ProbeSet(pub Vec<Probe>);
 
-/// System: time, step, particle counts, kinetic energy (J per metre of width) and the
-/// largest fluid speed.
+/// System: time, step, particle counts (entities present), kinetic and potential energy of the water (J
+/// per metre of width; potential `−m g·x`, zero at the origin) and the largest fluid
+/// speed.
 pub fn measure_state(
     particles: Res<ParticleBuffers>,
     clock: Res<StepClock>,
     discretisation: Res<Discretisation>,
+    gravity: Option<Res<Gravity>>,
+    phases: Query<&Phase>,
     mut metrics: ResMut<Metrics>,
 ) {
     let p = &*particles;
     let mass = discretisation.fluid_particle_mass;
+    let g = gravity.map_or(Vector::ZERO, |g| g.0);
+    let fluid_height = |i: usize| {
+        if p.role[i] == FluidRole::Fluid {
+            -g.dot(p.position[i])
+        } else {
+            0.0
+        }
+    };
+    let potential = mass * deterministic_sum(p.len(), fluid_height);
     let fluid_speed2 = |i: usize| {
         if p.role[i] == FluidRole::Fluid {
             p.velocity[i].length_squared()
@@ -44,10 +58,17 @@ pub fn measure_state(
     metrics.set("time_s", clock.time_s);
     metrics.set("step", clock.step as f64);
     metrics.set("dt_s", clock.dt_s);
-    for phase in Phase::ALL {
-        metrics.set(&format!("n_{}", phase.name()), p.count(phase) as f64);
+    // Counted over the entities: the buffers still hold the particles removed in this
+    // step and not yet those spawned, until the next gather.
+    let mut counts = [0usize; 4];
+    for phase in &phases {
+        counts[Phase::ALL.iter().position(|p| p == phase).expect("a phase")] += 1;
+    }
+    for (phase, count) in Phase::ALL.iter().zip(counts) {
+        metrics.set(&format!("n_{}", phase.name()), count as f64);
     }
     metrics.set("kinetic_energy_j", kinetic);
+    metrics.set("potential_energy_j", potential);
     metrics.set("max_speed_m_s", max_speed);
 }
 

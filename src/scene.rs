@@ -367,6 +367,15 @@ pub struct Numerics {
     /// come closer than this many `l0`.
     #[serde(default = "default_pair_distance")]
     pub min_pair_distance_factor: Real,
+    /// Most particles and neighbour-grid cells the scene may take: a spacing typo
+    /// (`5e-5` for `5e-3`) is refused before it exhausts the memory (default 2e7,
+    /// about 9 GB).
+    #[serde(default = "default_max_particles")]
+    pub max_particles: Real,
+}
+
+fn default_max_particles() -> Real {
+    2.0e7
 }
 
 fn default_wall_penetration() -> Real {
@@ -426,6 +435,11 @@ pub struct FluidRegion {
     /// Initial velocity (m/s).
     #[serde(default)]
     pub velocity_m_s: Point,
+    /// Random displacement of each lattice point, up to this fraction of `l0` in x
+    /// and in y (0 to 0.5; default 0): a disordered start. The same scene gives the
+    /// same displacements.
+    #[serde(default)]
+    pub position_jitter_factor: Real,
 }
 
 /// Output settings.

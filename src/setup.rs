@@ -15,7 +15,7 @@ use crate::error::SceneError;
 use crate::scene::{Probe, SceneSource, vector};
 
 /// Column names written by the engine itself; probes may not reuse them.
-pub const STANDARD_COLUMNS: [&str; 9] = [
+pub const STANDARD_COLUMNS: [&str; 10] = [
     "time_s",
     "step",
     "dt_s",
@@ -24,6 +24,7 @@ pub const STANDARD_COLUMNS: [&str; 9] = [
     "n_dummy_wall",
     "n_solid",
     "kinetic_energy_j",
+    "potential_energy_j",
     "max_speed_m_s",
 ];
 
@@ -220,6 +221,13 @@ pub fn validate(source: &SceneSource) -> Result<(), SceneError> {
         let polygon: Vec<Vector> = region.polygon.iter().map(|&p| vector(p)).collect();
         let what = format!("fluid region `{}`", region.name);
         validate_polygon(source, &format!("fluids.{k}.polygon"), &what, &polygon)?;
+        let jitter = region.position_jitter_factor;
+        if !(0.0..0.5).contains(&jitter) {
+            return bad(
+                &format!("fluids.{k}.position_jitter_factor"),
+                format!("must lie in [0, 0.5), got {jitter}"),
+            );
+        }
     }
     validate_sand(source)?;
     let mut names: Vec<&str> = Vec::new();
@@ -250,6 +258,77 @@ pub fn validate(source: &SceneSource) -> Result<(), SceneError> {
         }
     }
     Ok(())
+}
+
+/// Refuses a scene whose regions, walls and neighbour grid would take more than
+/// `numerics.max_particles` lattice points and cells at its spacing (bounding boxes of the
+/// regions, wall layers along the polylines, grid cells over the domain), before any
+/// is generated.
+fn check_particle_budget(source: &SceneSource) -> Result<(), SceneError> {
+    let scene = &source.scene;
+    let n = &scene.numerics;
+    let l0 = n.particle_spacing_m;
+    let box_area = |points: &[crate::scene::Point]| {
+        let polygon: Vec<Vector> = points.iter().map(|&p| vector(p)).collect();
+        let (lo, hi) = bounding_box(&polygon);
+        ((hi.x - lo.x + l0) * (hi.y - lo.y + l0)).abs()
+    };
+    let fluid: f64 = scene
+        .fluids
+        .iter()
+        .map(|f| box_area(&f.polygon))
+        .sum::<f64>()
+        / (l0 * l0);
+    let grain = scene.materials.sand.as_ref().map_or(l0, |s| s.diameter_m);
+    let sand: f64 = scene
+        .sand_beds
+        .iter()
+        .map(|b| box_area(&b.polygon))
+        .sum::<f64>()
+        / (0.866 * grain * grain);
+    let layers = (n.wall_layers + n.dummy_layers + 2) as f64;
+    let walls: f64 = scene
+        .walls
+        .iter()
+        .flat_map(|w| w.points.windows(2))
+        .map(|s| (vector(s[1]) - vector(s[0])).length() / l0 + layers)
+        .sum::<f64>()
+        * layers;
+    // The neighbour grid covers the domain in cells of about the largest radius.
+    let cell = n
+        .number_density_radius_factor
+        .max(n.gradient_radius_factor)
+        .max(n.laplacian_radius_factor)
+        * l0;
+    let (lo, hi) = (vector(scene.domain.min_m), vector(scene.domain.max_m));
+    let cells = ((hi.x - lo.x) / cell + 3.0) * ((hi.y - lo.y) / cell + 3.0);
+    let total = fluid + sand + walls + cells;
+    let limit = n.max_particles;
+    if total.is_nan() || total > limit {
+        return Err(source.invalid(
+            "numerics.particle_spacing_m",
+            format!(
+                "at this spacing the regions, walls and neighbour-grid cells of the domain would take about {total:.3e} particles and cells, more than numerics.max_particles = {limit:.0e}: check the spacing, the grain diameter and the region and domain sizes"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// A displacement in `[-1, 1]²` that depends only on the lattice index (SplitMix64
+/// of the index): reproducible and independent of the region's other points.
+fn jitter_of(row: i64, column: i64) -> Vector {
+    let mix = |mut z: u64| {
+        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    };
+    let seed = (row as u64).wrapping_mul(0x1_0000_0001) ^ (column as u64);
+    let a = mix(seed);
+    let b = mix(a);
+    let unit = |z: u64| (z >> 11) as Real / (1u64 << 53) as Real * 2.0 - 1.0;
+    Vector::new(unit(a), unit(b))
 }
 
 /// Checks a region polygon: three or more finite points, non-zero area, no
@@ -302,6 +381,20 @@ fn validate_sand(source: &SceneSource) -> Result<(), SceneError> {
         }
     };
     positive("materials.sand.diameter_m", sand.diameter_m)?;
+    // The bed is a wall for the water on the particle lattice (eq. 8): grains far
+    // from the spacing make no sense there (and a hexagonal sum over (re/d)² grains
+    // would not end).
+    let l0 = scene.numerics.particle_spacing_m;
+    let ratio = sand.diameter_m / l0;
+    if !(0.05..=20.0).contains(&ratio) {
+        return bad(
+            "materials.sand.diameter_m",
+            format!(
+                "a grain of {} m is {ratio:.3e} particle spacings; the coupling needs 0.05 to 20 spacings",
+                sand.diameter_m
+            ),
+        );
+    }
     match (sand.density_kg_m3, sand.specific_gravity_in_water) {
         (Some(density), None) => positive("materials.sand.density_kg_m3", density)?,
         (None, Some(r)) => positive("materials.sand.specific_gravity_in_water", r)?,
@@ -530,6 +623,7 @@ pub fn generate_particles(source: &SceneSource) -> Result<InitialParticles, Scen
     let scene = &source.scene;
     let lattice = lattice(source);
     let l0 = lattice.spacing;
+    check_particle_budget(source)?;
     let wall_depth = scene.numerics.wall_layers as Real * l0;
     let total_depth = (scene.numerics.wall_layers + scene.numerics.dummy_layers) as Real * l0;
     let walls: Vec<Vec<Vector>> = scene
@@ -549,12 +643,18 @@ pub fn generate_particles(source: &SceneSource) -> Result<InitialParticles, Scen
     // Fluid, deduplicated across regions by lattice index (BTreeMap: deterministic
     // order); where regions overlap, the later one's velocity holds.
     let mut fluid: BTreeMap<(i64, i64), (Vector, Vector)> = BTreeMap::new();
+    // The sand displaces the water: no fluid inside a sand bed.
+    let beds: Vec<Vec<Vector>> = scene
+        .sand_beds
+        .iter()
+        .map(|b| b.polygon.iter().map(|&p| vector(p)).collect())
+        .collect();
     for (k, region) in scene.fluids.iter().enumerate() {
         let polygon: Vec<Vector> = region.polygon.iter().map(|&p| vector(p)).collect();
         let velocity = vector(region.velocity_m_s);
         let (lo, hi) = bounding_box(&polygon);
         for p in lattice.points_in_box(lo, hi) {
-            if !polygon_contains(&polygon, p) {
+            if !polygon_contains(&polygon, p) || beds.iter().any(|b| polygon_contains(b, p)) {
                 continue;
             }
             if let Some((depth, w)) = depth_at(p)
@@ -570,6 +670,7 @@ pub fn generate_particles(source: &SceneSource) -> Result<InitialParticles, Scen
             }
             let row = ((p.y - lattice.origin.y) / l0).floor() as i64;
             let column = ((p.x - lattice.origin.x) / l0).floor() as i64;
+            let p = p + jitter_of(row, column) * (region.position_jitter_factor * l0);
             fluid.insert((row, column), (p, velocity));
         }
     }

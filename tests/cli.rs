@@ -151,7 +151,7 @@ fn effect_without_what_it_needs_is_refused() {
 fn degenerate_geometry_is_refused() {
     let dir = scratch_dir("cli_degenerate");
     type Case<'a> = (&'a str, &'a dyn Fn(&str) -> String, &'a [&'a str]);
-    let cases: [Case; 4] = [
+    let cases: [Case; 6] = [
         (
             "zero_length_wall",
             &|t: &str| {
@@ -192,6 +192,34 @@ fn degenerate_geometry_is_refused() {
                     .replacen("time_step_s: 2.0e-5", "time_step_s: 1.0e-3", 1)
             },
             &["numerics.particle_spacing_m", "larger than half the domain"],
+        ),
+        (
+            "tiny_spacing",
+            &|t: &str| {
+                t.replacen(
+                    "particle_spacing_m: 0.0073",
+                    "particle_spacing_m: 0.0000073",
+                    1,
+                )
+                .replacen("time_step_s: 2.0e-5", "time_step_s: 2.0e-8", 1)
+            },
+            &[
+                "numerics.particle_spacing_m",
+                "more than numerics.max_particles",
+            ],
+        ),
+        (
+            "no_particles",
+            &|t: &str| {
+                let start = t.find("    walls: [").unwrap();
+                let end = t.find("    end_time_s").unwrap();
+                format!("{}{}", &t[..start], &t[end..]).replacen(
+                    "\"gravity\", \"viscosity\", \"emps_pressure\", ",
+                    "",
+                    1,
+                )
+            },
+            &["no particles"],
         ),
     ];
     for (name, edit, needles) in cases {
@@ -392,7 +420,7 @@ fn check_shows_the_redeposition_systems_and_parameters_only_when_listed() {
     assert!(with.status.success(), "{}", stderr(&with));
     let stdout = String::from_utf8_lossy(&with.stdout);
     for needle in [
-        "parameters of redeposition: (rest_speed_m_s:0.02,dwell_time_s:0.05,min_bed_contacts:2,growth_time_s:0.05)",
+        "parameters of redeposition: (rest_speed_m_s:0.02,dwell_time_s:0.05,min_bed_contacts:2,growth_time_s:0.05,max_fluid_compression:0.05)",
         "step: grow_redeposited_grains",
         "step: redeposit_grains",
         "observe (output times): measure_redeposition",

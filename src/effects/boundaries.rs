@@ -34,6 +34,16 @@ impl Plugin for InflowEffect {
                 return Err(format!("inflow.{field} must be positive, got {x}"));
             }
         }
+        let domain = &scene.scene.domain;
+        let inside_x = (domain.min_m.0..=domain.max_m.0).contains(&inflow.x_m);
+        let inside_y =
+            inflow.bottom_m >= domain.min_m.1 && inflow.bottom_m + inflow.depth_m <= domain.max_m.1;
+        if !(inside_x && inside_y) {
+            return Err(format!(
+                "the inlet (x = {} m, from y = {} m over {} m) must lie inside the domain {:?} to {:?}",
+                inflow.x_m, inflow.bottom_m, inflow.depth_m, domain.min_m, domain.max_m
+            ));
+        }
         Ok(())
     }
     fn build(&self, builder: &mut SimulationBuilder) {

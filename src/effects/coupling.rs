@@ -19,6 +19,7 @@ use scour_systems::kernels::NumberDensityWeight;
 use scour_systems::kernels::{SmoothWeight, Weight};
 use scour_systems::neighbors::update_neighbor_grid;
 use scour_systems::particles::ParticleBuffers;
+use scour_systems::real::Real;
 
 fn requires_fluid_and_sand(scene: &SceneContext, effect: &str) -> Result<(), String> {
     requires_fluid(scene, effect)?;
@@ -224,6 +225,9 @@ pub struct RedepositionParameters {
     pub min_bed_contacts: usize,
     /// Time over which a re-deposited grain grows into a full wall for the water (s).
     pub growth_time_s: f64,
+    /// Growth pauses while a water particle near the grain is compressed by more than
+    /// this fraction (`n > (1 + ε) n0`).
+    pub max_fluid_compression: f64,
 }
 
 impl Default for RedepositionParameters {
@@ -235,6 +239,7 @@ impl Default for RedepositionParameters {
             dwell_time_s: 0.05,
             min_bed_contacts: 2,
             growth_time_s: 0.05,
+            max_fluid_compression: 0.05,
         }
     }
 }
@@ -246,6 +251,12 @@ impl EffectParameters for RedepositionParameters {
         }
         if !(self.dwell_time_s.is_finite() && self.dwell_time_s >= 0.0) {
             return Err(("dwell_time_s", "must be a non-negative time (s)".into()));
+        }
+        if !(self.max_fluid_compression.is_finite() && self.max_fluid_compression > 0.0) {
+            return Err((
+                "max_fluid_compression",
+                "must be a positive fraction".into(),
+            ));
         }
         if !(self.growth_time_s.is_finite() && self.growth_time_s >= 0.0) {
             return Err(("growth_time_s", "must be a non-negative time (s)".into()));
@@ -280,6 +291,10 @@ impl Plugin for RedepositionEffect {
     }
     fn build(&self, builder: &mut SimulationBuilder) {
         let parameters: RedepositionParameters = builder.parameters();
+        let n0 = builder
+            .world
+            .get_resource::<EmpsParameters>()
+            .map_or(Real::INFINITY, |e| e.reference.n0);
         builder
             .world
             .insert_resource(Redeposition::new(RestCriterion {
@@ -287,6 +302,9 @@ impl Plugin for RedepositionEffect {
                 dwell_time: parameters.dwell_time_s,
                 min_bed_contacts: parameters.min_bed_contacts,
                 growth_time: parameters.growth_time_s,
+                max_fluid_number_density: (1.0 + parameters.max_fluid_compression) * n0,
+                fluid_radius: builder.scene.numerics.number_density_radius_factor
+                    * builder.scene.numerics.particle_spacing_m,
             }));
         builder
             .add_metric("n_redeposited_total")

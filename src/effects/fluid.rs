@@ -3,11 +3,15 @@
 use bevy_ecs::prelude::*;
 
 use super::{requires_fluid, requires_moving_particles};
+use crate::metrics::Metrics;
 use crate::plugin::{Plugin, SceneContext, SimulationBuilder};
 use crate::scene::vector;
 use crate::schedule::Stage;
-use scour_systems::emps;
+use scour_systems::clock::Discretisation;
+use scour_systems::emps::{self, EmpsParameters};
 use scour_systems::gravity::{Gravity, apply_gravity};
+use scour_systems::neighbors::NeighborGrid;
+use scour_systems::particles::ParticleBuffers;
 
 /// `gravity`: `g` on the fluid (eq. 2).
 pub struct GravityEffect;
@@ -65,6 +69,22 @@ impl Plugin for EmpsPressureEffect {
         requires_fluid(scene, self.effect())
     }
     fn build(&self, builder: &mut SimulationBuilder) {
-        builder.add_systems(Stage::Pressure, emps::solve_pressure);
+        builder.add_metric("elastic_energy_j");
+        builder
+            .add_systems(Stage::Pressure, emps::solve_pressure)
+            .add_systems(Stage::Measure, measure_elastic_energy);
     }
+}
+
+/// System: the elastic energy of the water (J/m, [`emps::elastic_energy`]).
+pub fn measure_elastic_energy(
+    mut particles: ResMut<ParticleBuffers>,
+    mut neighbors: ResMut<NeighborGrid>,
+    parameters: Res<EmpsParameters>,
+    discretisation: Res<Discretisation>,
+    mut metrics: ResMut<Metrics>,
+) {
+    let l0 = discretisation.particle_spacing;
+    let energy = emps::elastic_energy(&mut particles, &mut neighbors, &parameters, l0 * l0);
+    metrics.set("elastic_energy_j", energy);
 }

@@ -14,11 +14,13 @@ use scour_systems::dem::linear_spring_dashpot::{
     no_pull_restitution, stiffness_for_duration,
 };
 use scour_systems::dem::{
-    DemState, SandProperties, damping_ratio_of, gather_spin, grain_energies, scatter_spin,
+    DemState, NO_SLOT, SandProperties, damping_ratio_of, gather_spin, grain_energies, scatter_spin,
     step_sand, wall_segments,
 };
+use scour_systems::gravity::Gravity;
 use scour_systems::neighbors::NeighborGrid;
 use scour_systems::neighbors::update_neighbor_grid;
+use scour_systems::parallel::deterministic_sum;
 use scour_systems::particles::{ParticleBuffers, gather_particles, scatter_particles};
 use scour_systems::real::Vector;
 
@@ -210,23 +212,35 @@ impl Plugin for DemContactsEffect {
 }
 
 /// Metrics columns of the sand.
-pub const SAND_COLUMNS: [&str; 4] = [
+pub const SAND_COLUMNS: [&str; 5] = [
     "contact_count",
     "max_overlap_over_diameter",
     "solid_kinetic_energy_j",
     "solid_rotational_energy_j",
+    "solid_potential_energy_j",
 ];
 
 /// System: contact count, largest overlap over the diameter, and the grains' kinetic
-/// energies of translation and rotation (J, spheres).
+/// energies of translation and rotation and potential energy `−m g·x` (J, spheres).
 pub fn measure_sand(
     particles: Res<ParticleBuffers>,
     neighbors: Res<NeighborGrid>,
     mut dem: ResMut<DemState>,
+    gravity: Option<Res<Gravity>>,
     mut metrics: ResMut<Metrics>,
 ) {
     // A measurement before this one (probes) may have re-sorted the buffers.
     dem.follow_grid(&particles, &neighbors);
+    let g = gravity.map_or(Vector::ZERO, |g| g.0);
+    let slots = &dem.slot_of_grain;
+    let height = deterministic_sum(slots.len(), |k| {
+        if slots[k] == NO_SLOT {
+            0.0
+        } else {
+            -g.dot(particles.position[slots[k] as usize])
+        }
+    });
+    metrics.set("solid_potential_energy_j", dem.properties.mass * height);
     let (translation, rotation) = grain_energies(&particles, &dem);
     let overlap = dem.max_overlap.iter().copied().fold(0.0, f64::max);
     metrics.set("contact_count", dem.contact_count() as f64);

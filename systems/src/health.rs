@@ -130,12 +130,13 @@ pub fn deepest_wall_penetration(
 }
 
 /// Slot of the fluid particle with the closest neighbour seen by the water (fluid,
-/// wall or dummy) within `radius` (m), and that distance; `None` when no pair is
-/// closer than `radius`.
+/// wall or dummy, at full wall presence) within `radius` (m), and that distance;
+/// `None` when no pair is closer than `radius`.
 pub fn closest_fluid_pair(
     grid: &CellGrid,
     position: &[Vector],
     role: &[FluidRole],
+    wall_presence: &[Real],
     radius: Real,
 ) -> Option<(usize, Real)> {
     let nearest: Vec<Real> = (0..position.len())
@@ -145,7 +146,9 @@ pub fn closest_fluid_pair(
             let mut nearest = radius;
             if role[i] == FluidRole::Fluid {
                 grid.for_each_neighbor(position, i, radius, |j, _, r| {
-                    if role[j] != FluidRole::Ignored {
+                    // A re-deposited grain still growing into the bed is not yet a
+                    // wall: the water it displaces is moving aside.
+                    if role[j] != FluidRole::Ignored && wall_presence[j] == 1.0 {
                         nearest = nearest.min(r);
                     }
                 });
@@ -183,7 +186,13 @@ pub fn check_particle_placement(
         .spacing
         .max(limits.min_pair_distance)
         .min(neighbors.grid.max_radius());
-    let cluster = closest_fluid_pair(&neighbors.grid, &p.position, &p.role, radius);
+    let cluster = closest_fluid_pair(
+        &neighbors.grid,
+        &p.position,
+        &p.role,
+        &p.wall_presence,
+        radius,
+    );
     *margins = PlacementMargins {
         max_wall_penetration: penetration.map_or(0.0, |(_, d)| d),
         min_pair_distance: cluster.map_or(radius, |(_, r)| r),

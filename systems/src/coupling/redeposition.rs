@@ -20,7 +20,9 @@
 //! re-binds, its wall presence `α = t / t_grow` scales its terms in the number density
 //! and the pressure gradient of its fluid neighbours
 //! ([`crate::particles::ParticleBuffers::wall_presence`]), and the water moves aside
-//! smoothly.
+//! smoothly. Water trapped in a pore of the bed cannot move aside: growth pauses while
+//! a water particle near the grain is compressed beyond a limit (`n > (1 + ε) n0`), so
+//! the deposit forms only as fast as the water makes room.
 //!
 //! Hysteresis keeps a grain from flickering between the states: binding needs actual
 //! contact (`|x_j − x_s| < d`) with `k_min` partners, slow motion and the dwell, while
@@ -34,7 +36,7 @@ use crate::components::Phase;
 use crate::coupling::bed_release::BedRelease;
 use crate::dem::{DemState, NO_SLOT, wall_contact};
 use crate::neighbors::{CellGrid, NeighborGrid, refresh_neighbor_grid};
-use crate::particles::ParticleBuffers;
+use crate::particles::{FluidRole, ParticleBuffers};
 use crate::real::Real;
 
 /// When a released grain counts as at rest on the bed.
@@ -49,6 +51,12 @@ pub struct RestCriterion {
     /// Time over which a re-bound grain grows into a full wall for the water,
     /// `t_grow` (s).
     pub growth_time: Real,
+    /// Growth pauses while a water particle within `fluid_radius` (m) of the grain is
+    /// denser than this number density: the grain grows only as fast as the water can
+    /// make room, and water trapped in a pore is not crushed.
+    pub max_fluid_number_density: Real,
+    /// Radius (m) of that check: the number-density radius.
+    pub fluid_radius: Real,
 }
 
 /// State of the re-deposition: how long each grain has rested, and how often each has
@@ -162,11 +170,26 @@ pub fn redeposit_grains(
         let bound = |&slot: &u32| slot != NO_SLOT && particles.bed_bound[slot as usize];
         redeposition.was_bound = dem.slot_of_grain.iter().map(bound).collect();
     }
+    let criterion = redeposition.criterion;
+    let crowded = |i: usize| {
+        let mut densest: Real = 0.0;
+        neighbors.grid.for_each_neighbor(
+            &particles.position,
+            i,
+            criterion.fluid_radius,
+            |j, _, _| {
+                if particles.role[j] == FluidRole::Fluid {
+                    densest = densest.max(particles.number_density[j]);
+                }
+            },
+        );
+        densest > criterion.max_fluid_number_density
+    };
     for (grain, growing) in redeposition.growing_for.iter_mut().enumerate() {
         let slot = dem.slot_of_grain[grain];
         if slot == NO_SLOT || !particles.bed_bound[slot as usize] {
             *growing = Real::INFINITY;
-        } else if *growing < redeposition.criterion.growth_time {
+        } else if *growing < criterion.growth_time && !crowded(slot as usize) {
             *growing += clock.dt_s;
         }
     }

@@ -45,7 +45,7 @@ pub struct EmpsParameters {
 
 use crate::clock::StepClock;
 use crate::neighbors::{NeighborGrid, refresh_neighbor_grid};
-use crate::particles::ParticleBuffers;
+use crate::particles::{FluidRole, ParticleBuffers};
 
 /// System, step 1 of the E-MPS step (viscous part): adds `ν ∇²u` (eq. 12) to the
 /// explicit acceleration.
@@ -126,4 +126,40 @@ pub fn solve_pressure(
         &mut p.velocity,
         &mut p.position,
     );
+}
+
+/// Elastic energy of the weakly compressible water (J per metre of width):
+/// `Σ_fluid V0 P_i² / (2 ρ0 c²)`, with `V0 = l0²` and `P_i` from eqs. 8–9 at the
+/// current positions: the energy that compression stores, which a disordered start
+/// releases as motion.
+pub fn elastic_energy(
+    particles: &mut ParticleBuffers,
+    neighbors: &mut NeighborGrid,
+    emps: &EmpsParameters,
+    particle_volume: Real,
+) -> Real {
+    refresh_neighbor_grid(particles, neighbors);
+    let p = &*particles;
+    let mut density = vec![0.0; p.len()];
+    number_density::number_density(
+        &neighbors.grid,
+        &p.position,
+        &p.role,
+        &p.density_scale,
+        emps.density_weight,
+        &mut density,
+    );
+    let stiffness = 2.0 * emps.rest_density * emps.sound_speed * emps.sound_speed;
+    crate::parallel::deterministic_sum(p.len(), |i| {
+        if p.role[i] != FluidRole::Fluid {
+            return 0.0;
+        }
+        let pressure = oochi2010_pressure::equation_of_state(
+            density[i],
+            emps.reference.n0,
+            emps.sound_speed,
+            emps.rest_density,
+        );
+        particle_volume * pressure * pressure / stiffness
+    })
 }
