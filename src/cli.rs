@@ -45,6 +45,9 @@ enum Command {
         /// No progress output.
         #[arg(long)]
         quiet: bool,
+        /// Time every stage; the table goes to the terminal and summary.json.
+        #[arg(long)]
+        profile: bool,
     },
     /// Validate a scene and print what would run, without running it.
     Check {
@@ -95,6 +98,7 @@ fn execute(command: Command, registry: &Registry) -> anyhow::Result<()> {
             set,
             threads,
             quiet,
+            profile,
         } => {
             let threads = threads
                 .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -116,6 +120,7 @@ fn execute(command: Command, registry: &Registry) -> anyhow::Result<()> {
                     Progress::Auto
                 },
                 threads,
+                profile,
             };
             crate::run::install_interrupt_handler();
             let summary = pool.install(|| -> anyhow::Result<Summary> {
@@ -132,6 +137,19 @@ fn execute(command: Command, registry: &Registry) -> anyhow::Result<()> {
                 summary.particle_steps_per_s,
                 options.out_dir.display()
             );
+            if let Some(profile) = &summary.profile {
+                let steps = summary.steps.max(1) as f64;
+                eprintln!("profile (wall time per stage):");
+                for line in profile {
+                    eprintln!(
+                        "  {:<20} {:>9.3} s {:>6.1} %  {:>9.2} us/step",
+                        line.stage,
+                        line.seconds,
+                        100.0 * line.fraction,
+                        1e6 * line.seconds / steps
+                    );
+                }
+            }
             if let Some(d) = &summary.diagnosis
                 && summary.status == RunStatus::Unstable
             {

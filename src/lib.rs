@@ -24,6 +24,7 @@ pub mod error;
 pub mod measure;
 pub mod metrics;
 pub mod plugin;
+pub mod profile;
 pub mod recorder;
 pub mod run;
 pub mod scene;

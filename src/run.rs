@@ -54,6 +54,8 @@ pub struct RunOptions {
     pub progress: Progress,
     /// Threads of the rayon pool (recorded in the summary).
     pub threads: usize,
+    /// Time every stage and report it (summary and terminal).
+    pub profile: bool,
 }
 
 /// How a run ended.
@@ -97,6 +99,9 @@ pub struct Summary {
     pub effects: Vec<String>,
     /// The sand's settling before the run, if the scene asked for it.
     pub settling: Option<SettlingReport>,
+    /// Wall time per stage (`--profile`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub profile: Option<Vec<crate::profile::StageProfile>>,
 }
 
 /// Writes `metrics.csv` rows as they come.
@@ -214,6 +219,9 @@ pub fn run(simulation: &mut Simulation, options: &RunOptions) -> Result<Summary>
             eprintln!("settling: t = {time_s:.4} s, largest grain speed {speed:.3e} m/s");
         }
     });
+    if options.profile {
+        simulation.enable_profiling();
+    }
     simulation.observe();
     csv.write(simulation)?;
     let started = Instant::now();
@@ -274,6 +282,7 @@ pub fn run(simulation: &mut Simulation, options: &RunOptions) -> Result<Summary>
         diagnosis,
         effects: scene.effects.clone(),
         settling,
+        profile: simulation.profile(),
     };
     simulation.finish(RunOutcome {
         status: serde_json::to_value(status)?

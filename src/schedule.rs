@@ -61,6 +61,22 @@ pub enum Stage {
 }
 
 impl Stage {
+    /// The sets of a step, in order.
+    pub const STEP: [Stage; 12] = [
+        Stage::Gather,
+        Stage::NeighborBuild,
+        Stage::BodyForces,
+        Stage::ViscousForces,
+        Stage::Predict,
+        Stage::Pressure,
+        Stage::DemContacts,
+        Stage::FluidForceTransfer,
+        Stage::BedRelease,
+        Stage::Integrate,
+        Stage::Check,
+        Stage::Scatter,
+    ];
+
     /// The sets of the observation schedule, in order.
     pub const OBSERVE: [Stage; 2] = [Stage::Measure, Stage::Record];
 
@@ -100,23 +116,9 @@ pub fn new_schedule(kind: ScheduleKind) -> Schedule {
     });
     match kind {
         ScheduleKind::Step => {
-            schedule.configure_sets(
-                (
-                    Stage::Gather,
-                    Stage::NeighborBuild,
-                    Stage::BodyForces,
-                    Stage::ViscousForces,
-                    Stage::Predict,
-                    Stage::Pressure,
-                    Stage::DemContacts,
-                    Stage::FluidForceTransfer,
-                    Stage::BedRelease,
-                    Stage::Integrate,
-                    Stage::Check,
-                    Stage::Scatter,
-                )
-                    .chain(),
-            );
+            for pair in Stage::STEP.windows(2) {
+                schedule.configure_sets(pair[0].before(pair[1]));
+            }
         }
         ScheduleKind::Observe => {
             schedule.configure_sets((Stage::Measure, Stage::Record).chain());

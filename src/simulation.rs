@@ -272,6 +272,25 @@ impl Simulation {
         &mut self.world
     }
 
+    /// Times every stage from now on (see [`crate::profile`]).
+    pub fn enable_profiling(&mut self) {
+        self.world
+            .insert_resource(crate::profile::StageTimes::default());
+        crate::profile::add_stamps(&mut self.step, &mut self.observe);
+        for schedule in [&mut self.step, &mut self.observe] {
+            schedule
+                .initialize(&mut self.world)
+                .expect("stamps order against the stages only");
+        }
+    }
+
+    /// Wall time per stage so far, when profiling is on.
+    pub fn profile(&self) -> Option<Vec<crate::profile::StageProfile>> {
+        self.world
+            .get_resource::<crate::profile::StageTimes>()
+            .map(crate::profile::profile)
+    }
+
     /// The systems that run, per schedule, in execution order.
     pub fn system_names(&self) -> Vec<(ScheduleKind, Vec<String>)> {
         [

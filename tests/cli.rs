@@ -386,7 +386,7 @@ fn run_writes_metrics_and_summary() {
     let mut lines = csv.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "time_s,step,dt_s,n_fluid,n_wall,n_dummy_wall,n_solid,kinetic_energy_j,max_speed_m_s,n_escaped_total,front_x_m,max_wall_penetration_over_l0,min_pair_distance_over_l0"
+        "time_s,step,dt_s,n_fluid,n_wall,n_dummy_wall,n_solid,kinetic_energy_j,potential_energy_j,max_speed_m_s,n_escaped_total,front_x_m,elastic_energy_j,max_wall_penetration_over_l0,min_pair_distance_over_l0"
     );
     assert_eq!(lines.count(), 3, "rows at 0, 0.005 and 0.01 s");
     let summary: serde_json::Value =
@@ -427,4 +427,53 @@ fn check_shows_the_redeposition_systems_and_parameters_only_when_listed() {
     ] {
         assert!(stdout.contains(needle), "`{needle}` missing: {stdout}");
     }
+}
+
+#[test]
+fn profile_times_every_stage_and_changes_no_result() {
+    let dir = scratch_dir("cli_profile");
+    let run = |name: &str, extra: &[&str]| {
+        let out = dir.join(name);
+        let mut args = vec![
+            "run",
+            "--quiet",
+            "--until",
+            "0.02",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let scene = repo_path("scenes/dam_break.ron");
+        args.push(scene.to_str().unwrap());
+        let output = scour(&args);
+        assert!(output.status.success(), "{}", stderr(&output));
+        (out, stderr(&output))
+    };
+    let (plain, _) = run("plain", &[]);
+    let (profiled, terminal) = run("profiled", &["--profile"]);
+    assert!(terminal.contains("profile (wall time per stage):") && terminal.contains("Pressure"));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(profiled.join("summary.json")).unwrap())
+            .unwrap();
+    let stages: Vec<&str> = summary["profile"]
+        .as_array()
+        .expect("a profile")
+        .iter()
+        .map(|s| s["stage"].as_str().unwrap())
+        .collect();
+    for stage in [
+        "Gather",
+        "ViscousForces",
+        "Pressure",
+        "Check",
+        "Scatter",
+        "Measure",
+    ] {
+        assert!(stages.contains(&stage), "{stage} missing from {stages:?}");
+    }
+    assert_eq!(
+        std::fs::read(plain.join("metrics.csv")).unwrap(),
+        std::fs::read(profiled.join("metrics.csv")).unwrap(),
+        "profiling changed the results"
+    );
 }

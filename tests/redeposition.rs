@@ -1,7 +1,8 @@
 //! The `redeposition` plug-in and the typed `parameters` sections of plug-ins.
 //!
 //! - a released grain dropped on a bed under still water re-joins the bed once it has
-//!   rested there for the dwell time; without the effect it stays released;
+//!   rested there for the dwell time, displacing the water in its place; without the
+//!   effect it stays released;
 //! - in weir Case 1 no grain changes state (bound ↔ released) more than a few times;
 //! - a section with an unknown field, a wrong type or an out-of-range value, a section
 //!   for an effect the scene does not list, and an effect without the effect it
@@ -54,6 +55,12 @@ fn a_grain_dropped_on_a_bed_in_still_water_rebinds_only_with_redeposition() {
         "the dropped grain did not re-join the bed"
     );
     assert_eq!(*with.column("n_redeposited_total").last().unwrap(), 1.0);
+    // It displaces the water in its place: removed, and counted in the balance.
+    let displaced = *with.column("n_displaced_total").last().unwrap();
+    let fluid = with.column("n_fluid");
+    println!("water particles displaced: {displaced}");
+    assert!((1.0..=2.0).contains(&displaced), "{displaced} displaced");
+    assert_eq!(*fluid.last().unwrap(), fluid[0] - displaced);
     assert_eq!(*with.column("max_state_changes").last().unwrap(), 1.0);
     assert_eq!(*with.column("n_released_total").last().unwrap(), 0.0);
     // It falls (about 0.2 m/s in water, 1.3 cm) and must rest for the dwell (0.05 s):
@@ -64,23 +71,6 @@ fn a_grain_dropped_on_a_bed_in_still_water_rebinds_only_with_redeposition() {
         grains - 1.0,
         "without redeposition the grain must stay released"
     );
-}
-
-#[test]
-fn a_grain_that_became_a_wall_at_once_would_blow_the_water_up() {
-    // Why the grain grows into the bed: the water particles sit where it lands (the
-    // fluid does not see released grains), and a wall appearing among them at once
-    // pushes them faster than the sound speed.
-    let mut source = grain_over_the_bed(&["redeposition"]);
-    source.scene.parameters.insert(
-        "redeposition".into(),
-        ron::from_str("(growth_time_s: 0.0)").unwrap(),
-    );
-    let mut simulation = Simulation::new(source, &Registry::with_builtin_effects()).unwrap();
-    with_threads(2, || scour::series::simulate(&mut simulation, 0.4));
-    let diagnosis = simulation.instability().expect("the water blows up");
-    println!("without growth: {diagnosis:?}");
-    assert_eq!(diagnosis.phase, scour_systems::components::Phase::Fluid);
 }
 
 #[test]

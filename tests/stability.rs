@@ -11,7 +11,8 @@
 //!   an inflow, no water particle is faster than the inflow speed plus the free fall
 //!   over the domain height;
 //! - no particle deeper than 0.5 l0 behind a wall line;
-//! - every particle is accounted for: present + outflow + escaped = initial + inflow.
+//! - every particle is accounted for: present + outflow + escaped (+ displaced by
+//!   re-deposited grains) = initial + inflow.
 //!
 //! `SCOUR_STABILITY_REFINE=2 cargo test --release --test stability -- --nocapture`
 //! runs every case at half the spacing and half the time step (the "full resolution"
@@ -84,6 +85,7 @@ fn check_invariants(path: &str, scene: &Scene, series: &TimeSeries) {
     let outflow = get("n_outflow_total");
     let grains_out = get("n_grains_out_total");
     let escaped = get("n_escaped_total");
+    let displaced = get("n_displaced_total");
     let present: Vec<f64> = get("n_fluid")
         .iter()
         .zip(get("n_solid"))
@@ -93,7 +95,7 @@ fn check_invariants(path: &str, scene: &Scene, series: &TimeSeries) {
     for k in 0..series.rows.len() {
         let time = series.column("time_s")[k];
         assert_eq!(
-            present[k] + outflow[k] + grains_out[k] + escaped[k],
+            present[k] + outflow[k] + grains_out[k] + escaped[k] + displaced[k],
             present[0] + inflow[k],
             "{path}: particles unaccounted for at t = {time}"
         );

@@ -305,9 +305,17 @@ impl Plugin for RedepositionEffect {
                 max_fluid_number_density: (1.0 + parameters.max_fluid_compression) * n0,
                 fluid_radius: builder.scene.numerics.number_density_radius_factor
                     * builder.scene.numerics.particle_spacing_m,
+                displacement_radius: 0.5
+                    * builder
+                        .scene
+                        .materials
+                        .sand
+                        .as_ref()
+                        .map_or(0.0, |s| s.diameter_m),
             }));
         builder
             .add_metric("n_redeposited_total")
+            .add_metric("n_displaced_total")
             .add_metric("max_state_changes");
         builder
             .add_systems(
@@ -322,5 +330,6 @@ impl Plugin for RedepositionEffect {
 /// System: grains re-deposited so far, and the most state changes of any grain.
 pub fn measure_redeposition(redeposition: Res<Redeposition>, mut metrics: ResMut<Metrics>) {
     metrics.set("n_redeposited_total", redeposition.redeposited_total as f64);
+    metrics.set("n_displaced_total", redeposition.displaced_total as f64);
     metrics.set("max_state_changes", redeposition.max_state_changes() as f64);
 }

@@ -60,19 +60,11 @@ pub fn check_finite_state(
     let bad = (0..particles.len())
         .find(|&i| !(particles.position[i].is_finite() && particles.velocity[i].is_finite()));
     if let Some(i) = bad {
-        let x = particles.position[i];
-        instability.0 = Some(Diagnosis {
-            criterion: "non_finite_state".into(),
-            step: clock.step + 1,
-            time_s: clock.time_s + clock.dt_s,
-            particle_id: particles.id[i],
-            phase: particles.phase[i],
-            position_m: [x.x, x.y],
-            detail: format!(
-                "position {:?} m, velocity {:?} m/s",
-                x, particles.velocity[i]
-            ),
-        });
+        let detail = format!(
+            "position {:?} m, velocity {:?} m/s",
+            particles.position[i], particles.velocity[i]
+        );
+        instability.0 = Some(diagnose(&particles, &clock, i, "non_finite_state", detail));
     }
 }
 
@@ -281,15 +273,6 @@ pub fn check_speed_bounds(
         None
     };
     if let Some((criterion, detail)) = criterion {
-        let x = particles.position[i];
-        instability.0 = Some(Diagnosis {
-            criterion: criterion.into(),
-            step: clock.step + 1,
-            time_s: clock.time_s + clock.dt_s,
-            particle_id: particles.id[i],
-            phase: particles.phase[i],
-            position_m: [x.x, x.y],
-            detail,
-        });
+        instability.0 = Some(diagnose(&particles, &clock, i, criterion, detail));
     }
 }

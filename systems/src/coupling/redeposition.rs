@@ -14,7 +14,10 @@
 //! candidate for release again.
 //!
 //! Released grains are not seen by the water, so water particles sit where the grain
-//! re-joins the bed, as close as a tenth of the spacing. A wall that appeared there at
+//! re-joins the bed, as close as a tenth of the spacing. The grain displaces the water
+//! that occupies its place: water particles closer than `r_disp` (half a diameter by
+//! default: about the grain's own area, `π d²/4 ≈ 0.8 l0²` for `d = l0`) are removed
+//! and counted (`n_displaced_total`, a term of the water balance). A wall that appeared there at
 //! once would push them with the `1/r` weights of eqs. 8 and 11 and blow the water up.
 //! The grain therefore grows into the bed: for a growth time `t_grow` after it
 //! re-binds, its wall presence `α = t / t_grow` scales its terms in the number density
@@ -57,6 +60,9 @@ pub struct RestCriterion {
     pub max_fluid_number_density: Real,
     /// Radius (m) of that check: the number-density radius.
     pub fluid_radius: Real,
+    /// Water particles closer than this (m) to a grain that re-joins the bed are
+    /// displaced by it: removed, and counted.
+    pub displacement_radius: Real,
 }
 
 /// State of the re-deposition: how long each grain has rested, and how often each has
@@ -76,6 +82,8 @@ pub struct Redeposition {
     pub state_changes: Vec<u32>,
     /// Grains re-deposited so far.
     pub redeposited_total: u64,
+    /// Water particles displaced by re-deposited grains so far.
+    pub displaced_total: u64,
 }
 
 impl Redeposition {
@@ -88,6 +96,7 @@ impl Redeposition {
             was_bound: Vec::new(),
             state_changes: Vec::new(),
             redeposited_total: 0,
+            displaced_total: 0,
         }
     }
 
@@ -152,6 +161,7 @@ pub fn resting_grains(
 /// System, bed-release stage (after the release): re-binds the grains that have
 /// rested on the bed for the dwell time, and counts every grain's state changes.
 pub fn redeposit_grains(
+    mut commands: Commands,
     mut particles: ResMut<ParticleBuffers>,
     mut neighbors: ResMut<NeighborGrid>,
     mut dem: ResMut<DemState>,
@@ -194,8 +204,19 @@ pub fn redeposit_grains(
         }
     }
     let settled = resting_grains(&neighbors.grid, &dem, &particles, clock.dt_s, redeposition);
+    let mut displaced: Vec<usize> = Vec::new();
     for &grain in &settled {
         let i = dem.slot_of_grain[grain] as usize;
+        neighbors.grid.for_each_neighbor(
+            &particles.position,
+            i,
+            criterion.displacement_radius,
+            |j, _, _| {
+                if particles.phase[j] == Phase::Fluid && !displaced.contains(&j) {
+                    displaced.push(j);
+                }
+            },
+        );
         particles.bed_bound[i] = true;
         redeposition.resting_time[grain] = 0.0;
         redeposition.growing_for[grain] = 0.0;
@@ -205,6 +226,10 @@ pub fn redeposit_grains(
         }
     }
     redeposition.redeposited_total += settled.len() as u64;
+    for &j in &displaced {
+        commands.entity(particles.entity[j]).try_despawn();
+    }
+    redeposition.displaced_total += displaced.len() as u64;
     for (grain, &slot) in dem.slot_of_grain.iter().enumerate() {
         let bound = slot != NO_SLOT && particles.bed_bound[slot as usize];
         if bound != redeposition.was_bound[grain] {

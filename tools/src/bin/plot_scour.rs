@@ -7,8 +7,13 @@
 //!   25 s: 2.3 cm / 18.5 cm; 3 min: 8.5 cm / 54.0 cm) as horizontal lines, since the
 //!   experiment's times lie far beyond a 20 s simulation.
 //!
+//! - with `--compare OTHER_DIR` (repeatable): `DIR/bed_comparison.{png,svg}`, the last
+//!   bed surface of each run over the initial bed (labels from `--labels`, else the
+//!   directory names).
+//!
 //! ```text
 //! cargo run --release -p scour-tools --bin plot_scour -- runs/weir_case1 [--times 0,1,2,5]
+//! cargo run --release -p scour-tools --bin plot_scour -- runs/a --compare runs/b --labels A,B
 //! ```
 
 use std::collections::BTreeMap;
@@ -27,6 +32,36 @@ struct Args {
     /// Times (s) of the bed profiles to draw; default: five evenly spread.
     #[arg(long, value_delimiter = ',')]
     times: Vec<f64>,
+    /// Other run directories whose last bed surface is drawn beside this run's.
+    #[arg(long)]
+    compare: Vec<PathBuf>,
+    /// Labels of the compared runs, this one first.
+    #[arg(long, value_delimiter = ',')]
+    labels: Vec<String>,
+}
+
+type Profile = Vec<(f64, f64, f64)>;
+
+/// The bed profiles of a run by time (µs): `(x, bed y, initial bed y)` (m).
+fn read_profiles(run: &Path) -> Result<BTreeMap<u64, Profile>> {
+    let (header, rows) = read_csv(&run.join("bed_profile.csv"))?;
+    let (t, x, y, y0) = (
+        column(&header, "time_s")?,
+        column(&header, "x_m")?,
+        column(&header, "bed_y_m")?,
+        column(&header, "initial_bed_y_m")?,
+    );
+    let mut profiles: BTreeMap<u64, Profile> = BTreeMap::new();
+    for r in &rows {
+        profiles
+            .entry((r[t] * 1e6).round() as u64)
+            .or_default()
+            .push((r[x], r[y], r[y0]));
+    }
+    if profiles.is_empty() {
+        bail!("{}: bed_profile.csv holds no profile", run.display());
+    }
+    Ok(profiles)
 }
 
 /// The experiment (paper, section 2.2): (label, z_d m, L m).
@@ -65,23 +100,7 @@ fn column(header: &[String], name: &str) -> Result<usize> {
 
 fn main() -> Result<()> {
     let args = Args::parse();
-    let (header, rows) = read_csv(&args.run.join("bed_profile.csv"))?;
-    let (t, x, y, y0) = (
-        column(&header, "time_s")?,
-        column(&header, "x_m")?,
-        column(&header, "bed_y_m")?,
-        column(&header, "initial_bed_y_m")?,
-    );
-    let mut profiles: BTreeMap<u64, Vec<(f64, f64, f64)>> = BTreeMap::new();
-    for r in &rows {
-        profiles
-            .entry((r[t] * 1e6).round() as u64)
-            .or_default()
-            .push((r[x], r[y], r[y0]));
-    }
-    if profiles.is_empty() {
-        bail!("bed_profile.csv holds no profile");
-    }
+    let profiles = read_profiles(&args.run)?;
     let available: Vec<u64> = profiles.keys().copied().collect();
     let wanted: Vec<u64> = if args.times.is_empty() {
         (0..5)
@@ -98,14 +117,33 @@ fn main() -> Result<()> {
             })
             .collect()
     };
-    save(
-        &Profiles {
-            profiles: &profiles,
-            times: &wanted,
-        },
-        &args.run,
-        "bed_profile",
-    )?;
+    let curves: Vec<(String, &Profile)> = wanted
+        .iter()
+        .map(|t| (format!("t = {:.2} s", *t as f64 * 1e-6), &profiles[t]))
+        .collect();
+    save(&Profiles { curves }, &args.run, "bed_profile")?;
+    if !args.compare.is_empty() {
+        let mut runs = vec![args.run.clone()];
+        runs.extend(args.compare.iter().cloned());
+        let all: Vec<BTreeMap<u64, Profile>> = runs
+            .iter()
+            .map(|r| read_profiles(r))
+            .collect::<Result<_>>()?;
+        let curves: Vec<(String, &Profile)> = runs
+            .iter()
+            .zip(&all)
+            .enumerate()
+            .map(|(k, (run, profiles))| {
+                let (time, last) = profiles.last_key_value().expect("not empty");
+                let name = args.labels.get(k).cloned().unwrap_or_else(|| {
+                    run.file_name()
+                        .map_or("run".into(), |n| n.to_string_lossy().into_owned())
+                });
+                (format!("{name}, t = {:.1} s", *time as f64 * 1e-6), last)
+            })
+            .collect();
+        save(&Profiles { curves }, &args.run, "bed_comparison")?;
+    }
     let (header, rows) = read_csv(&args.run.join("metrics.csv"))?;
     let (t, depth, length) = (
         column(&header, "time_s")?,
@@ -134,10 +172,9 @@ fn save(figure: &impl Figure, dir: &Path, stem: &str) -> Result<()> {
     Ok(())
 }
 
-/// Bed profiles at chosen times over the initial bed.
+/// Labelled bed profiles over the initial bed (that of the first).
 struct Profiles<'a> {
-    profiles: &'a BTreeMap<u64, Vec<(f64, f64, f64)>>,
-    times: &'a [u64],
+    curves: Vec<(String, &'a Profile)>,
 }
 
 impl Figure for Profiles<'_> {
@@ -145,7 +182,7 @@ impl Figure for Profiles<'_> {
     where
         B::ErrorType: 'static,
     {
-        draw_profiles(area, self.profiles, self.times)
+        draw_profiles(area, &self.curves)
     }
 }
 
@@ -165,14 +202,13 @@ impl Figure for ScourSize<'_> {
 
 fn draw_profiles<B: DrawingBackend>(
     area: DrawingArea<B, Shift>,
-    profiles: &BTreeMap<u64, Vec<(f64, f64, f64)>>,
-    times: &[u64],
+    curves: &[(String, &Profile)],
 ) -> Result<()>
 where
     B::ErrorType: 'static,
 {
     area.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let all = profiles.values().flatten();
+    let all = curves.iter().flat_map(|(_, p)| p.iter());
     let (x0, x1) = all
         .clone()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
@@ -197,7 +233,7 @@ where
         .y_desc("y (m)")
         .draw()
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let first = &profiles[&times[0]];
+    let first = curves[0].1;
     chart
         .draw_series(LineSeries::new(
             first.iter().map(|p| (p.0, p.2)),
@@ -206,15 +242,15 @@ where
         .map_err(|e| anyhow::anyhow!("{e}"))?
         .label("initial bed")
         .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK));
-    for (k, time) in times.iter().enumerate() {
+    for (k, (label, profile)) in curves.iter().enumerate() {
         let color = Palette99::pick(k).to_rgba();
         chart
             .draw_series(LineSeries::new(
-                profiles[time].iter().map(|p| (p.0, p.1)),
+                profile.iter().map(|p| (p.0, p.1)),
                 color.stroke_width(2),
             ))
             .map_err(|e| anyhow::anyhow!("{e}"))?
-            .label(format!("t = {:.2} s", *time as f64 * 1e-6))
+            .label(label.clone())
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color));
     }
     chart
