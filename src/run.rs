@@ -14,7 +14,7 @@ use anyhow::{Context, Result};
 use serde::Serialize;
 
 use crate::recorder::RunOutcome;
-use crate::simulation::{SettlingReport, Simulation};
+use crate::simulation::{OutputClock, SettlingReport, Simulation};
 use scour_systems::components::Phase;
 use scour_systems::health::Diagnosis;
 
@@ -205,10 +205,7 @@ pub fn run(simulation: &mut Simulation, options: &RunOptions) -> Result<Summary>
     std::fs::create_dir_all(&options.out_dir)
         .with_context(|| format!("cannot create {}", options.out_dir.display()))?;
     let scene = simulation.source().scene.clone();
-    let dt = scene.numerics.time_step_s;
     let end_s = options.until_s.unwrap_or(scene.end_time_s);
-    let end_step = (end_s / dt).round() as u64;
-    let output_every = ((scene.output.interval_s / dt).round() as u64).max(1);
     let mut csv = MetricsCsv::create(&options.out_dir.join("metrics.csv"))?;
     simulation.set_output_directory(options.out_dir.clone());
     let mut progress = ProgressReport::new(options.progress, end_s);
@@ -227,7 +224,8 @@ pub fn run(simulation: &mut Simulation, options: &RunOptions) -> Result<Summary>
     let started = Instant::now();
     let first_step = simulation.steps();
     let mut status = RunStatus::Completed;
-    while simulation.steps() < end_step {
+    let mut clock = OutputClock::new(simulation, end_s);
+    while !clock.done(simulation) {
         if INTERRUPTED.load(Ordering::SeqCst) {
             status = RunStatus::Interrupted;
             break;
@@ -238,7 +236,7 @@ pub fn run(simulation: &mut Simulation, options: &RunOptions) -> Result<Summary>
             break;
         }
         let steps = simulation.steps();
-        if steps.is_multiple_of(output_every) || steps == end_step {
+        if clock.output_due(simulation) {
             simulation.observe();
             csv.write(simulation)?;
         }

@@ -51,15 +51,12 @@ impl TimeSeries {
 /// Steps `simulation` to `until_s`, observing at t = 0 and every output interval;
 /// stops early (returning what it has) if the run becomes unstable.
 pub fn simulate(simulation: &mut Simulation, until_s: f64) -> TimeSeries {
-    let numerics = &simulation.source().scene.numerics;
-    let dt = numerics.time_step_s;
-    let every = ((simulation.source().scene.output.interval_s / dt).round() as u64).max(1);
-    let end = (until_s / dt).round() as u64;
+    let mut clock = crate::simulation::OutputClock::new(simulation, until_s);
     let columns = simulation.observe().columns().to_vec();
     let mut rows = vec![simulation.metrics().values().to_vec()];
-    while simulation.steps() < end && simulation.instability().is_none() {
+    while !clock.done(simulation) && simulation.instability().is_none() {
         simulation.step();
-        if simulation.steps().is_multiple_of(every) {
+        if clock.output_due(simulation) {
             rows.push(simulation.observe().values().to_vec());
         }
     }

@@ -16,6 +16,7 @@ use scour_systems::components::{BedBound, ParticleBundle, Phase, Velocity};
 use scour_systems::dem::{AngularVelocity, DemState, max_grain_speed};
 use scour_systems::health::{Diagnosis, Instability};
 use scour_systems::particles::ParticleBuffers;
+use scour_systems::time_step::TimeStepControl;
 
 /// Why a simulation could not be built.
 #[derive(Debug, thiserror::Error)]
@@ -208,17 +209,32 @@ impl Simulation {
 
     /// Advances one time step.
     pub fn step(&mut self) {
-        let dt = self.source.scene.numerics.time_step_s;
+        let adaptive = self
+            .world
+            .get_resource::<TimeStepControl>()
+            .map(|c| c.next_dt);
+        let dt = adaptive.unwrap_or(self.source.scene.numerics.time_step_s);
         {
             let mut clock = self.world.resource_mut::<StepClock>();
             clock.dt_s = dt;
-            clock.time_s = clock.step as f64 * dt;
+            if adaptive.is_none() {
+                clock.time_s = clock.step as f64 * dt;
+            }
         }
         self.step.run(&mut self.world);
         let mut clock = self.world.resource_mut::<StepClock>();
         clock.step += 1;
-        // Time from the step count, not by accumulation: no drift over 400 000 steps.
-        clock.time_s = clock.step as f64 * dt;
+        // A fixed step takes the time from the step count, not by accumulation: no
+        // drift over 400 000 steps. An adaptive one accumulates.
+        clock.time_s = match adaptive {
+            None => clock.step as f64 * dt,
+            Some(_) => clock.time_s + dt,
+        };
+    }
+
+    /// Whether the time step adapts (effect `adaptive_time_step`).
+    pub fn adaptive_time_step(&self) -> bool {
+        self.world.contains_resource::<TimeStepControl>()
     }
 
     /// Runs the measurements and recorders for the current state.
@@ -310,6 +326,63 @@ impl Simulation {
             (kind, names)
         })
         .collect()
+    }
+}
+
+/// When a run ends and writes its outputs: by step count for a fixed time step
+/// (exactly the steps the time asks for, as always), by simulated time for an
+/// adaptive one (the first step at or past each output time, and the last).
+#[derive(Clone, Copy, Debug)]
+pub struct OutputClock {
+    fixed: Option<(u64, u64)>,
+    end_s: f64,
+    interval_s: f64,
+    next_output: u64,
+}
+
+impl OutputClock {
+    /// The clock of a run of `simulation` to `end_s` (s).
+    pub fn new(simulation: &Simulation, end_s: f64) -> Self {
+        let scene = &simulation.source().scene;
+        let dt = scene.numerics.time_step_s;
+        let interval_s = scene.output.interval_s;
+        let fixed = (!simulation.adaptive_time_step()).then(|| {
+            let end_step = (end_s / dt).round() as u64;
+            let every = ((interval_s / dt).round() as u64).max(1);
+            (end_step, every)
+        });
+        Self {
+            fixed,
+            end_s,
+            interval_s,
+            next_output: (simulation.time_s() / interval_s).floor() as u64 + 1,
+        }
+    }
+
+    /// Whether the run has reached its end.
+    pub fn done(&self, simulation: &Simulation) -> bool {
+        match self.fixed {
+            Some((end_step, _)) => simulation.steps() >= end_step,
+            None => simulation.time_s() >= self.end_s * (1.0 - 1e-12),
+        }
+    }
+
+    /// Whether the step just taken ends at an output time; call once per step.
+    pub fn output_due(&mut self, simulation: &Simulation) -> bool {
+        match self.fixed {
+            Some((end_step, every)) => {
+                let steps = simulation.steps();
+                steps.is_multiple_of(every) || steps == end_step
+            }
+            None => {
+                let time = simulation.time_s();
+                let due = time >= self.next_output as f64 * self.interval_s * (1.0 - 1e-12);
+                if due {
+                    self.next_output = (time / self.interval_s).floor() as u64 + 1;
+                }
+                due || self.done(simulation)
+            }
+        }
     }
 }
 

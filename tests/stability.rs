@@ -219,3 +219,67 @@ fn particles_leaving_through_every_edge_are_counted() {
     );
     assert_eq!(*series.column("n_fluid").last().unwrap(), 0.0);
 }
+
+/// The jet of `jet_impact.ron` with `adaptive_time_step`, and its parameters.
+fn adaptive_jet(section: &str) -> Simulation {
+    let mut source = scene("scenes/stability/jet_impact.ron");
+    // The scene's step is the cap: at c Δt / l0 = 0.198 the acoustic bound takes over
+    // as soon as the water moves.
+    source.scene.numerics.time_step_s = 3.3e-5;
+    source.scene.effects.push("adaptive_time_step".into());
+    source
+        .scene
+        .parameters
+        .insert("adaptive_time_step".into(), ron::from_str(section).unwrap());
+    Simulation::new(source, &Registry::with_builtin_effects()).unwrap()
+}
+
+#[test]
+fn the_adaptive_time_step_follows_the_speed_and_keeps_every_bound() {
+    let mut simulation = adaptive_jet("(courant_number: 0.2)");
+    let series = with_threads(2, || scour::series::simulate(&mut simulation, 0.4));
+    assert!(
+        simulation.instability().is_none(),
+        "{:?}",
+        simulation.instability()
+    );
+    let scene = &simulation.source().scene;
+    let (l0, c) = (
+        scene.numerics.particle_spacing_m,
+        scene.numerics.sound_speed_m_s,
+    );
+    let dt = series.column("dt_s");
+    let speed = series.column("max_speed_m_s");
+    for (k, (&dt, &u)) in dt.iter().zip(&speed).enumerate().skip(1) {
+        // dt comes from the previous step's speed: allow 2 % for the change.
+        let acoustic = (c + u) * dt / l0;
+        assert!(
+            acoustic <= 0.2 * 1.02,
+            "row {k}: (c + u) dt / l0 = {acoustic}"
+        );
+        assert!(dt <= scene.numerics.time_step_s);
+    }
+    let (shortest, longest) = dt
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), &d| (a.min(d), b.max(d)));
+    println!("adaptive dt from {shortest:.3e} to {longest:.3e} s");
+    assert!(
+        shortest < 0.9 * longest,
+        "the step did not follow the splash"
+    );
+    check_invariants("jet_impact (adaptive)", scene, &series);
+}
+
+#[test]
+fn a_time_step_below_the_floor_stops_the_run_with_a_diagnosis() {
+    let mut simulation = adaptive_jet("(min_time_step_s: 1.0e-3)");
+    with_threads(2, || scour::series::simulate(&mut simulation, 0.01));
+    let diagnosis = simulation.instability().expect("stopped at the floor");
+    assert_eq!(diagnosis.criterion, "time_step_floor");
+    assert_eq!(diagnosis.step, 1);
+    assert!(
+        diagnosis.detail.contains("below the floor"),
+        "{}",
+        diagnosis.detail
+    );
+}

@@ -7,7 +7,8 @@
 //! | `gravity` | `apply_gravity` | body forces |
 //! | `viscosity` | `apply_viscosity` (eq. 12) | viscous forces |
 //! | `emps_pressure` | `solve_pressure` (eqs. 8–11) | pressure |
-//! | `stability_monitor` | `check_speed_bounds` (particle Courant bound, runaway speed) | check |
+//! | `stability_monitor` | `check_speed_bounds` (particle Courant bound, runaway speed), `check_particle_placement` (wall penetration, clustering) | check |
+//! | `adaptive_time_step` (`parameters`) | `choose_time_step` (Courant, viscous, DEM bounds) | check |
 //! | `bed_as_wall` | (bed-bound grains are walls for the water, eq. 8 scaling `n0/ns0`) | gather |
 //! | `drag`, `lift`, `near_bed_correction` | `transfer_fluid_forces` (eqs. 16–21) | fluid-force transfer |
 //! | `bed_release` | `release_from_bed`, `measure_bed` | bed release, measure |
@@ -36,7 +37,7 @@ pub use fluid::{EmpsPressureEffect, GravityEffect, ViscosityEffect};
 pub use sand::{
     DemContactsEffect, DemTiming, SAND_COLUMNS, dem_timing, measure_sand, sand_properties,
 };
-pub use stability::StabilityMonitorEffect;
+pub use stability::{AdaptiveTimeStepEffect, AdaptiveTimeStepParameters, StabilityMonitorEffect};
 
 use crate::plugin::{Registry, SceneContext};
 use scour_systems::components::Phase;
@@ -51,6 +52,7 @@ pub fn register_builtin(registry: &mut Registry) {
         .register(DemContactsEffect)
         .register(crate::recorder::RecorderEffect)
         .register(StabilityMonitorEffect)
+        .register(AdaptiveTimeStepEffect)
         .register(BedAsWallEffect)
         .register(DragEffect)
         .register(LiftEffect)

@@ -3,7 +3,7 @@
 use bevy_ecs::prelude::*;
 
 use crate::metrics::Metrics;
-use crate::plugin::{Plugin, SimulationBuilder};
+use crate::plugin::{EffectParameters, ParameterSection, Plugin, SimulationBuilder};
 use crate::scene::vector;
 use crate::schedule::Stage;
 use scour_systems::boundaries::domain::remove_escaped_particles;
@@ -11,6 +11,7 @@ use scour_systems::health::{
     PlacementMargins, StabilityLimits, WallLines, check_finite_state, check_particle_placement,
     check_speed_bounds,
 };
+use scour_systems::time_step::{TimeStepBounds, TimeStepControl, choose_time_step};
 
 /// `stability_monitor`: stops the run with a diagnosis when a particle breaks the
 /// particle Courant bound, runs away, lies inside a wall or clusters with another
@@ -75,4 +76,107 @@ pub fn measure_margins(
         margins.max_wall_penetration / l0,
     );
     metrics.set("min_pair_distance_over_l0", margins.min_pair_distance / l0);
+}
+
+/// `parameters: {"adaptive_time_step": (...)}`: the constants of the bounds.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AdaptiveTimeStepParameters {
+    /// Acoustic Courant number `C_a` of `(c + |u|max) Δt / l0`.
+    pub courant_number: f64,
+    /// Particle Courant number `C_u` of `|u|max Δt / l0`.
+    pub particle_courant_number: f64,
+    /// Diffusion number `D` of `ν Δt / l0²`.
+    pub diffusion_number: f64,
+    /// The run stops when the bounds ask for a shorter step than this (s).
+    pub min_time_step_s: f64,
+}
+
+impl Default for AdaptiveTimeStepParameters {
+    fn default() -> Self {
+        Self {
+            courant_number: 0.2,
+            particle_courant_number: 0.25,
+            diffusion_number: 0.2,
+            min_time_step_s: 1e-7,
+        }
+    }
+}
+
+impl EffectParameters for AdaptiveTimeStepParameters {
+    fn validate(&self) -> Result<(), (&'static str, String)> {
+        for (field, x) in [
+            ("courant_number", self.courant_number),
+            ("particle_courant_number", self.particle_courant_number),
+            ("diffusion_number", self.diffusion_number),
+            ("min_time_step_s", self.min_time_step_s),
+        ] {
+            if !(x.is_finite() && x > 0.0) {
+                return Err((field, format!("must be positive, got {x}")));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `adaptive_time_step`: each step's `Δt` from the acoustic and particle Courant, the
+/// viscous and the DEM-contact bounds, at most the scene's `time_step_s`
+/// ([`scour_systems::time_step`]); the run stops below `min_time_step_s`.
+pub struct AdaptiveTimeStepEffect;
+
+impl Plugin for AdaptiveTimeStepEffect {
+    fn effect(&self) -> &'static str {
+        "adaptive_time_step"
+    }
+    fn summary(&self) -> &'static str {
+        "each step's dt from the Courant, viscous and DEM-contact bounds, capped by time_step_s"
+    }
+    fn parameters(&self) -> Option<ParameterSection> {
+        Some(ParameterSection::of::<AdaptiveTimeStepParameters>())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        let parameters: AdaptiveTimeStepParameters = builder.parameters();
+        let scene = builder.scene;
+        let n = &scene.numerics;
+        // The DEM sub-steps are fixed at build for the scene's step: a shorter step
+        // only shortens them, so the DEM bound is n_sub t_c / N_c.
+        let dem_limit = builder
+            .world
+            .get_resource::<scour_systems::dem::DemState>()
+            .map_or(f64::INFINITY, |dem| {
+                let sand = scene
+                    .materials
+                    .sand
+                    .as_ref()
+                    .expect("grains have a material");
+                let timing =
+                    super::dem_timing(&dem.properties, sand.steps_per_contact, n.time_step_s);
+                timing.substeps as f64 * timing.grain_contact_s.min(timing.wall_contact_s)
+                    / sand.steps_per_contact as f64
+            });
+        builder.world.insert_resource(TimeStepBounds {
+            spacing: n.particle_spacing_m,
+            sound_speed: n.sound_speed_m_s,
+            kinematic_viscosity: scene.materials.water.kinematic_viscosity_m2_s,
+            acoustic_courant: parameters.courant_number,
+            particle_courant: parameters.particle_courant_number,
+            diffusion_number: parameters.diffusion_number,
+            dem_limit,
+            max_time_step: n.time_step_s,
+            min_time_step: parameters.min_time_step_s,
+        });
+        builder.world.insert_resource(TimeStepControl {
+            next_dt: n
+                .time_step_s
+                .min(parameters.courant_number * n.particle_spacing_m / n.sound_speed_m_s),
+        });
+        builder.add_systems(
+            Stage::Check,
+            choose_time_step
+                .after(check_finite_state)
+                .after(remove_escaped_particles)
+                .after(check_speed_bounds)
+                .after(check_particle_placement),
+        );
+    }
 }

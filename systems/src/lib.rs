@@ -24,6 +24,7 @@ pub mod particles;
 pub mod probes;
 pub mod real;
 pub mod scour;
+pub mod time_step;
 
 /// The common surface: `use scour_systems::prelude::*;`.
 pub mod prelude {
