@@ -14,13 +14,11 @@
 use bevy_ecs::prelude::*;
 use serde::Serialize;
 
-use rayon::prelude::*;
-
 use crate::clock::StepClock;
 use crate::components::Phase;
 use crate::geometry::signed_distance_to_polyline;
 use crate::neighbors::{CellGrid, NeighborGrid, refresh_neighbor_grid};
-use crate::parallel::{MIN_PARTICLES_PER_TASK, arg_max};
+use crate::parallel::arg_max;
 use crate::particles::{FluidRole, ParticleBuffers};
 use crate::real::{Real, Vector};
 
@@ -131,24 +129,20 @@ pub fn closest_fluid_pair(
     wall_presence: &[Real],
     radius: Real,
 ) -> Option<(usize, Real)> {
-    let nearest: Vec<Real> = (0..position.len())
-        .into_par_iter()
-        .with_min_len(MIN_PARTICLES_PER_TASK)
-        .map(|i| {
-            let mut nearest = radius;
-            if role[i] == FluidRole::Fluid {
-                grid.for_each_neighbor(position, i, radius, |j, _, r| {
-                    // A re-deposited grain still growing into the bed is not yet a
-                    // wall: the water it displaces is moving aside.
-                    if role[j] != FluidRole::Ignored && wall_presence[j] == 1.0 {
-                        nearest = nearest.min(r);
-                    }
-                });
-            }
-            nearest
-        })
-        .collect();
-    arg_max(nearest.len(), |i| radius - nearest[i])
+    let closeness = |i: usize| {
+        let mut nearest = radius;
+        if role[i] == FluidRole::Fluid {
+            grid.for_each_neighbor(position, i, radius, |j, _, r| {
+                // A re-deposited grain still growing into the bed is not yet a
+                // wall: the water it displaces is moving aside.
+                if role[j] != FluidRole::Ignored && wall_presence[j] == 1.0 {
+                    nearest = nearest.min(r);
+                }
+            });
+        }
+        radius - nearest
+    };
+    arg_max(position.len(), closeness)
         .filter(|&(_, closeness)| closeness > 0.0)
         .map(|(i, closeness)| (i, radius - closeness))
 }
