@@ -67,6 +67,31 @@ pub fn release_displaced_grains(
 /// sit exactly one diameter apart, so touching means closer than `1.01 d`.
 pub const TOUCH_TOLERANCE: Real = 1.01;
 
+/// Bed contacts of grain `i`: bed-bound grains closer than `reach` (m) and wall
+/// segments within `reach / 2`. Release asks for none within `1.01 d`; re-deposition
+/// ([`super::redeposition`]) for several within `d` (overlap): the gap between the two
+/// reaches is the hysteresis.
+pub fn bed_contacts(
+    grid: &CellGrid,
+    dem: &DemState,
+    particles: &ParticleBuffers,
+    i: usize,
+    reach: Real,
+) -> usize {
+    let x = particles.position[i];
+    let walls = dem
+        .walls
+        .iter()
+        .enumerate()
+        .filter(|(k, wall)| wall_contact(x, 0.5 * reach, *k, wall).is_some())
+        .count();
+    let mut grains = 0;
+    grid.for_each_neighbor(&particles.position, i, reach, |j, _, _| {
+        grains += usize::from(particles.phase[j] == Phase::Solid && particles.bed_bound[j]);
+    });
+    walls + grains
+}
+
 /// Releases every bed-bound grain that touches (within [`TOUCH_TOLERANCE`]) neither a
 /// bed-bound grain nor a wall; returns how many it released. Decided on the flags
 /// before this call, so the outcome does not depend on the grains' order.
@@ -82,19 +107,7 @@ pub fn release_detached_grains(
         .iter()
         .filter(|&&slot| slot != NO_SLOT && particles.bed_bound[slot as usize])
         .map(|&slot| slot as usize)
-        .filter(|&i| {
-            let x = particles.position[i];
-            let on_wall = dem
-                .walls
-                .iter()
-                .enumerate()
-                .any(|(k, wall)| wall_contact(x, 0.5 * reach, k, wall).is_some());
-            let mut on_bed = false;
-            grid.for_each_neighbor(&particles.position, i, reach, |j, _, _| {
-                on_bed |= particles.phase[j] == Phase::Solid && particles.bed_bound[j];
-            });
-            !(on_wall || on_bed)
-        })
+        .filter(|&i| bed_contacts(grid, dem, particles, i, reach) == 0)
         .collect();
     for &i in &detached {
         particles.bed_bound[i] = false;

@@ -36,8 +36,8 @@ use bevy_ecs::prelude::*;
 
 use crate::clock::StepClock;
 use crate::components::Phase;
-use crate::coupling::bed_release::BedRelease;
-use crate::dem::{DemState, NO_SLOT, wall_contact};
+use crate::coupling::bed_release::{BedRelease, bed_contacts};
+use crate::dem::{DemState, NO_SLOT};
 use crate::neighbors::{CellGrid, NeighborGrid, refresh_neighbor_grid};
 use crate::particles::{FluidRole, ParticleBuffers};
 use crate::real::Real;
@@ -106,29 +106,6 @@ impl Redeposition {
     }
 }
 
-/// Bed contacts of grain `i`: bed-bound grains closer than `diameter` (overlapping)
-/// and wall segments it touches.
-pub fn bed_contacts(
-    grid: &CellGrid,
-    dem: &DemState,
-    particles: &ParticleBuffers,
-    i: usize,
-) -> usize {
-    let d = dem.properties.diameter;
-    let x = particles.position[i];
-    let walls = dem
-        .walls
-        .iter()
-        .enumerate()
-        .filter(|(k, wall)| wall_contact(x, 0.5 * d, *k, wall).is_some())
-        .count();
-    let mut grains = 0;
-    grid.for_each_neighbor(&particles.position, i, d, |j, _, _| {
-        grains += usize::from(particles.phase[j] == Phase::Solid && particles.bed_bound[j]);
-    });
-    walls + grains
-}
-
 /// Advances the resting time of every released grain by `dt` (s), or resets it, and
 /// returns the grain indices whose resting time reached the dwell. Decided on the
 /// flags before the call, so the outcome does not depend on the grains' order.
@@ -149,7 +126,8 @@ pub fn resting_grains(
         }
         let i = slot as usize;
         let at_rest = particles.velocity[i].length() < criterion.rest_speed
-            && bed_contacts(grid, dem, particles, i) >= criterion.min_bed_contacts;
+            && bed_contacts(grid, dem, particles, i, dem.properties.diameter)
+                >= criterion.min_bed_contacts;
         *resting = if at_rest { *resting + dt } else { 0.0 };
         if *resting >= criterion.dwell_time {
             settled.push(grain);
