@@ -1,4 +1,4 @@
-//! The `scour` command line: `scour run`, `scour check`.
+//! The `scour` command line: `scour run`, `scour resume`, `scour check`.
 //!
 //! A researcher's own binary gets the same command line with their plug-ins
 //! registered: `scour::cli::main(registry)`.
@@ -39,6 +39,25 @@ enum Command {
         /// Override a scalar scene field by its path, e.g. numerics.particle_spacing_m=0.004.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
+        /// Worker threads (default: all cores). Results do not depend on it.
+        #[arg(long)]
+        threads: Option<usize>,
+        /// No progress output.
+        #[arg(long)]
+        quiet: bool,
+        /// Time every stage; the table goes to the terminal and summary.json.
+        #[arg(long)]
+        profile: bool,
+    },
+    /// Continue an interrupted run from DIR/checkpoint.bin; its outputs continue as if
+    /// it had never stopped.
+    Resume {
+        /// The run's output directory.
+        dir: PathBuf,
+        /// Stop at this simulated time (s) instead of the run's end time (extends a
+        /// completed run).
+        #[arg(long)]
+        until: Option<f64>,
         /// Worker threads (default: all cores). Results do not depend on it.
         #[arg(long)]
         threads: Option<usize>,
@@ -100,82 +119,111 @@ fn execute(command: Command, registry: &Registry) -> anyhow::Result<()> {
             quiet,
             profile,
         } => {
-            let threads = threads
-                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()?;
             let out_dir = out.unwrap_or_else(|| {
                 let stem = scene
                     .file_stem()
                     .map_or("scene".into(), |s| s.to_string_lossy().into_owned());
                 PathBuf::from("runs").join(stem)
             });
-            let options = RunOptions {
-                out_dir,
-                until_s: until,
-                progress: if quiet {
-                    Progress::Quiet
-                } else {
-                    Progress::Auto
-                },
-                threads,
-                profile,
-            };
-            crate::run::install_interrupt_handler();
-            let summary = pool.install(|| -> anyhow::Result<Summary> {
+            let options = run_options(out_dir, until, threads, quiet, profile);
+            run_and_report(&options, || {
                 let mut simulation = load(&scene, &set, registry)?;
                 run(&mut simulation, &options)
-            })?;
-            eprintln!(
-                "{}: {:?} after {} steps, t = {:.4} s, wall {:.1} s, {:.3e} particle-steps/s; outputs in {}",
-                summary.scene,
-                summary.status,
-                summary.steps,
-                summary.simulated_time_s,
-                summary.wall_time_s,
-                summary.particle_steps_per_s,
-                options.out_dir.display()
-            );
-            if let Some(profile) = &summary.profile {
-                let steps = summary.steps.max(1) as f64;
-                eprintln!("profile (wall time per stage):");
-                for line in profile {
-                    eprintln!(
-                        "  {:<20} {:>9.3} s {:>6.1} %  {:>9.2} us/step",
-                        line.stage,
-                        line.seconds,
-                        100.0 * line.fraction,
-                        1e6 * line.seconds / steps
-                    );
-                }
-            }
-            if let Some(d) = &summary.diagnosis
-                && summary.status == RunStatus::Unstable
-            {
-                eprintln!(
-                    "unstable: {} at step {} (t = {:.6} s): particle {} ({:?}) at ({:.5}, {:.5}) m: {}",
-                    d.criterion,
-                    d.step,
-                    d.time_s,
-                    d.particle_id,
-                    d.phase,
-                    d.position_m[0],
-                    d.position_m[1],
-                    d.detail
-                );
-                std::process::exit(3);
-            }
-            if summary.status == RunStatus::Interrupted {
-                eprintln!(
-                    "interrupted: outputs finished up to t = {:.4} s",
-                    summary.simulated_time_s
-                );
-                std::process::exit(130);
-            }
-            Ok(())
+            })
+        }
+        Command::Resume {
+            dir,
+            until,
+            threads,
+            quiet,
+            profile,
+        } => {
+            let options = run_options(dir, until, threads, quiet, profile);
+            run_and_report(&options, || crate::run::resume(registry, &options))
         }
     }
+}
+
+fn run_options(
+    out_dir: PathBuf,
+    until_s: Option<f64>,
+    threads: Option<usize>,
+    quiet: bool,
+    profile: bool,
+) -> RunOptions {
+    RunOptions {
+        out_dir,
+        until_s,
+        progress: if quiet {
+            Progress::Quiet
+        } else {
+            Progress::Auto
+        },
+        threads: threads
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+        profile,
+    }
+}
+
+/// Runs `go` in a pool of the options' threads, with Ctrl-C handled, and reports the
+/// summary; exits 3 when unstable, 130 when interrupted.
+fn run_and_report(
+    options: &RunOptions,
+    go: impl FnOnce() -> anyhow::Result<Summary> + Send,
+) -> anyhow::Result<()> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(options.threads)
+        .build()?;
+    crate::run::install_interrupt_handler();
+    let summary = pool.install(go)?;
+    eprintln!(
+        "{}: {:?} after {} steps, t = {:.4} s, wall {:.1} s, {:.3e} particle-steps/s; outputs in {}",
+        summary.scene,
+        summary.status,
+        summary.steps,
+        summary.simulated_time_s,
+        summary.wall_time_s,
+        summary.particle_steps_per_s,
+        options.out_dir.display()
+    );
+    if let Some(profile) = &summary.profile {
+        let steps = summary.steps.max(1) as f64;
+        eprintln!("profile (wall time per stage):");
+        for line in profile {
+            eprintln!(
+                "  {:<20} {:>9.3} s {:>6.1} %  {:>9.2} us/step",
+                line.stage,
+                line.seconds,
+                100.0 * line.fraction,
+                1e6 * line.seconds / steps
+            );
+        }
+    }
+    if let Some(d) = &summary.diagnosis
+        && summary.status == RunStatus::Unstable
+    {
+        eprintln!(
+            "unstable: {} at step {} (t = {:.6} s): particle {} ({:?}) at ({:.5}, {:.5}) m: {}",
+            d.criterion,
+            d.step,
+            d.time_s,
+            d.particle_id,
+            d.phase,
+            d.position_m[0],
+            d.position_m[1],
+            d.detail
+        );
+        std::process::exit(3);
+    }
+    if summary.status == RunStatus::Interrupted {
+        eprintln!(
+            "interrupted: outputs finished up to t = {:.4} s; continue with `scour resume {}`",
+            summary.simulated_time_s,
+            options.out_dir.display()
+        );
+        std::process::exit(130);
+    }
+    Ok(())
 }
 
 fn print_check(simulation: &Simulation, registry: &Registry) {

@@ -18,11 +18,13 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod checkpoint;
 pub mod cli;
 pub mod effects;
 pub mod error;
 pub mod measure;
 pub mod metrics;
+pub mod outputs;
 pub mod plugin;
 pub mod profile;
 pub mod recorder;
@@ -41,7 +43,7 @@ pub mod prelude {
     pub use crate::error::SceneError;
     pub use crate::metrics::Metrics;
     pub use crate::plugin::{Plugin, Registry, SceneContext, SimulationBuilder};
-    pub use crate::run::{Progress, RunOptions, RunStatus, Summary, run};
+    pub use crate::run::{Progress, RunOptions, RunStatus, Summary, resume, run};
     pub use crate::scene::{Scene, SceneSource};
     pub use crate::schedule::Stage;
     pub use crate::series::{TimeSeries, simulate};

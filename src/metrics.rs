@@ -4,7 +4,7 @@ use bevy_ecs::prelude::*;
 
 /// Named scalar columns of `metrics.csv`; plug-ins register theirs while the
 /// simulation is built, systems set the values at output times.
-#[derive(Resource, Clone, Debug, Default)]
+#[derive(Resource, Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct Metrics {
     columns: Vec<String>,
     values: Vec<f64>,

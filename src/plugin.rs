@@ -194,6 +194,29 @@ impl SimulationBuilder<'_> {
         })
     }
 
+    /// Declares a resource that changes during a run (counters, histories, state of
+    /// an output): a checkpoint saves it and a resumed run gets it back, so the run
+    /// goes on bit for bit. Constants built from the scene need no declaration.
+    pub fn checkpoint<R: Resource + serde::Serialize + serde::de::DeserializeOwned>(
+        &mut self,
+    ) -> &mut Self {
+        self.world
+            .resource_mut::<crate::checkpoint::CheckpointRegistry>()
+            .resource::<R>();
+        self
+    }
+
+    /// Declares a component of the particle entities that changes during a run (see
+    /// [`Self::checkpoint`]); saved by particle id.
+    pub fn checkpoint_component<C: Component + serde::Serialize + serde::de::DeserializeOwned>(
+        &mut self,
+    ) -> &mut Self {
+        self.world
+            .resource_mut::<crate::checkpoint::CheckpointRegistry>()
+            .component::<C>();
+        self
+    }
+
     /// Registers a `metrics.csv` column.
     pub fn add_metric(&mut self, name: &str) -> &mut Self {
         self.world.resource_mut::<Metrics>().register(name);

@@ -17,6 +17,13 @@
 //! channel; a writer thread encodes it and writes zstd chunks of about 1 MiB. The file
 //! is finished (summary, indexes) whatever the end of the run: the `finish_recording`
 //! system runs in the finish schedule, also after an instability or Ctrl-C.
+//!
+//! At a checkpoint the writer closes its chunk and flushes ([`flush_for_checkpoint`]),
+//! so that every message before the checkpoint is on disk even if the run is then
+//! killed. A resumed run writes the file anew: the same header records, then the
+//! messages of the previous file up to the checkpoint, with the chunk breaks where the
+//! checkpoints put them, then its own. MCAP writing is deterministic, so the file is
+//! byte-identical to the one of an uninterrupted run.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -84,6 +91,30 @@ enum Record {
     Finish {
         metadata: BTreeMap<String, String>,
     },
+    /// Close the chunk, flush, and say so.
+    Flush(SyncSender<()>),
+}
+
+/// How far the recording has got: run state, saved by checkpoints.
+#[derive(Resource, Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct RecordingProgress {
+    /// Output frames recorded.
+    pub frames: u64,
+    /// Messages in the file, in file order (the walls' message included; 0 before
+    /// the file is opened).
+    pub messages: u64,
+    /// Message counts after which the writer closed a chunk for a checkpoint.
+    pub flush_points: Vec<u64>,
+}
+
+/// The messages that a resumed recording copies from the previous file.
+struct Replay {
+    /// The previous file (renamed aside).
+    source: PathBuf,
+    /// Messages to copy (the walls' message included).
+    messages: u64,
+    /// Where to close chunks.
+    flush_points: Vec<u64>,
 }
 
 /// The recorder's end of the channel and the writer thread.
@@ -91,6 +122,7 @@ enum Record {
 pub struct Recorder {
     state: Mutex<RecorderState>,
     particles_every: u64,
+    replay: Mutex<Option<Replay>>,
 }
 
 enum RecorderState {
@@ -131,7 +163,10 @@ impl Plugin for RecorderEffect {
         builder.world.insert_resource(Recorder {
             state: Mutex::new(RecorderState::Idle),
             particles_every,
+            replay: Mutex::new(None),
         });
+        builder.world.insert_resource(RecordingProgress::default());
+        builder.checkpoint::<RecordingProgress>();
         builder.add_systems(Stage::Record, record_frame);
         builder.add_finish_systems(finish_recording);
     }
@@ -150,33 +185,39 @@ pub fn record_frame(
     clock: Res<StepClock>,
     scene: Res<SceneResource>,
     scour: Option<Res<Scour>>,
-    mut frames: Local<u64>,
+    mut progress: ResMut<RecordingProgress>,
 ) {
     let Some(directory) = directory else { return };
     let mut state = recorder.state.lock().expect("recorder lock");
     if matches!(*state, RecorderState::Idle) {
+        let replay = recorder.replay.lock().expect("recorder lock").take();
         *state = open(
             directory.0.join("recording.mcap"),
             &scene,
             &metrics,
             scour.is_some(),
+            replay,
         );
+        // The walls' message.
+        progress.messages = progress.messages.max(1);
     }
     let RecorderState::Open { sender, .. } = &*state else {
         return;
     };
     let time_ns = (clock.time_s * 1e9).round() as u64;
-    if (*frames).is_multiple_of(recorder.particles_every) {
+    if progress.frames.is_multiple_of(recorder.particles_every) {
         let _ = sender.send(Record::Particles {
             time_ns,
             count: particles.len(),
             data: pack_particles(&particles),
         });
+        progress.messages += 1;
     }
     let _ = sender.send(Record::Metrics {
         time_ns,
         json: metrics_json(&metrics),
     });
+    progress.messages += 1;
     if let Some(scour) = scour
         && let (Some(current), Some(initial)) = (&scour.current, &scour.initial)
     {
@@ -192,8 +233,75 @@ pub fn record_frame(
             current: line(current),
             initial: line(initial),
         });
+        progress.messages += 1;
     }
-    *frames += 1;
+    progress.frames += 1;
+}
+
+/// Before a checkpoint: has the writer close its chunk and flush every message sent
+/// so far, and waits for it. Does nothing without an open recording.
+pub fn flush_for_checkpoint(world: &mut World) {
+    let Some(recorder) = world.get_resource::<Recorder>() else {
+        return;
+    };
+    let state = recorder.state.lock().expect("recorder lock");
+    let RecorderState::Open { sender, .. } = &*state else {
+        return;
+    };
+    let (done, flushed) = sync_channel(1);
+    if sender.send(Record::Flush(done)).is_ok() && flushed.recv().is_ok() {
+        drop(state);
+        let mut progress = world.resource_mut::<RecordingProgress>();
+        let messages = progress.messages;
+        progress.flush_points.push(messages);
+    }
+}
+
+/// On resume: moves the previous recording aside (`recording.mcap.resumed`) for the
+/// new file to copy its messages up to the checkpoint, after checking that it holds
+/// them all. An earlier resume that was itself interrupted left the file aside
+/// already; it is used again.
+pub fn prepare_resume(world: &mut World, directory: &std::path::Path) -> anyhow::Result<()> {
+    let Some(recorder) = world.get_resource::<Recorder>() else {
+        return Ok(());
+    };
+    let progress = world.resource::<RecordingProgress>().clone();
+    if progress.messages == 0 {
+        return Ok(());
+    }
+    let path = directory.join("recording.mcap");
+    let source = directory.join("recording.mcap.resumed");
+    if !source.exists() {
+        std::fs::rename(&path, &source).map_err(|e| {
+            anyhow::anyhow!(
+                "cannot move {} aside to resume the recording: {e}",
+                path.display()
+            )
+        })?;
+    }
+    let bytes = std::fs::read(&source)
+        .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", source.display()))?;
+    let available = mcap::MessageStream::new_with_options(
+        &bytes,
+        mcap::read::Options::IgnoreEndMagic.into(),
+    )
+    .map_err(|e| anyhow::anyhow!("the previous recording is not an MCAP file: {e}"))?
+    .take_while(Result::is_ok)
+    .take(progress.messages as usize)
+    .count() as u64;
+    if available < progress.messages {
+        anyhow::bail!(
+            "{} holds {available} complete messages, fewer than the {} recorded before the checkpoint",
+            source.display(),
+            progress.messages
+        );
+    }
+    *recorder.replay.lock().expect("recorder lock") = Some(Replay {
+        source,
+        messages: progress.messages,
+        flush_points: progress.flush_points,
+    });
+    Ok(())
 }
 
 /// System, finish schedule: writes the run's end and finishes the file.
@@ -282,7 +390,13 @@ fn identity_pose() -> Pose {
     }
 }
 
-fn open(path: PathBuf, scene: &SceneResource, metrics: &Metrics, bed: bool) -> RecorderState {
+fn open(
+    path: PathBuf,
+    scene: &SceneResource,
+    metrics: &Metrics,
+    bed: bool,
+    replay: Option<Replay>,
+) -> RecorderState {
     let file = match File::create(&path) {
         Ok(f) => f,
         Err(e) => {
@@ -300,7 +414,8 @@ fn open(path: PathBuf, scene: &SceneResource, metrics: &Metrics, bed: bool) -> R
     let writer = std::thread::Builder::new()
         .name("scour-recorder".into())
         .spawn(move || {
-            write_recording(file, &scene, &columns, bed, receiver).map_err(|e| e.to_string())
+            write_recording(file, &scene, &columns, bed, replay, receiver)
+                .map_err(|e| e.to_string())
         })
         .expect("spawn the recorder thread");
     RecorderState::Open { sender, writer }
@@ -323,6 +438,7 @@ fn write_recording(
     scene: &SceneResource,
     columns: &[String],
     bed: bool,
+    replay: Option<Replay>,
     receiver: Receiver<Record>,
 ) -> mcap::McapResult<()> {
     let options = mcap::WriteOptions::new()
@@ -417,6 +533,21 @@ fn write_recording(
             )
         };
     write(&mut writer, geometry, 0, &encode(&walls))?;
+    if let Some(replay) = replay {
+        // Same header records, same channel ids: copy the messages after the walls'.
+        let bytes = std::fs::read(&replay.source)?;
+        let messages =
+            mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())?;
+        for (k, message) in messages.enumerate().take(replay.messages as usize).skip(1) {
+            let message = message?;
+            write(&mut writer, message.channel.id, message.log_time, &message.data)?;
+            if replay.flush_points.contains(&(k as u64 + 1)) {
+                writer.flush()?;
+            }
+        }
+        drop(bytes);
+        std::fs::remove_file(&replay.source)?;
+    }
 
     let fields = [
         ("x", 0, NumericType::Float32),
@@ -498,6 +629,10 @@ fn write_recording(
                     }],
                 };
                 write(&mut writer, channel, time_ns, &encode(&update))?;
+            }
+            Record::Flush(done) => {
+                writer.flush()?;
+                let _ = done.send(());
             }
             Record::Finish { metadata } => {
                 writer.write_metadata(&mcap::records::Metadata {

@@ -4,8 +4,7 @@
 //! Each metrics row is flushed as it is written, so an interrupted run keeps every
 //! row up to its last output time.
 
-use std::fs::File;
-use std::io::{BufWriter, IsTerminal, Write};
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -13,6 +12,9 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use serde::Serialize;
 
+use crate::checkpoint::{self, Checkpoint, RunState};
+use crate::outputs::TextOutputs;
+use crate::plugin::Registry;
 use crate::recorder::RunOutcome;
 use crate::simulation::{OutputClock, SettlingReport, Simulation};
 use scour_systems::components::Phase;
@@ -104,33 +106,16 @@ pub struct Summary {
     pub profile: Option<Vec<crate::profile::StageProfile>>,
 }
 
-/// Writes `metrics.csv` rows as they come.
-struct MetricsCsv {
-    out: BufWriter<File>,
-    header_written: bool,
-}
-
-impl MetricsCsv {
-    fn create(path: &Path) -> Result<Self> {
-        let file =
-            File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-        Ok(Self {
-            out: BufWriter::new(file),
-            header_written: false,
-        })
-    }
-
-    fn write(&mut self, simulation: &Simulation) -> Result<()> {
-        let metrics = simulation.metrics();
-        if !self.header_written {
-            writeln!(self.out, "{}", metrics.columns().join(","))?;
-            self.header_written = true;
-        }
-        let row: Vec<String> = metrics.values().iter().map(|v| format!("{v}")).collect();
-        writeln!(self.out, "{}", row.join(","))?;
-        self.out.flush()?;
-        Ok(())
-    }
+/// Appends the current metrics row to `DIR/metrics.csv` (header first).
+fn write_metrics_row(simulation: &mut Simulation, directory: &Path) -> Result<()> {
+    let metrics = simulation.metrics();
+    let header = metrics.columns().join(",");
+    let row: Vec<String> = metrics.values().iter().map(|v| format!("{v}")).collect();
+    let row = row.join(",") + "\n";
+    simulation
+        .world_mut()
+        .resource_mut::<TextOutputs>()
+        .append(directory, "metrics.csv", &header, &row)
 }
 
 /// Shows progress on a terminal bar or as periodic plain lines.
@@ -202,14 +187,16 @@ fn format_duration(seconds: f64) -> String {
 /// Runs `simulation` to its end time (or `until_s`), writing the outputs into
 /// `options.out_dir`.
 pub fn run(simulation: &mut Simulation, options: &RunOptions) -> Result<Summary> {
-    std::fs::create_dir_all(&options.out_dir)
-        .with_context(|| format!("cannot create {}", options.out_dir.display()))?;
-    let scene = simulation.source().scene.clone();
-    let end_s = options.until_s.unwrap_or(scene.end_time_s);
-    let mut csv = MetricsCsv::create(&options.out_dir.join("metrics.csv"))?;
-    simulation.set_output_directory(options.out_dir.clone());
-    let mut progress = ProgressReport::new(options.progress, end_s);
-
+    let directory = &options.out_dir;
+    std::fs::create_dir_all(directory)
+        .with_context(|| format!("cannot create {}", directory.display()))?;
+    // A checkpoint of an earlier run in this directory must not be resumed into
+    // these outputs.
+    let _ = std::fs::remove_file(directory.join(checkpoint::FILE_NAME));
+    let end_s = options
+        .until_s
+        .unwrap_or(simulation.source().scene.end_time_s);
+    simulation.set_output_directory(directory.clone());
     let verbose = options.progress == Progress::Auto;
     let settling = simulation.settle(|time_s, speed| {
         if verbose {
@@ -220,11 +207,76 @@ pub fn run(simulation: &mut Simulation, options: &RunOptions) -> Result<Summary>
         simulation.enable_profiling();
     }
     simulation.observe();
-    csv.write(simulation)?;
+    write_metrics_row(simulation, directory)?;
+    let clock = OutputClock::new(simulation, end_s);
+    let state = RunState {
+        end_s,
+        outputs: 1,
+        next_output: clock.next_output(),
+        first_step: simulation.steps(),
+        wall_time_s: 0.0,
+        settling,
+    };
+    run_loop(simulation, options, state, clock)
+}
+
+/// Resumes the run whose checkpoint is in `options.out_dir`, to its end time (or
+/// `until_s`): the outputs are continued as if the run had never stopped.
+pub fn resume(registry: &Registry, options: &RunOptions) -> Result<Summary> {
+    let directory = &options.out_dir;
+    let checkpoint = Checkpoint::read(directory)?;
+    let mut simulation = Simulation::new(checkpoint.scene_source()?, registry)?;
+    simulation.restore(&checkpoint.world)?;
+    simulation
+        .world_mut()
+        .resource_mut::<TextOutputs>()
+        .reopen(directory)?;
+    crate::recorder::prepare_resume(simulation.world_mut(), directory)?;
+    simulation.set_output_directory(directory.clone());
+    if options.profile {
+        simulation.enable_profiling();
+    }
+    let mut state = checkpoint.run;
+    state.end_s = options.until_s.unwrap_or(state.end_s);
+    let clock = OutputClock::resumed(&simulation, state.end_s, state.next_output);
+    run_loop(&mut simulation, options, state, clock)
+}
+
+/// Saves the run: the recording's messages first (when `flush_recording`: a periodic
+/// checkpoint, after which the run goes on), then `checkpoint.bin`.
+fn write_checkpoint(
+    simulation: &mut Simulation,
+    directory: &Path,
+    state: &RunState,
+    flush_recording: bool,
+) -> Result<()> {
+    if flush_recording {
+        crate::recorder::flush_for_checkpoint(simulation.world_mut());
+    }
+    let world = simulation.snapshot()?;
+    Checkpoint::new(simulation.source(), state.clone(), world)?.write(directory)
+}
+
+/// Steps from the current state to `state.end_s`, writing outputs and checkpoints,
+/// then the summary.
+fn run_loop(
+    simulation: &mut Simulation,
+    options: &RunOptions,
+    mut state: RunState,
+    mut clock: OutputClock,
+) -> Result<Summary> {
+    let directory = &options.out_dir;
+    let scene = simulation.source().scene.clone();
+    let checkpoint_every = scene
+        .output
+        .checkpoint_interval_s
+        .map(|c| (c / scene.output.interval_s).round().max(1.0) as u64);
+    let mut progress = ProgressReport::new(options.progress, state.end_s);
     let started = Instant::now();
-    let first_step = simulation.steps();
+    let session_first_step = simulation.steps();
     let mut status = RunStatus::Completed;
-    let mut clock = OutputClock::new(simulation, end_s);
+    let mut checkpointed_at = None;
+    let wall_before = state.wall_time_s;
     while !clock.done(simulation) {
         if INTERRUPTED.load(Ordering::SeqCst) {
             status = RunStatus::Interrupted;
@@ -238,15 +290,35 @@ pub fn run(simulation: &mut Simulation, options: &RunOptions) -> Result<Summary>
         let steps = simulation.steps();
         if clock.output_due(simulation) {
             simulation.observe();
-            csv.write(simulation)?;
+            write_metrics_row(simulation, directory)?;
+            state.outputs += 1;
+            if let Some(every) = checkpoint_every
+                && (state.outputs - 1).is_multiple_of(every)
+            {
+                state.next_output = clock.next_output();
+                state.wall_time_s = wall_before + started.elapsed().as_secs_f64();
+                write_checkpoint(simulation, directory, &state, true)?;
+                checkpointed_at = Some(steps);
+            }
         }
         if steps.is_multiple_of(64) {
-            progress.update(simulation.time_s(), steps - first_step);
+            progress.update(simulation.time_s(), steps - session_first_step);
         }
     }
     progress.finish();
-    let wall_time_s = started.elapsed().as_secs_f64();
-    let steps_run = simulation.steps() - first_step;
+    state.wall_time_s = wall_before + started.elapsed().as_secs_f64();
+    state.next_output = clock.next_output();
+    // Interrupted: to resume. Completed, with checkpoints on: to extend the run later
+    // (`scour resume DIR --until T`). The recording is finished right after, so no
+    // flush: a chunk break here would be one that an uninterrupted run lacks.
+    let wanted = status == RunStatus::Interrupted
+        || (status == RunStatus::Completed && checkpoint_every.is_some());
+    if wanted && checkpointed_at != Some(simulation.steps()) {
+        write_checkpoint(simulation, directory, &state, false)?;
+    }
+    let wall_time_s = state.wall_time_s;
+    let steps_run = simulation.steps() - state.first_step;
+    let settling = state.settling;
     let counts = simulation.initial_counts();
     let total: usize = counts.iter().sum();
     let diagnosis = match status {

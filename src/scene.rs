@@ -451,6 +451,11 @@ pub struct Output {
     /// Settings of `recording.mcap` (effect `recorder`).
     #[serde(default)]
     pub recording: Recording,
+    /// Simulated time between two checkpoints (`DIR/checkpoint.bin`, for
+    /// `scour resume DIR`), a multiple of `interval_s`; none by default (a run still
+    /// writes one when interrupted by Ctrl-C).
+    #[serde(default)]
+    pub checkpoint_interval_s: Option<Real>,
 }
 
 /// Settings of the MCAP recording.
@@ -648,6 +653,10 @@ fn parse_like(current: &serde_json::Value, text: &str) -> Result<serde_json::Val
                 .ok_or_else(|| format!("expected a finite number, got `{text}`"))
         }
         Value::String(_) => Ok(Value::String(text.trim_matches('"').to_owned())),
+        // An optional number left out (`output.checkpoint_interval_s`).
+        Value::Null if text == "None" => Ok(Value::Null),
+        Value::Null => parse_like(&Value::from(0.5), text)
+            .map_err(|e| format!("{e} (or None for an optional field)")),
         _ => Err("this field cannot be set".into()),
     }
 }

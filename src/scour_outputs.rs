@@ -3,13 +3,12 @@
 //! itself in `DIR/bed_profile.csv` (`time_s, x_m, bed_y_m, initial_bed_y_m`). The
 //! initial surface is the one of the first output, after any settling.
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
-use std::sync::Mutex;
+use std::fmt::Write;
 
 use bevy_ecs::prelude::*;
 
 use crate::metrics::Metrics;
+use crate::outputs::TextOutputs;
 use crate::plugin::{Plugin, SceneContext, SimulationBuilder};
 use crate::recorder::OutputDirectory;
 use crate::scene::vector;
@@ -22,7 +21,7 @@ use scour_systems::real::{Real, Vector};
 use scour_systems::scour::{BedProfile, bed_surface, scour_size};
 
 /// The bins of the bed and its initial and current surfaces.
-#[derive(Resource)]
+#[derive(Resource, Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Scour {
     x_min: Real,
     bins: usize,
@@ -33,7 +32,6 @@ pub struct Scour {
     pub initial: Option<BedProfile>,
     /// The surface at the latest output.
     pub current: Option<BedProfile>,
-    csv: Mutex<Option<BufWriter<File>>>,
 }
 
 /// `scour_metrics`: bed surface, scour depth and length, `bed_profile.csv`.
@@ -73,15 +71,14 @@ impl Plugin for ScourMetricsEffect {
                 .map_or(bin_width, |s| s.diameter_m),
             initial: None,
             current: None,
-            csv: Mutex::new(None),
         });
         builder
+            .checkpoint::<Scour>()
             .add_metric("scour_depth_m")
             .add_metric("scour_length_m");
         builder
             .add_systems(Stage::Measure, measure_scour)
-            .add_systems(Stage::Record, write_bed_profile)
-            .add_finish_systems(flush_bed_profile);
+            .add_systems(Stage::Record, write_bed_profile);
     }
 }
 
@@ -112,39 +109,26 @@ pub fn write_bed_profile(
     scour: Res<Scour>,
     directory: Option<Res<OutputDirectory>>,
     clock: Res<StepClock>,
+    mut outputs: ResMut<TextOutputs>,
 ) {
     let Some(directory) = directory else { return };
     let (Some(initial), Some(current)) = (&scour.initial, &scour.current) else {
         return;
     };
-    let mut csv = scour.csv.lock().expect("bed profile lock");
-    if csv.is_none() {
-        match File::create(directory.0.join("bed_profile.csv")) {
-            Ok(file) => {
-                let mut out = BufWriter::new(file);
-                let _ = writeln!(out, "time_s,x_m,bed_y_m,initial_bed_y_m");
-                *csv = Some(out);
-            }
-            Err(e) => {
-                eprintln!("warning: cannot create bed_profile.csv: {e}");
-                return;
-            }
-        }
-    }
-    let out = csv.as_mut().expect("opened above");
+    let mut rows = String::new();
     for ((x, y), y0) in current
         .centres()
         .zip(&current.surface)
         .zip(&initial.surface)
     {
-        let _ = writeln!(out, "{},{x},{y},{y0}", clock.time_s);
+        let _ = writeln!(rows, "{},{x},{y},{y0}", clock.time_s);
     }
-    let _ = out.flush();
-}
-
-/// System, finish schedule: flushes `bed_profile.csv`.
-pub fn flush_bed_profile(scour: Res<Scour>) {
-    if let Some(out) = scour.csv.lock().expect("bed profile lock").as_mut() {
-        let _ = out.flush();
+    if let Err(e) = outputs.append(
+        &directory.0,
+        "bed_profile.csv",
+        "time_s,x_m,bed_y_m,initial_bed_y_m",
+        &rows,
+    ) {
+        eprintln!("warning: {e:#}");
     }
 }

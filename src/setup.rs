@@ -124,6 +124,18 @@ pub fn validate(source: &SceneSource) -> Result<(), SceneError> {
     )?;
     positive("end_time_s", scene.end_time_s)?;
     positive("output.interval_s", scene.output.interval_s)?;
+    if let Some(every) = scene.output.checkpoint_interval_s {
+        let ratio = every / scene.output.interval_s;
+        if !(every.is_finite() && ratio >= 1.0 - 1e-9 && (ratio - ratio.round()).abs() < 1e-6) {
+            return bad(
+                "output.checkpoint_interval_s",
+                format!(
+                    "must be a whole multiple of output.interval_s = {} s, got {every}",
+                    scene.output.interval_s
+                ),
+            );
+        }
+    }
     let nu = scene.materials.water.kinematic_viscosity_m2_s;
     if !(nu.is_finite() && nu >= 0.0) {
         return bad(

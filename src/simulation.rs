@@ -43,7 +43,7 @@ impl Drop for Simulation {
 }
 
 /// How the settling went.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SettlingReport {
     /// Settling time (s).
     pub time_s: f64,
@@ -87,6 +87,8 @@ impl Simulation {
         }
         let mut world = World::new();
         world.insert_resource(Metrics::default());
+        world.insert_resource(crate::checkpoint::CheckpointRegistry::default());
+        world.insert_resource(crate::outputs::TextOutputs::default());
         world.insert_resource(RunOutcome::default());
         world.insert_resource(SceneResource {
             scene: source.scene.clone(),
@@ -288,6 +290,16 @@ impl Simulation {
         &mut self.world
     }
 
+    /// Saves the particles and the declared run state (see [`crate::checkpoint`]).
+    pub fn snapshot(&mut self) -> anyhow::Result<crate::checkpoint::WorldSnapshot> {
+        crate::checkpoint::snapshot(&mut self.world)
+    }
+
+    /// Puts back a saved state: the next step continues the saved run bit for bit.
+    pub fn restore(&mut self, snapshot: &crate::checkpoint::WorldSnapshot) -> anyhow::Result<()> {
+        crate::checkpoint::restore(&mut self.world, snapshot)
+    }
+
     /// Times every stage from now on (see [`crate::profile`]).
     pub fn enable_profiling(&mut self) {
         self.world
@@ -357,6 +369,20 @@ impl OutputClock {
             interval_s,
             next_output: (simulation.time_s() / interval_s).floor() as u64 + 1,
         }
+    }
+
+    /// The clock of a resumed run: as [`Self::new`], with the adaptive clock's next
+    /// output index as saved ([`Self::next_output`]).
+    pub fn resumed(simulation: &Simulation, end_s: f64, next_output: u64) -> Self {
+        Self {
+            next_output,
+            ..Self::new(simulation, end_s)
+        }
+    }
+
+    /// Index of the next output time of an adaptive time step.
+    pub fn next_output(&self) -> u64 {
+        self.next_output
     }
 
     /// Whether the run has reached its end.

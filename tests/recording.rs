@@ -118,7 +118,7 @@ fn weir_recording_carries_the_bed_surface() {
 }
 
 #[test]
-fn run_stopped_by_sigint_half_way_leaves_a_valid_recording() {
+fn run_stopped_by_sigint_half_way_leaves_a_valid_recording_and_resumes() {
     let out = scratch_dir("recording_sigint").join("run");
     let mut child = scour()
         .args(["run", "--quiet", "--out"])
@@ -155,6 +155,15 @@ fn run_stopped_by_sigint_half_way_leaves_a_valid_recording() {
         "the run was not stopped half-way"
     );
     check_recording(&out, "interrupted");
+    // Resumed from the Ctrl-C checkpoint: one file again, read as Foxglove reads it.
+    let until = summary["simulated_time_s"].as_f64().unwrap() + 0.2;
+    let status = scour()
+        .args(["resume", "--quiet", "--until", &until.to_string()])
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    check_recording(&out, "completed");
 }
 
 #[test]

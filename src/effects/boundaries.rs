@@ -58,7 +58,9 @@ impl Plugin for InflowEffect {
             l0,
             b.buffer_length_factor * l0,
         ));
-        builder.add_metric("n_inflow_total");
+        builder
+            .checkpoint::<Inflow>()
+            .add_metric("n_inflow_total");
         builder
             .add_systems(Stage::Integrate, feed_inflow)
             .add_systems(Stage::Measure, measure_inflow);
@@ -93,6 +95,7 @@ impl Plugin for OutflowEffect {
             grains_removed_total: 0,
         });
         builder
+            .checkpoint::<Outflow>()
             .add_metric("n_outflow_total")
             .add_metric("n_grains_out_total");
         builder

@@ -107,6 +107,16 @@ impl Plugin for Core {
             .iter(builder.world)
             .count() as u32;
         builder.world.insert_resource(ParticleIds { next: spawned });
+        // The run state of the core; the buffers keep their cell-sorted order, which
+        // fixes the order of every sum.
+        builder
+            .checkpoint::<ParticleBuffers>()
+            .checkpoint::<NeighborGrid>()
+            .checkpoint::<StepClock>()
+            .checkpoint::<DomainExits>()
+            .checkpoint::<ParticleIds>()
+            .checkpoint::<crate::metrics::Metrics>()
+            .checkpoint::<crate::outputs::TextOutputs>();
         for column in STANDARD_COLUMNS {
             builder.add_metric(column);
         }

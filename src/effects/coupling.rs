@@ -94,6 +94,7 @@ fn coupling<'a>(builder: &'a mut SimulationBuilder) -> Mut<'a, CouplingParameter
             packed_number_density: packed_number_density(scene),
         });
         builder.world.insert_resource(LocalFluidSamples::default());
+        builder.checkpoint::<LocalFluidSamples>();
         builder.add_systems(Stage::FluidForceTransfer, transfer_fluid_forces);
     }
     builder.world.resource_mut::<CouplingParameters>()
@@ -188,6 +189,7 @@ impl Plugin for BedReleaseEffect {
             released_total: 0,
         });
         builder
+            .checkpoint::<BedRelease>()
             .add_metric("n_bed_bound")
             .add_metric("n_released_total");
         builder
@@ -314,6 +316,7 @@ impl Plugin for RedepositionEffect {
                         .map_or(0.0, |s| s.diameter_m),
             }));
         builder
+            .checkpoint::<Redeposition>()
             .add_metric("n_redeposited_total")
             .add_metric("n_displaced_total")
             .add_metric("max_state_changes");

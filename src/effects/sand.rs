@@ -9,6 +9,7 @@ use crate::scene::{ContactLaw, Sand};
 use crate::schedule::Stage;
 use scour_systems::components::ParticleId;
 use scour_systems::components::Phase;
+use scour_systems::dem::AngularVelocity;
 use scour_systems::dem::linear_spring_dashpot::{
     ContactConstants, constants_from_damping_ratio, contact_duration, damping_ratio,
     no_pull_restitution, stiffness_for_duration,
@@ -189,6 +190,9 @@ impl Plugin for DemContactsEffect {
             &ids,
             &phases,
         ));
+        builder
+            .checkpoint::<DemState>()
+            .checkpoint_component::<AngularVelocity>();
         for column in SAND_COLUMNS {
             builder.add_metric(column);
         }

@@ -50,6 +50,7 @@ impl Plugin for StabilityMonitorEffect {
             min_pair_distance: l0,
         });
         builder
+            .checkpoint::<PlacementMargins>()
             .add_metric("max_wall_penetration_over_l0")
             .add_metric("min_pair_distance_over_l0");
         builder
@@ -170,7 +171,7 @@ impl Plugin for AdaptiveTimeStepEffect {
                 .time_step_s
                 .min(parameters.courant_number * n.particle_spacing_m / n.sound_speed_m_s),
         });
-        builder.add_systems(
+        builder.checkpoint::<TimeStepControl>().add_systems(
             Stage::Check,
             choose_time_step
                 .after(check_finite_state)

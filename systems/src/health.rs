@@ -89,7 +89,7 @@ pub struct StabilityLimits {
 pub struct WallLines(pub Vec<Vec<Vector>>);
 
 /// How close the state came to the placement criteria at the last check.
-#[derive(Resource, Clone, Copy, Debug, PartialEq)]
+#[derive(Resource, Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PlacementMargins {
     /// Depth of the deepest particle behind a wall line (m; 0 when none).
     pub max_wall_penetration: Real,

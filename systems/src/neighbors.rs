@@ -22,7 +22,7 @@ use crate::particles::ParticleBuffers;
 use crate::real::{Real, Vector};
 
 /// The engine's neighbour grid, in the order of [`ParticleBuffers`].
-#[derive(Resource, Clone, Debug)]
+#[derive(Resource, Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct NeighborGrid {
     /// The grid itself.
     pub grid: CellGrid,
@@ -77,7 +77,7 @@ pub fn is_within(offset: Vector, radius: Real) -> bool {
 }
 
 /// Uniform cell grid over a rectangular domain, rebuilt by counting sort.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct CellGrid {
     origin: Vector,
     cell_size: Real,

@@ -13,7 +13,7 @@ use crate::neighbors::NeighborGrid;
 use crate::real::{Real, Vector};
 
 /// How a particle takes part in the E-MPS fluid model (eqs. 8–12).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[repr(u8)]
 pub enum FluidRole {
     /// Moves with the fluid; has number density, pressure and pressure gradient.
@@ -44,9 +44,11 @@ impl FluidRole {
 }
 
 /// Cell-sorted structure-of-arrays buffers of all particles.
-#[derive(Resource, Default, Debug)]
+#[derive(Resource, Default, Debug, serde::Serialize, serde::Deserialize)]
 pub struct ParticleBuffers {
-    /// Entity of each slot.
+    /// Entity of each slot (not saved in checkpoints: entities are re-created on
+    /// resume and found again by particle id).
+    #[serde(skip)]
     pub entity: Vec<Entity>,
     /// Stable particle id of each slot.
     pub id: Vec<u32>,

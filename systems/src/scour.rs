@@ -13,7 +13,7 @@ use crate::particles::ParticleBuffers;
 use crate::real::Real;
 
 /// Bins of the bed surface.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BedProfile {
     /// Left edge of the first bin (m).
     pub x_min: Real,

@@ -45,7 +45,7 @@ pub struct TimeStepBounds {
 }
 
 /// The step to take next (read by the engine before each step).
-#[derive(Resource, Clone, Copy, Debug, PartialEq)]
+#[derive(Resource, Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TimeStepControl {
     /// Length of the next step (s).
     pub next_dt: Real,

@@ -10,7 +10,7 @@ use crate::particles::ParticleBuffers;
 use crate::real::Vector;
 
 /// The domain box and the particles that left it.
-#[derive(Resource, Clone, Debug, PartialEq)]
+#[derive(Resource, Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DomainExits {
     /// Lower-left corner of the domain (m).
     pub min: Vector,

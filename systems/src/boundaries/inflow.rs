@@ -16,7 +16,7 @@ use crate::particles::ParticleBuffers;
 use crate::real::{Real, Vector};
 
 /// The inlet and its state.
-#[derive(Resource, Clone, Debug, PartialEq)]
+#[derive(Resource, Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Inflow {
     /// Inlet abscissa `x_in` (m): columns are emitted here.
     pub x: Real,

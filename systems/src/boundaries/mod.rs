@@ -11,7 +11,7 @@ pub mod outflow;
 use bevy_ecs::prelude::*;
 
 /// Hands out particle ids for particles created during the run.
-#[derive(Resource, Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Resource, Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct ParticleIds {
     /// The next unused id.
     pub next: u32,

@@ -8,7 +8,7 @@ use crate::particles::ParticleBuffers;
 use crate::real::{Real, Vector};
 
 /// The outfall and its counts.
-#[derive(Resource, Clone, Debug, PartialEq)]
+#[derive(Resource, Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Outflow {
     /// Particles with `x > x_out` (m) leave.
     pub x: Real,

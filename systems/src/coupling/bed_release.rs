@@ -20,7 +20,7 @@ use crate::particles::ParticleBuffers;
 use crate::real::{Real, Vector};
 
 /// When a grain leaves the bed.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum ReleaseCriterion {
     /// No contact with a bed-bound grain or a wall.
     ContactLoss,
@@ -29,7 +29,7 @@ pub enum ReleaseCriterion {
 }
 
 /// Rest positions of the grains and the release criterion.
-#[derive(Resource, Clone, Debug)]
+#[derive(Resource, Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct BedRelease {
     /// The criterion.
     pub criterion: ReleaseCriterion,

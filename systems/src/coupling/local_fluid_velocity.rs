@@ -26,7 +26,7 @@ use crate::real::{Real, Vector};
 pub const ONE_SIDED_THRESHOLD: Real = 0.1;
 
 /// The fluid around one grain.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LocalFluid {
     /// Eq. 19 (m/s).
     pub velocity: Vector,

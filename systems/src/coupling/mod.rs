@@ -54,7 +54,7 @@ pub struct CouplingParameters {
 }
 
 /// Per-grain samples of the fluid, refreshed every step (for outputs and plug-ins).
-#[derive(Resource, Clone, Debug, Default)]
+#[derive(Resource, Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct LocalFluidSamples(pub Vec<LocalFluid>);
 
 /// Drag plus lift (N) on a grain of projected area `area` (m²) and diameter (m), for

@@ -43,7 +43,7 @@ use crate::particles::{FluidRole, ParticleBuffers};
 use crate::real::Real;
 
 /// When a released grain counts as at rest on the bed.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RestCriterion {
     /// Speed below which a grain is at rest, `u_rest` (m/s).
     pub rest_speed: Real,
@@ -67,7 +67,7 @@ pub struct RestCriterion {
 
 /// State of the re-deposition: how long each grain has rested, and how often each has
 /// changed state (bound ↔ released), to show that nothing flickers.
-#[derive(Resource, Clone, Debug)]
+#[derive(Resource, Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Redeposition {
     /// The criterion.
     pub criterion: RestCriterion,

@@ -20,7 +20,7 @@
 use crate::real::{Real, Vector};
 
 /// Spring and dashpot constants of one kind of contact.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ContactConstants {
     /// Normal stiffness `k_n` (N/m).
     pub normal_stiffness: Real,

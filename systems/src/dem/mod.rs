@@ -35,7 +35,7 @@ use linear_spring_dashpot::{ContactConstants, contact_force};
 
 /// Angular velocity of a grain about the axis normal to the plane (rad/s,
 /// counter-clockwise positive).
-#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct AngularVelocity(pub Real);
 
 /// Most contacts a grain keeps at once: six equal neighbours in a packed plane, plus
@@ -53,7 +53,7 @@ pub const NO_SLOT: u32 = u32::MAX;
 pub const WALL_PARTNER: u32 = 0xF000_0000;
 
 /// Material and contact constants of the sand, resolved from the scene.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SandProperties {
     /// Diameter `d` (m).
     pub diameter: Real,
@@ -83,7 +83,7 @@ impl SandProperties {
 }
 
 /// A wall segment for grain contacts: the solid lies on its right-hand side.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct WallSegment {
     /// Start (m).
     pub a: Vector,
@@ -118,7 +118,7 @@ pub fn damping_ratio_of(stiffness: Real, damping: Real, effective_mass: Real) ->
 }
 
 /// Tangential history of one grain's contacts.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ContactHistory {
     /// Partner ids ([`NO_PARTNER`] where empty).
     pub partner: [u32; MAX_CONTACTS],
@@ -158,7 +158,7 @@ impl ContactHistory {
 
 /// Everything the DEM keeps between steps, indexed by grain (dense, in particle-id
 /// order), never by buffer slot.
-#[derive(Resource, Clone, Debug)]
+#[derive(Resource, Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct DemState {
     /// Sand properties.
     pub properties: SandProperties,

@@ -1,0 +1,271 @@
+//! Checkpoint and resume: a run that stops — at its end time, by Ctrl-C, or killed
+//! outright — and is resumed writes the same outputs as a run that never stopped.
+//!
+//! The case is weir Case 1 (inflow, outfall, DEM, drag, lift, bed release) with
+//! re-deposition added, so that every kind of run state is exercised: the inflow's
+//! travelled distance and ids, the DEM contact history, released and re-bound grains,
+//! the buffers' cell order and the neighbour grid.
+//!
+//! `metrics.csv` and `bed_profile.csv` must be byte-identical. So must the data
+//! section of `recording.mcap` — every message, chunk and metadata record — up to its
+//! summary, whose schema and channel records `mcap` 0.24 writes in `HashMap` order:
+//! their order differs between any two runs, resumed or not, so the summaries are
+//! compared as read back (statistics, schemas, channels, chunk and metadata indexes).
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command};
+use std::time::{Duration, Instant};
+
+use common::{repo_path, scene, scratch_dir};
+use scour::prelude::*;
+
+const END_S: f64 = 0.3;
+const CHECKPOINT_S: f64 = 0.1;
+
+fn weir_with_redeposition() -> SceneSource {
+    let mut source = scene("scenes/weir_case1.ron");
+    source.scene.effects.push("redeposition".into());
+    source.scene.output.checkpoint_interval_s = Some(CHECKPOINT_S);
+    source
+}
+
+fn options(out_dir: PathBuf, until_s: f64) -> RunOptions {
+    RunOptions {
+        out_dir,
+        until_s: Some(until_s),
+        progress: Progress::Quiet,
+        threads: 2,
+        profile: false,
+    }
+}
+
+fn run_to(source: SceneSource, out: &Path, until_s: f64) -> Summary {
+    let mut simulation =
+        Simulation::new(source, &Registry::with_builtin_effects()).expect("valid scene");
+    run(&mut simulation, &options(out.to_owned(), until_s)).expect("the run writes its outputs")
+}
+
+/// The part of an MCAP file before its summary section (from the footer).
+fn data_section(file: &[u8]) -> &[u8] {
+    // Footer: opcode (1), length (8), summary_start (8), summary_offset_start (8),
+    // crc (4); then the 8-byte magic.
+    let footer = file.len() - 8 - 29;
+    assert_eq!(file[footer], 0x02, "not a finished MCAP file");
+    let start = u64::from_le_bytes(file[footer + 9..footer + 17].try_into().unwrap());
+    &file[..start as usize]
+}
+
+fn assert_same_outputs(reference: &Path, resumed: &Path) {
+    for name in ["metrics.csv", "bed_profile.csv"] {
+        let a = std::fs::read(reference.join(name)).unwrap();
+        let b = std::fs::read(resumed.join(name)).unwrap();
+        assert!(
+            a == b,
+            "{name} of the resumed run differs from the uninterrupted one ({} vs {} bytes)",
+            b.len(),
+            a.len()
+        );
+    }
+    let a = std::fs::read(reference.join("recording.mcap")).unwrap();
+    let b = std::fs::read(resumed.join("recording.mcap")).unwrap();
+    assert!(
+        data_section(&a) == data_section(&b),
+        "the recording's messages and chunks differ"
+    );
+    let summary = |file: &[u8]| mcap::Summary::read(file).unwrap().expect("a summary");
+    assert!(
+        summary(&a) == summary(&b),
+        "the recordings' summaries hold different records"
+    );
+    assert!(
+        !resumed.join("recording.mcap.resumed").exists(),
+        "the previous recording was not cleaned up"
+    );
+}
+
+/// The uninterrupted reference run, made once per test binary.
+fn reference() -> PathBuf {
+    static REFERENCE: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    REFERENCE
+        .get_or_init(|| {
+            let out = scratch_dir("checkpoint_reference");
+            let summary = run_to(weir_with_redeposition(), &out, END_S);
+            assert_eq!(summary.status, RunStatus::Completed);
+            out
+        })
+        .clone()
+}
+
+#[test]
+fn a_run_extended_from_its_end_equals_one_run_to_the_later_end() {
+    let out = scratch_dir("checkpoint_extended");
+    // 0.15 s is not a checkpoint time: the end writes its own checkpoint.
+    run_to(weir_with_redeposition(), &out, 0.15);
+    let summary = resume(&Registry::with_builtin_effects(), &options(out.clone(), END_S))
+        .expect("the run resumes");
+    assert_eq!(summary.status, RunStatus::Completed);
+    assert_eq!(summary.steps, (END_S / 5e-5).round() as u64);
+    let metrics = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    let redeposited = metrics.lines().last().unwrap();
+    println!("last row: {redeposited}");
+    assert_same_outputs(&reference(), &out);
+}
+
+fn scour_run(out: &Path) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_scour"))
+        .args(["run", "--quiet", "--threads", "2", "--until", &END_S.to_string()])
+        .args(["--set", &format!("output.checkpoint_interval_s={CHECKPOINT_S}")])
+        .arg("--out")
+        .arg(out)
+        .arg(repo_path("scenes/weir_case1.ron"))
+        .spawn()
+        .expect("scour runs")
+}
+
+fn scour_resume(out: &Path) {
+    let status = Command::new(env!("CARGO_BIN_EXE_scour"))
+        .args(["resume", "--quiet", "--threads", "1"])
+        .arg(out)
+        .status()
+        .unwrap();
+    assert!(status.success(), "scour resume failed");
+}
+
+/// Waits until the run's metrics hold more than `rows` rows (failing after a while).
+fn wait_for_rows(out: &Path, rows: usize) {
+    let started = Instant::now();
+    let count = || std::fs::read_to_string(out.join("metrics.csv")).map_or(0, |t| t.lines().count());
+    while count() <= rows {
+        assert!(
+            started.elapsed() < Duration::from_secs(300),
+            "the run does not progress"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// The reference of the command-line tests: the shipped scene, uninterrupted.
+fn cli_reference() -> PathBuf {
+    static REFERENCE: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    REFERENCE
+        .get_or_init(|| {
+            let out = scratch_dir("checkpoint_cli_reference");
+            assert!(scour_run(&out).wait().unwrap().success());
+            out
+        })
+        .clone()
+}
+
+#[test]
+fn a_run_killed_after_a_checkpoint_resumes_to_the_same_outputs() {
+    let reference = cli_reference();
+    let out = scratch_dir("checkpoint_killed");
+    let mut child = scour_run(&out);
+    // Header, t = 0, …, 0.1 (the first checkpoint), 0.15: rows after the checkpoint
+    // that the resumed run must drop and write again.
+    wait_for_rows(&out, 5);
+    child.kill().unwrap(); // SIGKILL: nothing is finished, the recording has no summary.
+    child.wait().unwrap();
+    assert!(
+        !out.join("summary.json").exists(),
+        "the run ended before it was killed; the test proves nothing"
+    );
+    assert!(out.join("checkpoint.bin").exists());
+    scour_resume(&out);
+    assert_same_outputs(&reference, &out);
+}
+
+#[test]
+fn a_run_stopped_by_ctrl_c_resumes_to_the_same_outputs() {
+    let reference = cli_reference();
+    let out = scratch_dir("checkpoint_sigint");
+    let mut child = scour_run(&out);
+    wait_for_rows(&out, 3);
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    assert_eq!(child.wait().unwrap().code(), Some(130));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "interrupted");
+    // One thread now, two before: the results do not depend on it.
+    scour_resume(&out);
+    assert_same_outputs(&reference, &out);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "completed");
+}
+
+#[test]
+fn resume_refuses_a_directory_without_a_checkpoint_and_a_cut_output() {
+    let out = scratch_dir("checkpoint_refused");
+    let error = resume(&Registry::with_builtin_effects(), &options(out.clone(), END_S))
+        .expect_err("nothing to resume");
+    assert!(format!("{error:#}").contains("checkpoint.bin"), "{error:#}");
+    run_to(weir_with_redeposition(), &out, 0.1);
+    std::fs::write(out.join("metrics.csv"), "time_s\n").unwrap();
+    let error = resume(&Registry::with_builtin_effects(), &options(out.clone(), END_S))
+        .expect_err("metrics.csv was cut");
+    let message = format!("{error:#}");
+    assert!(
+        message.contains("metrics.csv") && message.contains("fewer than"),
+        "{message}"
+    );
+}
+
+/// A plug-in whose run state is `S`.
+struct Counting<S>(std::marker::PhantomData<S>);
+
+#[derive(bevy_ecs::prelude::Resource, Default, serde::Serialize, serde::Deserialize)]
+struct CountV1(u64);
+
+#[derive(bevy_ecs::prelude::Resource, Default, serde::Serialize, serde::Deserialize)]
+struct CountV2(u64);
+
+impl<S> Plugin for Counting<S>
+where
+    S: bevy_ecs::prelude::Resource + Default + serde::Serialize + serde::de::DeserializeOwned,
+{
+    fn effect(&self) -> &'static str {
+        "counting"
+    }
+    fn summary(&self) -> &'static str {
+        "a counter (test)"
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        builder.world.insert_resource(S::default());
+        builder.checkpoint::<S>();
+    }
+}
+
+fn registry_with<S>() -> Registry
+where
+    S: bevy_ecs::prelude::Resource + Default + serde::Serialize + serde::de::DeserializeOwned,
+{
+    let mut registry = Registry::with_builtin_effects();
+    registry.register(Counting::<S>(std::marker::PhantomData));
+    registry
+}
+
+#[test]
+fn resume_refuses_a_checkpoint_of_other_plug_ins() {
+    let out = scratch_dir("checkpoint_other_plugins");
+    let mut source = weir_with_redeposition();
+    source.scene.effects.push("counting".into());
+    let mut simulation = Simulation::new(source, &registry_with::<CountV1>()).unwrap();
+    run(&mut simulation, &options(out.clone(), 0.05)).unwrap();
+    drop(simulation);
+    // The same effect, in a version whose state is another type.
+    let error = resume(&registry_with::<CountV2>(), &options(out.clone(), END_S))
+        .expect_err("the state does not match");
+    let message = format!("{error:#}");
+    assert!(message.contains("CountV2") && message.contains("plug-ins"), "{message}");
+    // The plug-in missing altogether: the scene itself is refused.
+    let error = resume(&Registry::with_builtin_effects(), &options(out, END_S))
+        .expect_err("unknown effect");
+    assert!(format!("{error:#}").contains("counting"), "{error:#}");
+}
