@@ -69,8 +69,8 @@ impl TrapParameters {
     }
 }
 
-/// Grains caught so far.
-#[derive(Resource, Default, Debug)]
+/// Grains caught so far: run state, saved by checkpoints.
+#[derive(Resource, Default, Debug, Serialize, Deserialize)]
 pub struct TrappedGrains(pub u64);
 
 /// System, integration stage: despawns the grains inside the trap (the engine gathers
@@ -126,7 +126,10 @@ impl Plugin for SedimentTrap {
         let trap: TrapParameters = builder.parameters();
         builder.world.insert_resource(trap);
         builder.world.insert_resource(TrappedGrains::default());
-        builder.add_metric("n_trapped_total");
+        // The count changes during the run: a resumed run must get it back.
+        builder
+            .checkpoint::<TrappedGrains>()
+            .add_metric("n_trapped_total");
         builder
             .add_systems(Stage::Integrate, trap_grains)
             .add_systems(Stage::Measure, measure_trap);
