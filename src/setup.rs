@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use scour_systems::components::Phase;
 use scour_systems::geometry::{
     Lattice, bounding_box, depth_behind_polyline, polygon_area, polygon_contains,
-    polygon_self_intersects,
+    polygon_self_intersects, signed_distance_to_polyline,
 };
 use scour_systems::real::{Real, Vector};
 
@@ -711,9 +711,21 @@ pub fn generate_particles(source: &SceneSource) -> Result<InitialParticles, Scen
             .into_iter()
             .map(|p| InitialParticle::at(Phase::DummyWall, p, Vector::ZERO)),
     );
+    // A grain's centre is behind a wall when the wall's closest feature has it on its
+    // solid side. (The band test above, right for laying wall particles, claims a
+    // sliver of the open side below the start of a falling slope: the corner of the
+    // pit under the downstream slope.)
+    let behind_at = |p: Vector| -> Option<(Real, usize)> {
+        walls
+            .iter()
+            .enumerate()
+            .map(|(k, w)| (-signed_distance_to_polyline(w, p), k))
+            .filter(|&(depth, _)| depth > 0.0)
+            .max_by(|a, b| a.0.total_cmp(&b.0))
+    };
     particles
         .particles
-        .extend(generate_grains(source, &depth_at)?);
+        .extend(generate_grains(source, &behind_at)?);
     if particles.particles.is_empty() {
         return Err(source.invalid(
             "fluids",

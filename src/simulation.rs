@@ -13,7 +13,10 @@ use crate::setup::{
 };
 use scour_systems::clock::StepClock;
 use scour_systems::components::{BedBound, ParticleBundle, Phase, Velocity};
-use scour_systems::dem::{AngularVelocity, DemState, max_grain_speed};
+use scour_systems::dem::{
+    AngularVelocity, DemState, SETTLED_WATER_CLEARANCE, max_grain_speed, water_overlapping_grains,
+};
+use scour_systems::neighbors::{NeighborGrid, refresh_neighbor_grid};
 use scour_systems::health::{Diagnosis, Instability};
 use scour_systems::particles::ParticleBuffers;
 use scour_systems::time_step::TimeStepControl;
@@ -53,6 +56,8 @@ pub struct SettlingReport {
     pub max_grain_speed_m_s: f64,
     /// Whether the grains came to rest before the time was up.
     pub at_rest: bool,
+    /// Water particles removed because the grains had settled into them.
+    pub displaced_water: usize,
 }
 
 /// A scene turned into particles and systems, ready to step.
@@ -177,12 +182,51 @@ impl Simulation {
             }
         }
         report(steps as f64 * dt, speed);
+        let displaced_water = self.displace_water_in_grains();
         Some(SettlingReport {
             time_s: steps as f64 * dt,
             steps,
             max_grain_speed_m_s: speed,
             at_rest: speed < settling.rest_speed_m_s,
+            displaced_water,
         })
+    }
+
+    /// Removes the water that the grains settled into (the water is held still while
+    /// they settle): particles closer to a grain centre than
+    /// [`SETTLED_WATER_CLEARANCE`] `(d + l0)/2`, closer than any generated pair. Left
+    /// there, each would start the run inside a wall, thrown out at metres per second.
+    /// Returns how many; the initial counts are those after the removal.
+    fn displace_water_in_grains(&mut self) -> usize {
+        let Some(sand) = &self.source.scene.materials.sand else {
+            return 0;
+        };
+        if !self.world.contains_resource::<DemState>() {
+            return 0;
+        }
+        let l0 = self.source.scene.numerics.particle_spacing_m;
+        let clearance = SETTLED_WATER_CLEARANCE * 0.5 * (sand.diameter_m + l0);
+        let entities = self
+            .world
+            .resource_scope(|world, mut neighbors: Mut<NeighborGrid>| {
+                world.resource_scope(|world, mut dem: Mut<DemState>| {
+                    let mut particles = world.resource_mut::<ParticleBuffers>();
+                    refresh_neighbor_grid(&mut particles, &mut neighbors);
+                    dem.follow_grid(&particles, &neighbors);
+                    water_overlapping_grains(&particles, &neighbors, &dem, clearance)
+                        .into_iter()
+                        .map(|j| particles.entity[j])
+                        .collect::<Vec<_>>()
+                })
+            });
+        for &entity in &entities {
+            self.world.despawn(entity);
+        }
+        if !entities.is_empty() {
+            self.prepare.run(&mut self.world);
+            self.initial_counts[Phase::Fluid as usize] -= entities.len();
+        }
+        entities.len()
     }
 
     /// Sends the outputs to `directory` (the recorder writes there).

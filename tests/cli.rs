@@ -229,6 +229,34 @@ fn degenerate_geometry_is_refused() {
 }
 
 #[test]
+fn grains_behind_a_wall_are_refused_and_the_pit_corner_is_not_behind_one() {
+    let dir = scratch_dir("cli_grains_behind");
+    let weir = repo_path("scenes/weir_case1.ron");
+    let text = std::fs::read_to_string(&weir).unwrap();
+    let into_the_slope = text.replacen("(0.42, -0.04), (0.42, 0.0)", "(0.45, -0.04), (0.45, 0.0)", 1);
+    assert_ne!(into_the_slope, text);
+    let path = dir.join("bed_into_the_slope.ron");
+    std::fs::write(&path, into_the_slope).unwrap();
+    assert_refused(
+        path.to_str().unwrap(),
+        &["sand_beds.0.polygon", "behind wall `channel`"],
+    );
+    // Grains of 2.5 mm fill the corner of the pit under the start of the downstream
+    // slope, on the open side of the pit wall.
+    let output = scour(&[
+        "check",
+        weir.to_str().unwrap(),
+        "--set",
+        "materials.sand.diameter_m=0.0025",
+        "--set",
+        "numerics.particle_spacing_m=0.0025",
+        "--set",
+        "numerics.time_step_s=2.5e-5",
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+}
+
+#[test]
 fn bad_overrides_are_refused() {
     let scene = repo_path("scenes/dam_break.ron");
     let scene = scene.to_str().unwrap();

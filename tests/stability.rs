@@ -15,8 +15,8 @@
 //!   re-deposited grains) = initial + inflow.
 //!
 //! `SCOUR_STABILITY_REFINE=2 cargo test --release --test stability -- --nocapture`
-//! runs every case at half the spacing and half the time step (the "full resolution"
-//! check, minutes rather than seconds).
+//! runs every case at half the spacing, half the time step and, with sand, half the
+//! grain diameter (the "full resolution" check, minutes rather than seconds).
 
 mod common;
 
@@ -44,6 +44,15 @@ fn hard_case(path: &str, overrides: &[&str], until: Option<f64>) -> TimeSeries {
             n.particle_spacing_m / refine
         ));
         assignments.push(format!("numerics.time_step_s={}", n.time_step_s / refine));
+        // The grains are refined with the water: eq. 8 makes the bed a wall of one
+        // particle per grain, tight only while d ≈ l0 (the paper's d = l0 = 5 mm);
+        // at d = 2 l0 the water runs between the bed grains' centres.
+        if let Some(sand) = &source.scene.materials.sand {
+            assignments.push(format!(
+                "materials.sand.diameter_m={}",
+                sand.diameter_m / refine
+            ));
+        }
     }
     source.apply_overrides(&assignments).unwrap();
     let end = until.unwrap_or(source.scene.end_time_s);
@@ -160,6 +169,40 @@ fn water_from_a_perturbed_lattice_settles() {
 }
 
 #[test]
+fn water_that_settling_grains_moved_into_is_displaced() {
+    // The water is held still while the pile settles (and slumps) into it: without the
+    // displacement, water particles start the run a tenth of a spacing from a grain
+    // centre, inside a wall, and are thrown out at 20 m/s at full resolution.
+    use scour_systems::components::Phase;
+    use scour_systems::dem::SETTLED_WATER_CLEARANCE;
+    use scour_systems::particles::ParticleBuffers;
+    let source = scene("scenes/stability/submerged_pile.ron");
+    let l0 = source.scene.numerics.particle_spacing_m;
+    let d = source.scene.materials.sand.as_ref().unwrap().diameter_m;
+    let mut simulation = Simulation::new(source, &Registry::with_builtin_effects()).unwrap();
+    let fluid_before = simulation.initial_counts()[Phase::Fluid as usize];
+    let report = with_threads(2, || simulation.settle(|_, _| {})).unwrap();
+    println!("{report:?}");
+    assert!(report.displaced_water > 0, "the slumping pile displaces water");
+    assert_eq!(
+        simulation.initial_counts()[Phase::Fluid as usize],
+        fluid_before - report.displaced_water
+    );
+    let p = simulation.world().resource::<ParticleBuffers>();
+    let clearance = SETTLED_WATER_CLEARANCE * 0.5 * (d + l0);
+    for i in (0..p.len()).filter(|&i| p.phase[i] == Phase::Fluid) {
+        for j in (0..p.len()).filter(|&j| p.phase[j] == Phase::Solid) {
+            let gap = (p.position[i] - p.position[j]).length();
+            assert!(gap >= clearance, "water {gap} m from a grain centre");
+        }
+    }
+    assert_eq!(
+        p.count(Phase::Fluid) as f64,
+        simulation.observe().get("n_fluid").unwrap()
+    );
+}
+
+#[test]
 fn a_submerged_sand_pile_gains_no_energy() {
     let series = hard_case("scenes/stability/submerged_pile.ron", &[], None);
     let sand = series.column("solid_kinetic_energy_j");
@@ -218,6 +261,23 @@ fn particles_leaving_through_every_edge_are_counted() {
         "every particle left and was counted"
     );
     assert_eq!(*series.column("n_fluid").last().unwrap(), 0.0);
+}
+
+#[test]
+fn particles_leaving_past_an_outfall_at_the_domain_edge_are_counted_once() {
+    // The outfall sits on the domain's east edge: what leaves there is outflow; what
+    // leaves through the other edges is taken by the outfall too (it removes anything
+    // outside the domain), and must not be counted again as escaped.
+    let mut source = scene("scenes/stability/domain_edges.ron");
+    source.scene.outflow = Some(scour::scene::OutflowBoundary { x_m: 0.20 });
+    source.scene.effects.push("outflow".into());
+    let (_, series) = with_threads(2, || simulate(source.clone(), source.scene.end_time_s));
+    check_invariants("domain_edges + outflow", &source.scene, &series);
+    let start = series.column("n_fluid")[0] + series.column("n_solid")[0];
+    let gone = series.column("n_outflow_total").last().unwrap()
+        + series.column("n_grains_out_total").last().unwrap()
+        + series.column("n_escaped_total").last().unwrap();
+    assert_eq!(gone, start, "each particle counted once");
 }
 
 /// The jet of `jet_impact.ron` with `adaptive_time_step`, and its parameters.

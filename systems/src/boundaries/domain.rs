@@ -5,7 +5,7 @@
 
 use bevy_ecs::prelude::*;
 
-use crate::components::Phase;
+use crate::components::{ParticleId, Phase};
 use crate::particles::ParticleBuffers;
 use crate::real::Vector;
 
@@ -37,11 +37,17 @@ pub fn remove_escaped_particles(
     mut commands: Commands,
     particles: Res<ParticleBuffers>,
     mut exits: ResMut<DomainExits>,
+    present: Query<(), With<ParticleId>>,
 ) {
     for i in 0..particles.len() {
         let phase = particles.phase[i];
         if !matches!(phase, Phase::Fluid | Phase::Solid) || !exits.is_outside(particles.position[i])
         {
+            continue;
+        }
+        // The outfall (integrate stage) may have taken it already this step: count
+        // each particle once. (The buffers keep it until the next gather.)
+        if !present.contains(particles.entity[i]) {
             continue;
         }
         commands.entity(particles.entity[i]).despawn();

@@ -524,6 +524,33 @@ pub fn max_grain_speed(particles: &ParticleBuffers, dem: &DemState) -> Real {
         .fold(0.0, Real::max)
 }
 
+/// Closest approach of a water particle to a grain centre at the start of a run, in
+/// units of `(d + l0)/2`: the generated lattices keep about 0.8 (square water
+/// lattice against the hexagonal bed), so this is closer than any generated pair.
+pub const SETTLED_WATER_CLEARANCE: Real = 0.75;
+
+/// Water particles (slots, ascending) closer than `clearance` (m) to a grain centre:
+/// the water that grains settled into while the fluid was held still. The grid must
+/// be current.
+pub fn water_overlapping_grains(
+    particles: &ParticleBuffers,
+    neighbors: &NeighborGrid,
+    dem: &DemState,
+    clearance: Real,
+) -> Vec<usize> {
+    let mut inside = vec![false; particles.len()];
+    for &slot in dem.slot_of_grain.iter().filter(|&&s| s != NO_SLOT) {
+        neighbors
+            .grid
+            .for_each_neighbor(&particles.position, slot as usize, clearance, |j, _, _| {
+                if particles.phase[j] == Phase::Fluid {
+                    inside[j] = true;
+                }
+            });
+    }
+    (0..particles.len()).filter(|&j| inside[j]).collect()
+}
+
 /// Centres of a hexagonal packing of grains of `diameter` (m) inside `polygon`: rows
 /// `d √3/2` apart, every other row shifted by `d/2`, starting a radius from the
 /// polygon's lower-left bounding corner. A grain is kept when its whole disc is inside
