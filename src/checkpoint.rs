@@ -281,8 +281,8 @@ impl Checkpoint {
 
     /// The scene to rebuild the simulation from.
     pub fn scene_source(&self) -> Result<SceneSource> {
-        let scene: Scene = ron::from_str(&self.scene_ron)
-            .context("the checkpoint's scene cannot be read back")?;
+        let scene: Scene =
+            ron::from_str(&self.scene_ron).context("the checkpoint's scene cannot be read back")?;
         Ok(SceneSource {
             path: self.scene_path.clone(),
             text: self.scene_text.clone(),

@@ -38,8 +38,8 @@ impl TextOutputs {
         let output = self.files.entry(name.to_owned()).or_default();
         if output.out.is_none() {
             let path = directory.join(name);
-            let file = File::create(&path)
-                .with_context(|| format!("cannot create {}", path.display()))?;
+            let file =
+                File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
             let mut out = BufWriter::new(file);
             writeln!(out, "{header}")?;
             output.bytes = header.len() as u64 + 1;

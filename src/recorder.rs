@@ -281,14 +281,12 @@ pub fn prepare_resume(world: &mut World, directory: &std::path::Path) -> anyhow:
     }
     let bytes = std::fs::read(&source)
         .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", source.display()))?;
-    let available = mcap::MessageStream::new_with_options(
-        &bytes,
-        mcap::read::Options::IgnoreEndMagic.into(),
-    )
-    .map_err(|e| anyhow::anyhow!("the previous recording is not an MCAP file: {e}"))?
-    .take_while(Result::is_ok)
-    .take(progress.messages as usize)
-    .count() as u64;
+    let available =
+        mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())
+            .map_err(|e| anyhow::anyhow!("the previous recording is not an MCAP file: {e}"))?
+            .take_while(Result::is_ok)
+            .take(progress.messages as usize)
+            .count() as u64;
     if available < progress.messages {
         anyhow::bail!(
             "{} holds {available} complete messages, fewer than the {} recorded before the checkpoint",
@@ -536,11 +534,18 @@ fn write_recording(
     if let Some(replay) = replay {
         // Same header records, same channel ids: copy the messages after the walls'.
         let bytes = std::fs::read(&replay.source)?;
-        let messages =
-            mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())?;
+        let messages = mcap::MessageStream::new_with_options(
+            &bytes,
+            mcap::read::Options::IgnoreEndMagic.into(),
+        )?;
         for (k, message) in messages.enumerate().take(replay.messages as usize).skip(1) {
             let message = message?;
-            write(&mut writer, message.channel.id, message.log_time, &message.data)?;
+            write(
+                &mut writer,
+                message.channel.id,
+                message.log_time,
+                &message.data,
+            )?;
             if replay.flush_points.contains(&(k as u64 + 1)) {
                 writer.flush()?;
             }

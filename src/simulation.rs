@@ -16,8 +16,8 @@ use scour_systems::components::{BedBound, ParticleBundle, Phase, Velocity};
 use scour_systems::dem::{
     AngularVelocity, DemState, SETTLED_WATER_CLEARANCE, max_grain_speed, water_overlapping_grains,
 };
-use scour_systems::neighbors::{NeighborGrid, refresh_neighbor_grid};
 use scour_systems::health::{Diagnosis, Instability};
+use scour_systems::neighbors::{NeighborGrid, refresh_neighbor_grid};
 use scour_systems::particles::ParticleBuffers;
 use scour_systems::time_step::TimeStepControl;
 

@@ -103,8 +103,11 @@ fn a_run_extended_from_its_end_equals_one_run_to_the_later_end() {
     let out = scratch_dir("checkpoint_extended");
     // 0.15 s is not a checkpoint time: the end writes its own checkpoint.
     run_to(weir_with_redeposition(), &out, 0.15);
-    let summary = resume(&Registry::with_builtin_effects(), &options(out.clone(), END_S))
-        .expect("the run resumes");
+    let summary = resume(
+        &Registry::with_builtin_effects(),
+        &options(out.clone(), END_S),
+    )
+    .expect("the run resumes");
     assert_eq!(summary.status, RunStatus::Completed);
     assert_eq!(summary.steps, (END_S / 5e-5).round() as u64);
     let metrics = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
@@ -115,8 +118,18 @@ fn a_run_extended_from_its_end_equals_one_run_to_the_later_end() {
 
 fn scour_run(out: &Path) -> Child {
     Command::new(env!("CARGO_BIN_EXE_scour"))
-        .args(["run", "--quiet", "--threads", "2", "--until", &END_S.to_string()])
-        .args(["--set", &format!("output.checkpoint_interval_s={CHECKPOINT_S}")])
+        .args([
+            "run",
+            "--quiet",
+            "--threads",
+            "2",
+            "--until",
+            &END_S.to_string(),
+        ])
+        .args([
+            "--set",
+            &format!("output.checkpoint_interval_s={CHECKPOINT_S}"),
+        ])
         .arg("--out")
         .arg(out)
         .arg(repo_path("scenes/weir_case1.ron"))
@@ -136,7 +149,8 @@ fn scour_resume(out: &Path) {
 /// Waits until the run's metrics hold more than `rows` rows (failing after a while).
 fn wait_for_rows(out: &Path, rows: usize) {
     let started = Instant::now();
-    let count = || std::fs::read_to_string(out.join("metrics.csv")).map_or(0, |t| t.lines().count());
+    let count =
+        || std::fs::read_to_string(out.join("metrics.csv")).map_or(0, |t| t.lines().count());
     while count() <= rows {
         assert!(
             started.elapsed() < Duration::from_secs(300),
@@ -203,13 +217,19 @@ fn a_run_stopped_by_ctrl_c_resumes_to_the_same_outputs() {
 #[test]
 fn resume_refuses_a_directory_without_a_checkpoint_and_a_cut_output() {
     let out = scratch_dir("checkpoint_refused");
-    let error = resume(&Registry::with_builtin_effects(), &options(out.clone(), END_S))
-        .expect_err("nothing to resume");
+    let error = resume(
+        &Registry::with_builtin_effects(),
+        &options(out.clone(), END_S),
+    )
+    .expect_err("nothing to resume");
     assert!(format!("{error:#}").contains("checkpoint.bin"), "{error:#}");
     run_to(weir_with_redeposition(), &out, 0.1);
     std::fs::write(out.join("metrics.csv"), "time_s\n").unwrap();
-    let error = resume(&Registry::with_builtin_effects(), &options(out.clone(), END_S))
-        .expect_err("metrics.csv was cut");
+    let error = resume(
+        &Registry::with_builtin_effects(),
+        &options(out.clone(), END_S),
+    )
+    .expect_err("metrics.csv was cut");
     let message = format!("{error:#}");
     assert!(
         message.contains("metrics.csv") && message.contains("fewer than"),
@@ -263,7 +283,10 @@ fn resume_refuses_a_checkpoint_of_other_plug_ins() {
     let error = resume(&registry_with::<CountV2>(), &options(out.clone(), END_S))
         .expect_err("the state does not match");
     let message = format!("{error:#}");
-    assert!(message.contains("CountV2") && message.contains("plug-ins"), "{message}");
+    assert!(
+        message.contains("CountV2") && message.contains("plug-ins"),
+        "{message}"
+    );
     // The plug-in missing altogether: the scene itself is refused.
     let error = resume(&Registry::with_builtin_effects(), &options(out, END_S))
         .expect_err("unknown effect");

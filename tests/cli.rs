@@ -233,7 +233,11 @@ fn grains_behind_a_wall_are_refused_and_the_pit_corner_is_not_behind_one() {
     let dir = scratch_dir("cli_grains_behind");
     let weir = repo_path("scenes/weir_case1.ron");
     let text = std::fs::read_to_string(&weir).unwrap();
-    let into_the_slope = text.replacen("(0.42, -0.04), (0.42, 0.0)", "(0.45, -0.04), (0.45, 0.0)", 1);
+    let into_the_slope = text.replacen(
+        "(0.42, -0.04), (0.42, 0.0)",
+        "(0.45, -0.04), (0.45, 0.0)",
+        1,
+    );
     assert_ne!(into_the_slope, text);
     let path = dir.join("bed_into_the_slope.ron");
     std::fs::write(&path, into_the_slope).unwrap();

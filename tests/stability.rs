@@ -183,7 +183,10 @@ fn water_that_settling_grains_moved_into_is_displaced() {
     let fluid_before = simulation.initial_counts()[Phase::Fluid as usize];
     let report = with_threads(2, || simulation.settle(|_, _| {})).unwrap();
     println!("{report:?}");
-    assert!(report.displaced_water > 0, "the slumping pile displaces water");
+    assert!(
+        report.displaced_water > 0,
+        "the slumping pile displaces water"
+    );
     assert_eq!(
         simulation.initial_counts()[Phase::Fluid as usize],
         fluid_before - report.displaced_water

@@ -58,9 +58,7 @@ impl Plugin for InflowEffect {
             l0,
             b.buffer_length_factor * l0,
         ));
-        builder
-            .checkpoint::<Inflow>()
-            .add_metric("n_inflow_total");
+        builder.checkpoint::<Inflow>().add_metric("n_inflow_total");
         builder
             .add_systems(Stage::Integrate, feed_inflow)
             .add_systems(Stage::Measure, measure_inflow);

@@ -5,7 +5,9 @@ use bevy_ecs::prelude::*;
 use crate::real::Real;
 
 /// The step being computed: systems read `dt` from here, never from the scene.
-#[derive(Resource, Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Resource, Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize,
+)]
 pub struct StepClock {
     /// Steps completed before this one.
     pub step: u64,

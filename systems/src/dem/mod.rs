@@ -35,7 +35,9 @@ use linear_spring_dashpot::{ContactConstants, contact_force};
 
 /// Angular velocity of a grain about the axis normal to the plane (rad/s,
 /// counter-clockwise positive).
-#[derive(Component, Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Component, Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize,
+)]
 pub struct AngularVelocity(pub Real);
 
 /// Most contacts a grain keeps at once: six equal neighbours in a packed plane, plus
@@ -540,13 +542,16 @@ pub fn water_overlapping_grains(
 ) -> Vec<usize> {
     let mut inside = vec![false; particles.len()];
     for &slot in dem.slot_of_grain.iter().filter(|&&s| s != NO_SLOT) {
-        neighbors
-            .grid
-            .for_each_neighbor(&particles.position, slot as usize, clearance, |j, _, _| {
+        neighbors.grid.for_each_neighbor(
+            &particles.position,
+            slot as usize,
+            clearance,
+            |j, _, _| {
                 if particles.phase[j] == Phase::Fluid {
                     inside[j] = true;
                 }
-            });
+            },
+        );
     }
     (0..particles.len()).filter(|&j| inside[j]).collect()
 }
