@@ -1,4 +1,4 @@
-//! The `scour` command line: `scour run`, `scour resume`, `scour check`.
+//! The `scour` command line: `scour run`, `scour resume`, `scour study`, `scour check`.
 //!
 //! A researcher's own binary gets the same command line with their plug-ins
 //! registered: `scour::cli::main(registry)`.
@@ -68,6 +68,21 @@ enum Command {
         #[arg(long)]
         profile: bool,
     },
+    /// Run an accuracy–cost study: every point of a sweep against a reference; writes
+    /// study.csv, study.md and figures.
+    Study {
+        /// The study file (RON), e.g. tools/studies/dam_break_spacing.ron.
+        study: PathBuf,
+        /// Output directory (default: runs/study-<name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Points run at once (default: one per core). Each gets cores / jobs threads.
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Run only these points (indices from 0, comma-separated); all are checked.
+        #[arg(long, value_delimiter = ',')]
+        points: Option<Vec<usize>>,
+    },
     /// Validate a scene and print what would run, without running it.
     Check {
         /// The scene file (RON).
@@ -86,7 +101,7 @@ pub fn main(registry: Registry) -> ExitCode {
     match execute(cli.command, &registry) {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
-            eprintln!("error: {error}");
+            eprintln!("error: {error:#}");
             // Bad input is the user's to fix (exit 2); anything else is ours (exit 1).
             let scene_error = matches!(
                 error.downcast_ref::<BuildError>(),
@@ -130,6 +145,38 @@ fn execute(command: Command, registry: &Registry) -> anyhow::Result<()> {
                 let mut simulation = load(&scene, &set, registry)?;
                 run(&mut simulation, &options)
             })
+        }
+        Command::Study {
+            study,
+            out,
+            jobs,
+            points,
+        } => {
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let jobs = jobs.unwrap_or(cores).max(1);
+            let name = crate::study::load(&study)?.name;
+            let options = crate::study::StudyOptions {
+                out_dir: out.unwrap_or_else(|| PathBuf::from("runs").join(format!("study-{name}"))),
+                jobs,
+                threads: (cores / jobs).max(1),
+                executable: std::env::current_exe()?,
+                only: points,
+            };
+            let results = crate::study::run_study(&study, registry, &options)?;
+            for r in &results {
+                eprintln!(
+                    "{:<24} error {:>7.2} %  wall {:>8.1} s  {}",
+                    r.label,
+                    r.error * 100.0,
+                    r.wall_time_s,
+                    r.status
+                );
+            }
+            eprintln!(
+                "study.csv, study.md and figures in {}",
+                options.out_dir.display()
+            );
+            Ok(())
         }
         Command::Resume {
             dir,

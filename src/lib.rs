@@ -35,6 +35,8 @@ pub mod scour_outputs;
 pub mod series;
 pub mod setup;
 pub mod simulation;
+pub mod study;
+mod study_plots;
 
 pub use scour_systems as physics;
 

@@ -7,6 +7,8 @@ use crate::metrics::Metrics;
 use crate::scene::{Probe, vector};
 use scour_systems::clock::{Discretisation, StepClock};
 use scour_systems::components::Phase;
+use scour_systems::coupling::LocalFluidSamples;
+use scour_systems::dem::{DemState, NO_SLOT};
 use scour_systems::emps::EmpsParameters;
 use scour_systems::gravity::Gravity;
 use scour_systems::kernels::SmoothWeight;
@@ -73,12 +75,18 @@ pub fn measure_state(
 }
 
 /// System: the scene's probes.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a system's parameters are its data access"
+)]
 pub fn measure_probes(
     mut particles: ResMut<ParticleBuffers>,
     mut neighbors: ResMut<NeighborGrid>,
     emps: Res<EmpsParameters>,
     discretisation: Res<Discretisation>,
     probes: Res<ProbeSet>,
+    mut dem: Option<ResMut<DemState>>,
+    samples: Option<Res<LocalFluidSamples>>,
     mut metrics: ResMut<Metrics>,
 ) {
     if probes.0.is_empty() {
@@ -86,6 +94,9 @@ pub fn measure_probes(
     }
     let p = &mut *particles;
     refresh_neighbor_grid(p, &mut neighbors);
+    if let Some(dem) = dem.as_mut() {
+        dem.follow_grid(p, &neighbors);
+    }
     let grid = &neighbors.grid;
     for probe in &probes.0 {
         let value = match probe {
@@ -106,6 +117,17 @@ pub fn measure_probes(
                 SURGE_FRONT_LINK_FACTOR * discretisation.particle_spacing,
             )
             .unwrap_or(f64::NAN),
+            Probe::GrainSlip { grain, .. } => dem
+                .as_ref()
+                .and_then(|dem| dem.slot_of_grain.get(*grain))
+                .filter(|&&slot| slot != NO_SLOT)
+                .map_or(f64::NAN, |&slot| {
+                    let water = samples
+                        .as_ref()
+                        .and_then(|s| s.0.get(*grain))
+                        .map_or(Vector::ZERO, |s| s.velocity);
+                    -(p.velocity[slot as usize] - water).y
+                }),
         };
         metrics.set(probe.name(), value);
     }

@@ -91,6 +91,8 @@ pub struct Summary {
     pub wall_time_s: f64,
     /// Particle-steps per wall-clock second (all particles, walls included).
     pub particle_steps_per_s: f64,
+    /// Peak resident memory of the process (bytes; Linux `VmHWM`, absent elsewhere).
+    pub peak_memory_bytes: Option<u64>,
     /// Threads used.
     pub threads: usize,
     /// How the run ended.
@@ -112,10 +114,12 @@ fn write_metrics_row(simulation: &mut Simulation, directory: &Path) -> Result<()
     let header = metrics.columns().join(",");
     let row: Vec<String> = metrics.values().iter().map(|v| format!("{v}")).collect();
     let row = row.join(",") + "\n";
-    simulation
-        .world_mut()
-        .resource_mut::<TextOutputs>()
-        .append(directory, "metrics.csv", &header, &row)
+    simulation.world_mut().resource_mut::<TextOutputs>().append(
+        directory,
+        "metrics.csv",
+        &header,
+        &row,
+    )
 }
 
 /// Shows progress on a terminal bar or as periodic plain lines.
@@ -174,6 +178,14 @@ impl ProgressReport {
             bar.finish_and_clear();
         }
     }
+}
+
+/// Peak resident memory of this process (bytes), from `/proc/self/status`.
+pub fn peak_memory_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
 }
 
 fn format_duration(seconds: f64) -> String {
@@ -347,6 +359,7 @@ fn run_loop(
         wall_time_s,
         particle_steps_per_s: simulation.particle_count() as f64 * steps_run as f64
             / wall_time_s.max(1e-12),
+        peak_memory_bytes: peak_memory_bytes(),
         threads: options.threads,
         status,
         diagnosis,

@@ -498,13 +498,23 @@ pub enum Probe {
         /// Column name.
         name: String,
     },
+    /// Downward slip velocity (m/s) of a grain, `−(u_s − u_f)·ŷ`, with `u_f` the water
+    /// velocity at the grain (eq. 19; zero without the `drag` effect's samples).
+    GrainSlip {
+        /// Column name.
+        name: String,
+        /// The grain, by index in particle-id order (0: the first grain).
+        grain: usize,
+    },
 }
 
 impl Probe {
     /// The column name.
     pub fn name(&self) -> &str {
         match self {
-            Probe::Pressure { name, .. } | Probe::SurgeFront { name } => name,
+            Probe::Pressure { name, .. }
+            | Probe::SurgeFront { name }
+            | Probe::GrainSlip { name, .. } => name,
         }
     }
 }

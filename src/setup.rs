@@ -268,6 +268,20 @@ pub fn validate(source: &SceneSource) -> Result<(), SceneError> {
                 );
             }
         }
+        // (With sand beds the count is known only once they are packed; a grain
+        // beyond it reads NaN.)
+        if let Probe::GrainSlip { grain, .. } = probe
+            && scene.sand_beds.is_empty()
+            && *grain >= scene.grains.len()
+        {
+            return bad(
+                &format!("probes.{k}.grain"),
+                format!(
+                    "probe `{name}` follows grain {grain}, but the scene has {} grains",
+                    scene.grains.len()
+                ),
+            );
+        }
     }
     Ok(())
 }

@@ -1,0 +1,579 @@
+//! `scour study STUDY.ron`: what accuracy costs in time.
+//!
+//! A study names a scene, the points of a sweep — each a list of `--set` overrides
+//! and, for model variants, effects to add — and the quantity of interest with its
+//! reference. Every point is checked before anything runs (an unknown parameter path,
+//! a wrong type or a quantity the scene cannot measure is refused, naming the point);
+//! then each runs as a `scour run` process, several at once with `--jobs`, and the
+//! study writes into its directory:
+//!
+//! - `study.csv`: per point the overrides, the particle spacing, the error against the
+//!   reference, wall time, particle-steps, particle-steps per second and peak memory;
+//! - `study.md`: the same as a Markdown table, the observed order of convergence (the
+//!   least-squares slope of `log error` against `log spacing`, over the points that
+//!   differ in spacing) and, for 5 % and 2 %, the cheapest point that meets it;
+//! - `error_vs_wall_time.svg` and `error_vs_spacing.svg` (with the fitted line).
+//!
+//! References (the quantity of interest):
+//!
+//! - `DamBreakFront`: the surge front `x/L` against Koshizuka & Oka (1996) at their
+//!   measured times up to `T = t √(2g/L) = 3`; error = the largest relative gap;
+//! - `StillTankPressure`: a pressure probe's mean after `from_s` against `ρ g (h − y)`,
+//!   `h` the top of the scene's water;
+//! - `SettlingVelocity`: a grain-slip probe's mean after `from_s` against the
+//!   Schiller–Naumann terminal velocity of the scene's grain;
+//! - `WeirScour`: the scour depth and length at the end against measured values;
+//!   error = the larger of the two relative gaps.
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use serde::Deserialize;
+
+use crate::plugin::Registry;
+use crate::scene::{Probe, SceneSource};
+use crate::simulation::Simulation;
+
+/// The Koshizuka & Oka (1996) surge front, `(T, x/L)`, shipped with the project.
+pub const KOSHIZUKA_OKA_1996: &str =
+    include_str!("../tools/studies/dam_break_koshizuka_oka_1996.csv");
+
+/// A study file.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Study {
+    /// Name (the default output directory is `runs/study-<name>`).
+    pub name: String,
+    /// What it shows.
+    #[serde(default)]
+    pub description: String,
+    /// The scene, relative to the study file.
+    pub scene: PathBuf,
+    /// Overrides shared by every point.
+    #[serde(default)]
+    pub set: Vec<String>,
+    /// End time (s) of every run, instead of the scene's.
+    #[serde(default)]
+    pub until_s: Option<f64>,
+    /// The points of the sweep.
+    pub points: Vec<StudyPoint>,
+    /// The quantity of interest and its reference.
+    pub quantity: Quantity,
+}
+
+/// One point of a sweep.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudyPoint {
+    /// Label in tables and figures.
+    pub label: String,
+    /// `KEY=VALUE` overrides, as `--set` takes them.
+    #[serde(default)]
+    pub set: Vec<String>,
+    /// Effects added to the scene's (model variants).
+    #[serde(default)]
+    pub effects: Vec<String>,
+}
+
+/// The quantity of interest and its reference.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum Quantity {
+    /// Surge front against Koshizuka & Oka (1996).
+    DamBreakFront {
+        /// The `SurgeFront` probe.
+        probe: String,
+        /// Initial width `L` of the water column (m).
+        column_width_m: f64,
+    },
+    /// Time-averaged pressure against `ρ g (h − y)`.
+    StillTankPressure {
+        /// The `Pressure` probe.
+        probe: String,
+        /// Start of the average (s).
+        from_s: f64,
+    },
+    /// Time-averaged slip velocity against the Schiller–Naumann terminal velocity.
+    SettlingVelocity {
+        /// The `GrainSlip` probe.
+        probe: String,
+        /// Start of the average (s).
+        from_s: f64,
+    },
+    /// Scour depth and length at the end against measurements.
+    WeirScour {
+        /// Measured `z_d` (m).
+        depth_m: f64,
+        /// Measured `L` (m).
+        length_m: f64,
+    },
+}
+
+/// A point made ready: its scene, checked.
+struct Planned {
+    label: String,
+    overrides: Vec<String>,
+    source: SceneSource,
+    spacing_m: f64,
+}
+
+/// The outcome of one point.
+#[derive(Clone, Debug)]
+pub struct PointResult {
+    /// Label.
+    pub label: String,
+    /// Its overrides and added effects, as one text.
+    pub settings: String,
+    /// Particle spacing (m).
+    pub spacing_m: f64,
+    /// Relative error against the reference (NaN when the run did not complete).
+    pub error: f64,
+    /// Wall time of the run's step loop (s).
+    pub wall_time_s: f64,
+    /// Particles × steps.
+    pub particle_steps: f64,
+    /// Peak resident memory of the run (bytes), where the system reports it.
+    pub peak_memory_bytes: Option<u64>,
+    /// `completed`, `unstable`, `interrupted` or `failed`.
+    pub status: String,
+}
+
+/// Reads a study file; errors name the file, line and column.
+pub fn load(path: &Path) -> Result<Study> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    ron::Options::default()
+        .from_str::<Study>(&text)
+        .map_err(|e| {
+            anyhow::anyhow!(
+                "{}:{}:{}: {}",
+                path.display(),
+                e.position.line,
+                e.position.col,
+                e.code
+            )
+        })
+}
+
+/// Resolves and checks every point: its scene builds, and it can measure the quantity.
+fn plan(study: &Study, study_path: &Path, registry: &Registry) -> Result<Vec<Planned>> {
+    if study.points.is_empty() {
+        bail!("{}: the study has no points", study_path.display());
+    }
+    let scene_path = study_path
+        .parent()
+        .unwrap_or(Path::new("."))
+        .join(&study.scene);
+    let mut planned = Vec::new();
+    for point in &study.points {
+        let context = || format!("{}: point `{}`", study_path.display(), point.label);
+        let mut source = SceneSource::load(&scene_path).with_context(context)?;
+        let overrides: Vec<String> = study.set.iter().chain(&point.set).cloned().collect();
+        source.apply_overrides(&overrides).with_context(context)?;
+        source.scene.effects.extend(point.effects.iter().cloned());
+        if let Some(until) = study.until_s {
+            source.scene.end_time_s = until;
+        }
+        check_quantity(&study.quantity, &source).with_context(context)?;
+        let simulation = Simulation::new(source.clone(), registry).with_context(context)?;
+        drop(simulation);
+        planned.push(Planned {
+            label: point.label.clone(),
+            overrides: overrides
+                .into_iter()
+                .chain(point.effects.iter().map(|e| format!("+{e}")))
+                .collect(),
+            spacing_m: source.scene.numerics.particle_spacing_m,
+            source,
+        });
+    }
+    Ok(planned)
+}
+
+fn check_quantity(quantity: &Quantity, source: &SceneSource) -> Result<()> {
+    let scene = &source.scene;
+    let has_probe = |name: &str, kind: fn(&Probe) -> bool| {
+        scene.probes.iter().any(|p| p.name() == name && kind(p))
+    };
+    match quantity {
+        Quantity::DamBreakFront { probe, .. } => {
+            if !has_probe(probe, |p| matches!(p, Probe::SurgeFront { .. })) {
+                bail!("DamBreakFront needs a SurgeFront probe named `{probe}` in the scene");
+            }
+        }
+        Quantity::StillTankPressure { probe, .. } => {
+            if !has_probe(probe, |p| matches!(p, Probe::Pressure { .. })) {
+                bail!("StillTankPressure needs a Pressure probe named `{probe}` in the scene");
+            }
+            if scene.fluids.is_empty() {
+                bail!("StillTankPressure needs water in the scene");
+            }
+        }
+        Quantity::SettlingVelocity { probe, .. } => {
+            if !has_probe(probe, |p| matches!(p, Probe::GrainSlip { .. })) {
+                bail!("SettlingVelocity needs a GrainSlip probe named `{probe}` in the scene");
+            }
+        }
+        Quantity::WeirScour { .. } => {
+            if !scene.effects.iter().any(|e| e == "scour_metrics") {
+                bail!("WeirScour needs the effect `scour_metrics`");
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Reads a `metrics.csv`.
+fn read_metrics(path: &Path) -> Result<crate::series::TimeSeries> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut lines = text.lines();
+    let columns: Vec<String> = lines
+        .next()
+        .context("empty metrics.csv")?
+        .split(',')
+        .map(str::to_owned)
+        .collect();
+    let rows = lines
+        .map(|l| {
+            l.split(',')
+                .map(|v| v.parse().unwrap_or(f64::NAN))
+                .collect()
+        })
+        .collect();
+    Ok(crate::series::TimeSeries { columns, rows })
+}
+
+/// The Koshizuka & Oka data, `(T, x/L)`, up to `T = 3`.
+pub fn koshizuka_oka() -> Vec<(f64, f64)> {
+    KOSHIZUKA_OKA_1996
+        .lines()
+        .filter(|l| l.starts_with(|c: char| c.is_ascii_digit()))
+        .filter_map(|l| l.split_once(','))
+        .filter_map(|(t, z)| Some((t.trim().parse().ok()?, z.trim().parse().ok()?)))
+        .filter(|&(t, _): &(f64, f64)| t <= 3.0)
+        .collect()
+}
+
+/// Schiller–Naumann terminal velocity (m/s) of a grain of diameter `d` (m) and
+/// specific gravity in water `r`, in water of viscosity `nu` (m²/s), under `g`
+/// (m/s²): `(4/3) R g d = C_D(Re) v²`, solved by bisection.
+pub fn terminal_velocity(d: f64, r: f64, nu: f64, g: f64) -> f64 {
+    let cd = |re: f64| scour_systems::coupling::schiller_naumann_drag::drag_coefficient(re);
+    let excess = |v: f64| 4.0 / 3.0 * r * g * d - cd(v * d / nu) * v * v;
+    let (mut lo, mut hi) = (1e-9, 100.0);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if excess(mid) > 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// Relative error of a completed run's metrics against the reference.
+pub fn error_of(
+    quantity: &Quantity,
+    source: &SceneSource,
+    metrics: &crate::series::TimeSeries,
+) -> Result<f64> {
+    let scene = &source.scene;
+    let last = |name: &str| -> Result<f64> {
+        metrics
+            .column(name)
+            .last()
+            .copied()
+            .with_context(|| format!("no rows of `{name}`"))
+    };
+    let error = match quantity {
+        Quantity::DamBreakFront {
+            probe,
+            column_width_m,
+        } => {
+            let scale = (2.0 * scene.gravity_m_s2.1.abs() / column_width_m).sqrt();
+            let mut worst: f64 = 0.0;
+            for (t, z) in koshizuka_oka() {
+                let front = metrics.at_time(probe, t / scale).with_context(|| {
+                    format!("the run ends before T = {t} (t = {:.4} s)", t / scale)
+                })?;
+                worst = worst.max(((front / column_width_m - z) / z).abs());
+            }
+            worst
+        }
+        Quantity::StillTankPressure { probe, from_s } => {
+            let at = scene
+                .probes
+                .iter()
+                .find_map(|p| match p {
+                    Probe::Pressure { name, at } if name == probe => Some(*at),
+                    _ => None,
+                })
+                .context("checked")?;
+            let surface = scene
+                .fluids
+                .iter()
+                .flat_map(|f| f.polygon.iter().map(|p| p.1))
+                .fold(f64::NEG_INFINITY, f64::max);
+            let exact =
+                scene.materials.water.density_kg_m3 * scene.gravity_m_s2.1.abs() * (surface - at.1);
+            let mean = metrics
+                .mean_between(probe, *from_s, f64::INFINITY)
+                .with_context(|| format!("no rows after {from_s} s"))?;
+            (mean / exact - 1.0).abs()
+        }
+        Quantity::SettlingVelocity { probe, from_s } => {
+            let sand = scene.materials.sand.as_ref().context("no sand")?;
+            let r = sand.specific_gravity_in_water.unwrap_or(1.65);
+            let exact = terminal_velocity(
+                sand.diameter_m,
+                r,
+                scene.materials.water.kinematic_viscosity_m2_s,
+                scene.gravity_m_s2.1.abs(),
+            );
+            let mean = metrics
+                .mean_between(probe, *from_s, f64::INFINITY)
+                .with_context(|| format!("no rows after {from_s} s"))?;
+            (mean / exact - 1.0).abs()
+        }
+        Quantity::WeirScour { depth_m, length_m } => {
+            let depth = last("scour_depth_m")?;
+            let length = last("scour_length_m")?;
+            ((depth - depth_m) / depth_m)
+                .abs()
+                .max(((length - length_m) / length_m).abs())
+        }
+    };
+    Ok(error)
+}
+
+/// Options of a study run.
+#[derive(Clone, Debug)]
+pub struct StudyOptions {
+    /// Output directory.
+    pub out_dir: PathBuf,
+    /// Runs at once.
+    pub jobs: usize,
+    /// Threads of each run.
+    pub threads: usize,
+    /// The `scour` binary that runs the points.
+    pub executable: PathBuf,
+    /// Indices of the points to run (all when `None`); every point is checked.
+    pub only: Option<Vec<usize>>,
+}
+
+/// Runs the study in `study_path`: checks every point, runs them, writes the outputs.
+pub fn run_study(
+    study_path: &Path,
+    registry: &Registry,
+    options: &StudyOptions,
+) -> Result<Vec<PointResult>> {
+    let study = load(study_path)?;
+    let mut planned = plan(&study, study_path, registry)?;
+    if let Some(only) = &options.only {
+        if let Some(&k) = only.iter().find(|&&k| k >= planned.len()) {
+            bail!(
+                "point {k} does not exist: the study has {} points",
+                planned.len()
+            );
+        }
+        let mut k = 0;
+        planned.retain(|_| {
+            k += 1;
+            only.contains(&(k - 1))
+        });
+    }
+    std::fs::create_dir_all(&options.out_dir)
+        .with_context(|| format!("cannot create {}", options.out_dir.display()))?;
+    let dirs: Vec<PathBuf> = (0..planned.len())
+        .map(|k| options.out_dir.join(format!("point-{k:02}")))
+        .collect();
+    for (point, dir) in planned.iter().zip(&dirs) {
+        std::fs::create_dir_all(dir)?;
+        let text = ron::ser::to_string_pretty(&point.source.scene, Default::default())
+            .context("cannot write a point's scene")?;
+        std::fs::write(dir.join("scene.ron"), text)?;
+    }
+    let statuses = run_processes(&dirs, options)?;
+    let mut results = Vec::new();
+    for ((point, dir), status) in planned.iter().zip(&dirs).zip(statuses) {
+        let summary: Option<serde_json::Value> = std::fs::read_to_string(dir.join("summary.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok());
+        let field = |name: &str| summary.as_ref().and_then(|s| s[name].as_f64());
+        let status = summary
+            .as_ref()
+            .and_then(|s| s["status"].as_str().map(str::to_owned))
+            .unwrap_or_else(|| format!("failed ({status})"));
+        let error = if status == "completed" {
+            let metrics = read_metrics(&dir.join("metrics.csv"))?;
+            error_of(&study.quantity, &point.source, &metrics)
+                .with_context(|| format!("point `{}`", point.label))?
+        } else {
+            f64::NAN
+        };
+        results.push(PointResult {
+            label: point.label.clone(),
+            settings: point.overrides.join(" "),
+            spacing_m: point.spacing_m,
+            error,
+            wall_time_s: field("wall_time_s").unwrap_or(f64::NAN),
+            particle_steps: field("particles_total").unwrap_or(f64::NAN)
+                * field("steps").unwrap_or(f64::NAN),
+            peak_memory_bytes: field("peak_memory_bytes").map(|b| b as u64),
+            status,
+        });
+    }
+    write_csv(&options.out_dir.join("study.csv"), &results)?;
+    let markdown = markdown(&study, &results);
+    std::fs::write(options.out_dir.join("study.md"), &markdown)?;
+    crate::study_plots::plot(
+        &options.out_dir,
+        &study.name,
+        &results,
+        convergence_order(&results),
+    )?;
+    Ok(results)
+}
+
+/// Runs `scour run DIR/scene.ron --out DIR` for every directory, `jobs` at a time;
+/// returns each exit status as text.
+fn run_processes(dirs: &[PathBuf], options: &StudyOptions) -> Result<Vec<String>> {
+    let mut statuses = vec![String::new(); dirs.len()];
+    let mut running: Vec<(usize, Child)> = Vec::new();
+    let mut next = 0;
+    let started = Instant::now();
+    while next < dirs.len() || !running.is_empty() {
+        while running.len() < options.jobs.max(1) && next < dirs.len() {
+            let dir = &dirs[next];
+            let log = std::fs::File::create(dir.join("run.log"))?;
+            let child = Command::new(&options.executable)
+                .arg("run")
+                .arg(dir.join("scene.ron"))
+                .arg("--out")
+                .arg(dir)
+                .args(["--quiet", "--threads", &options.threads.to_string()])
+                .stdout(log.try_clone()?)
+                .stderr(log)
+                .spawn()
+                .with_context(|| format!("cannot start {}", options.executable.display()))?;
+            eprintln!("study: point {next} started ({})", dir.display());
+            running.push((next, child));
+            next += 1;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+        let mut k = 0;
+        while k < running.len() {
+            if let Some(status) = running[k].1.try_wait()? {
+                let (index, _) = running.swap_remove(k);
+                statuses[index] = status.to_string();
+                eprintln!(
+                    "study: point {index} done ({status}), {:.0} s since the start",
+                    started.elapsed().as_secs_f64()
+                );
+            } else {
+                k += 1;
+            }
+        }
+    }
+    Ok(statuses)
+}
+
+/// Observed order of convergence: the least-squares slope of `ln error` against
+/// `ln spacing` over the completed points, `None` with fewer than two spacings.
+pub fn convergence_order(results: &[PointResult]) -> Option<(f64, f64)> {
+    let points: Vec<(f64, f64)> = results
+        .iter()
+        .filter(|r| r.error.is_finite() && r.error > 0.0)
+        .map(|r| (r.spacing_m.ln(), r.error.ln()))
+        .collect();
+    let n = points.len() as f64;
+    let mean_x = points.iter().map(|p| p.0).sum::<f64>() / n;
+    let mean_y = points.iter().map(|p| p.1).sum::<f64>() / n;
+    let sxx: f64 = points.iter().map(|p| (p.0 - mean_x).powi(2)).sum();
+    if points.len() < 2 || sxx < 1e-12 {
+        return None;
+    }
+    let sxy: f64 = points.iter().map(|p| (p.0 - mean_x) * (p.1 - mean_y)).sum();
+    let order = sxy / sxx;
+    // ln error = ln C + order ln spacing.
+    Some((order, (mean_y - order * mean_x).exp()))
+}
+
+/// The cheapest completed point (by wall time) whose error is at most `tolerance`.
+pub fn cheapest_within(results: &[PointResult], tolerance: f64) -> Option<&PointResult> {
+    results
+        .iter()
+        .filter(|r| r.error <= tolerance)
+        .min_by(|a, b| a.wall_time_s.total_cmp(&b.wall_time_s))
+}
+
+fn write_csv(path: &Path, results: &[PointResult]) -> Result<()> {
+    let mut out = std::io::BufWriter::new(std::fs::File::create(path)?);
+    writeln!(
+        out,
+        "label,settings,spacing_m,error,wall_time_s,particle_steps,particle_steps_per_s,peak_memory_bytes,status"
+    )?;
+    for r in results {
+        writeln!(
+            out,
+            "{},\"{}\",{},{},{},{},{},{},{}",
+            r.label,
+            r.settings,
+            r.spacing_m,
+            r.error,
+            r.wall_time_s,
+            r.particle_steps,
+            r.particle_steps / r.wall_time_s,
+            r.peak_memory_bytes.map_or(String::new(), |b| b.to_string()),
+            r.status
+        )?;
+    }
+    Ok(())
+}
+
+fn markdown(study: &Study, results: &[PointResult]) -> String {
+    let mut md = format!("### {}\n\n{}\n\n", study.name, study.description);
+    md += "| point | settings | spacing (mm) | error | wall time (s) | particle-steps | M particle-steps/s | peak memory (MB) | status |\n";
+    md += "|---|---|---:|---:|---:|---:|---:|---:|---|\n";
+    for r in results {
+        md += &format!(
+            "| {} | `{}` | {:.2} | {:.1} % | {:.1} | {:.3e} | {:.2} | {} | {} |\n",
+            r.label,
+            r.settings,
+            r.spacing_m * 1e3,
+            r.error * 100.0,
+            r.wall_time_s,
+            r.particle_steps,
+            r.particle_steps / r.wall_time_s / 1e6,
+            r.peak_memory_bytes
+                .map_or("–".into(), |b| format!("{:.0}", b as f64 / 1e6)),
+            r.status
+        );
+    }
+    md += "\n";
+    match convergence_order(results) {
+        Some((order, _)) => md += &format!("Observed order of convergence: {order:.2}.\n"),
+        None => md += "Observed order of convergence: – (the points share one spacing).\n",
+    }
+    for tolerance in [0.05, 0.02] {
+        md += &match cheapest_within(results, tolerance) {
+            Some(r) => format!(
+                "Cheapest within {:.0} %: {} ({:.1} %, {:.1} s).\n",
+                tolerance * 100.0,
+                r.label,
+                r.error * 100.0,
+                r.wall_time_s
+            ),
+            None => format!(
+                "Cheapest within {:.0} %: none of these points.\n",
+                tolerance * 100.0
+            ),
+        };
+    }
+    md
+}

@@ -1,0 +1,171 @@
+//! `scour study`: a tiny study runs end to end (two coarse dam breaks against
+//! Koshizuka & Oka), and a study with an unknown parameter path, an unknown reference
+//! or a quantity the scene cannot measure is refused before anything runs.
+
+mod common;
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use common::{repo_path, scratch_dir};
+use scour::study::{PointResult, cheapest_within, convergence_order, terminal_velocity};
+
+fn study(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_scour"))
+        .arg("study")
+        .args(args)
+        .output()
+        .expect("scour runs")
+}
+
+fn stderr(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+#[test]
+fn a_tiny_study_runs_end_to_end() {
+    let out = scratch_dir("study_tiny");
+    let output = study(&[
+        repo_path("tools/studies/ci_tiny.ron").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--jobs",
+        "2",
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let csv = std::fs::read_to_string(out.join("study.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().collect();
+    assert_eq!(rows.len(), 3, "{csv}");
+    for row in &rows[1..] {
+        let error: f64 = row.split(',').nth(3).unwrap().parse().unwrap();
+        // The coarse fronts run ahead of the data by some per cent, not by 50 %.
+        assert!(error > 0.0 && error < 0.5, "{row}");
+        assert!(row.ends_with(",completed"), "{row}");
+    }
+    let md = std::fs::read_to_string(out.join("study.md")).unwrap();
+    assert!(md.contains("| L/10 |") && md.contains("| L/14 |"), "{md}");
+    assert!(md.contains("Observed order of convergence: "), "{md}");
+    assert!(md.contains("Cheapest within 5 %"), "{md}");
+    for figure in ["error_vs_wall_time.svg", "error_vs_spacing.svg"] {
+        let svg = std::fs::read_to_string(out.join(figure)).unwrap();
+        assert!(svg.contains("<svg") && svg.contains("L/10"), "{figure}");
+    }
+    assert!(out.join("error_vs_spacing.svg").exists());
+    assert!(
+        std::fs::read_to_string(out.join("error_vs_spacing.svg"))
+            .unwrap()
+            .contains("fit: order")
+    );
+}
+
+/// Writes a study file next to the shipped ones' scene paths and returns its path.
+fn study_file(dir: &Path, name: &str, body: &str) -> String {
+    let path = dir.join(format!("{name}.ron"));
+    let scene = repo_path("scenes/dam_break.ron");
+    std::fs::write(
+        &path,
+        format!(
+            "Study(\n    name: \"{name}\",\n    scene: \"{}\",\n    until_s: Some(0.26),\n{body}\n)\n",
+            scene.display()
+        ),
+    )
+    .unwrap();
+    path.to_string_lossy().into_owned()
+}
+
+fn assert_refused_before_running(dir: &Path, path: &str, needles: &[&str]) {
+    let out = dir.join("out");
+    let output = study(&[path, "--out", out.to_str().unwrap()]);
+    let message = stderr(&output);
+    assert!(!output.status.success(), "accepted: {path}");
+    for needle in needles {
+        assert!(message.contains(needle), "`{needle}` not in: {message}");
+    }
+    assert!(!out.exists(), "something ran before the refusal");
+}
+
+#[test]
+fn a_study_with_an_unknown_parameter_path_is_refused_before_anything_runs() {
+    let dir = scratch_dir("study_unknown_path");
+    let path = study_file(
+        &dir,
+        "unknown_path",
+        r#"    points: [
+        StudyPoint(label: "fine", set: ["numerics.particle_spacing_m=0.0073"]),
+        StudyPoint(label: "typo", set: ["numerics.particle_spacng_m=0.0073"]),
+    ],
+    quantity: DamBreakFront(probe: "front_x_m", column_width_m: 0.146),"#,
+    );
+    assert_refused_before_running(&dir, &path, &["point `typo`", "particle_spacng_m"]);
+}
+
+#[test]
+fn a_study_with_an_unknown_reference_is_refused_with_its_line() {
+    let dir = scratch_dir("study_unknown_reference");
+    let path = study_file(
+        &dir,
+        "unknown_reference",
+        r#"    points: [StudyPoint(label: "a")],
+    quantity: PaperFigure7(curve: 1),"#,
+    );
+    assert_refused_before_running(&dir, &path, &["unknown_reference.ron:6:", "PaperFigure7"]);
+}
+
+#[test]
+fn a_quantity_the_scene_cannot_measure_is_refused() {
+    let dir = scratch_dir("study_unmeasurable");
+    let path = study_file(
+        &dir,
+        "unmeasurable",
+        r#"    points: [StudyPoint(label: "a")],
+    quantity: StillTankPressure(probe: "bottom_pressure_pa", from_s: 0.1),"#,
+    );
+    assert_refused_before_running(
+        &dir,
+        &path,
+        &["point `a`", "Pressure probe named `bottom_pressure_pa`"],
+    );
+}
+
+fn point(spacing_m: f64, error: f64, wall_time_s: f64) -> PointResult {
+    PointResult {
+        label: format!("{spacing_m}"),
+        settings: String::new(),
+        spacing_m,
+        error,
+        wall_time_s,
+        particle_steps: 1.0,
+        peak_memory_bytes: None,
+        status: "completed".into(),
+    }
+}
+
+#[test]
+fn the_fitted_order_and_the_cheapest_point_are_those_of_the_data() {
+    // error = 3 h² exactly: order 2, constant 3.
+    let results: Vec<PointResult> = [0.04, 0.02, 0.01]
+        .iter()
+        .zip([1.0, 8.0, 64.0])
+        .map(|(&h, cost)| point(h, 3.0 * h * h, cost))
+        .collect();
+    let (order, constant) = convergence_order(&results).unwrap();
+    assert!((order - 2.0).abs() < 1e-12, "{order}");
+    assert!((constant - 3.0).abs() < 1e-9, "{constant}");
+    // 3 h²: 4.8e-3, 1.2e-3, 3e-4; within 2e-3 the cheapest is h = 0.02.
+    assert_eq!(cheapest_within(&results, 2e-3).unwrap().spacing_m, 0.02);
+    assert!(cheapest_within(&results, 1e-4).is_none());
+    assert!(convergence_order(&results[..1]).is_none());
+}
+
+#[test]
+fn the_terminal_velocity_solves_the_schiller_naumann_balance() {
+    let (d, r, nu, g) = (0.005, 0.25, 1e-6, 9.81);
+    let v = terminal_velocity(d, r, nu, g);
+    let re = v * d / nu;
+    let cd = 24.0 / re * (1.0 + 0.15 * re.powf(0.687));
+    assert!((4.0 / 3.0 * r * g * d - cd * v * v).abs() < 1e-9, "v = {v}");
+    // Stokes' law holds for a very fine grain.
+    let (d, v) = (1e-5, terminal_velocity(1e-5, r, nu, g));
+    let stokes = r * g * d * d / (18.0 * nu);
+    assert!((v / stokes - 1.0).abs() < 0.01, "{v} vs {stokes}");
+}
