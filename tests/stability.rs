@@ -57,7 +57,20 @@ fn hard_case(path: &str, overrides: &[&str], until: Option<f64>) -> TimeSeries {
     source.apply_overrides(&assignments).unwrap();
     let end = until.unwrap_or(source.scene.end_time_s);
     let started = std::time::Instant::now();
-    let (_, series) = with_threads(2, || simulate(source.clone(), end));
+    // As `scour run` does: the sand settles first (a bed that settles during the run
+    // moves bed-bound grains, walls for the water, into it).
+    let series = with_threads(2, || {
+        let mut simulation =
+            Simulation::new(source.clone(), &Registry::with_builtin_effects()).unwrap();
+        simulation.settle(|_, _| {});
+        let series = scour::series::simulate(&mut simulation, end);
+        assert!(
+            simulation.instability().is_none(),
+            "{path}: unstable: {:?}",
+            simulation.instability()
+        );
+        series
+    });
     println!(
         "{path} {overrides:?} (refinement {refine}): {:.2} s simulated in {:.1} s",
         end,
