@@ -395,7 +395,14 @@ fn open(
     bed: bool,
     replay: Option<Replay>,
 ) -> RecorderState {
-    let file = match File::create(&path) {
+    // Readable too: the summary is put in canonical order once the file is finished.
+    let file = match File::options()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .open(&path)
+    {
         Ok(f) => f,
         Err(e) => {
             eprintln!(
@@ -649,7 +656,84 @@ fn write_recording(
         }
     }
     writer.finish()?;
+    let mut file = writer
+        .into_inner()
+        .into_inner()
+        .map_err(|e| mcap::McapError::Io(e.into_error()))?;
+    canonical_summary_order(&mut file)?;
     Ok(())
+}
+
+/// Puts the schema and channel records of a finished file's summary section in id
+/// order and updates the footer's CRC. `mcap` writes them from a `HashMap`, in an
+/// order that differs between any two runs; in id order the same run gives the same
+/// bytes (a resumed run the same bytes as an uninterrupted one). The groups keep
+/// their place and length, so the summary offsets stay valid.
+fn canonical_summary_order(file: &mut File) -> std::io::Result<()> {
+    use std::io::{Read, Seek, SeekFrom, Write};
+    const SCHEMA: u8 = 0x03;
+    const CHANNEL: u8 = 0x04;
+    const SUMMARY_OFFSET: u8 = 0x0E;
+    // Footer: opcode, length (u64), summary_start, summary_offset_start (u64), crc
+    // (u32); then the 8-byte magic.
+    const FOOTER: u64 = 1 + 8 + 8 + 8 + 4;
+    let length = file.seek(SeekFrom::End(0))?;
+    let footer_start = length - 8 - FOOTER;
+    file.seek(SeekFrom::Start(footer_start))?;
+    let mut footer = [0u8; FOOTER as usize];
+    file.read_exact(&mut footer)?;
+    let u64_at = |b: &[u8], k: usize| u64::from_le_bytes(b[k..k + 8].try_into().expect("8 bytes"));
+    let summary_start = u64_at(&footer, 9);
+    let offsets_start = u64_at(&footer, 17);
+    if summary_start == 0 || offsets_start == 0 {
+        return Ok(());
+    }
+    file.seek(SeekFrom::Start(summary_start))?;
+    let mut summary = vec![0u8; (footer_start - summary_start) as usize];
+    file.read_exact(&mut summary)?;
+    // The records of `bytes`, as (start, end) ranges.
+    let records = |bytes: &[u8]| {
+        let mut ranges = Vec::new();
+        let mut at = 0;
+        while at + 9 <= bytes.len() {
+            let end = at + 9 + u64_at(bytes, at + 1) as usize;
+            ranges.push((at, end.min(bytes.len())));
+            at = end;
+        }
+        ranges
+    };
+    let offsets = (offsets_start - summary_start) as usize;
+    let groups: Vec<(u8, usize, usize)> = records(&summary[offsets..])
+        .into_iter()
+        .map(|(s, _)| &summary[offsets + s..])
+        .filter(|r| r[0] == SUMMARY_OFFSET)
+        .map(|r| {
+            let start = (u64_at(r, 10) - summary_start) as usize;
+            (r[9], start, start + u64_at(r, 18) as usize)
+        })
+        .collect();
+    for (opcode, start, end) in groups {
+        if !matches!(opcode, SCHEMA | CHANNEL) || end > offsets {
+            continue;
+        }
+        let group = summary[start..end].to_vec();
+        let mut ranges = records(&group);
+        // Both records begin with their u16 id.
+        ranges.sort_by_key(|&(s, _)| u16::from_le_bytes([group[s + 9], group[s + 10]]));
+        let sorted: Vec<u8> = ranges
+            .iter()
+            .flat_map(|&(s, e)| group[s..e].iter().copied())
+            .collect();
+        summary[start..end].copy_from_slice(&sorted);
+    }
+    let mut crc = crc32fast::Hasher::new();
+    crc.update(&summary);
+    crc.update(&footer[..25]);
+    footer[25..29].copy_from_slice(&crc.finalize().to_le_bytes());
+    file.seek(SeekFrom::Start(summary_start))?;
+    file.write_all(&summary)?;
+    file.write_all(&footer)?;
+    file.sync_all()
 }
 
 /// The scene as `path = value` pairs (the paths `--set` accepts).

@@ -6,11 +6,9 @@
 //! travelled distance and ids, the DEM contact history, released and re-bound grains,
 //! the buffers' cell order and the neighbour grid.
 //!
-//! `metrics.csv` and `bed_profile.csv` must be byte-identical. So must the data
-//! section of `recording.mcap` — every message, chunk and metadata record — up to its
-//! summary, whose schema and channel records `mcap` 0.24 writes in `HashMap` order:
-//! their order differs between any two runs, resumed or not, so the summaries are
-//! compared as read back (statistics, schemas, channels, chunk and metadata indexes).
+//! `metrics.csv`, `bed_profile.csv` and `recording.mcap` must be byte-identical (the
+//! recorder puts the summary's schema and channel records, which `mcap` 0.24 writes in
+//! `HashMap` order, in id order).
 
 mod common;
 
@@ -78,6 +76,10 @@ fn assert_same_outputs(reference: &Path, resumed: &Path) {
     assert!(
         summary(&a) == summary(&b),
         "the recordings' summaries hold different records"
+    );
+    assert!(
+        a == b,
+        "the recordings differ in the order of their summary records"
     );
     assert!(
         !resumed.join("recording.mcap.resumed").exists(),

@@ -118,7 +118,7 @@ fn weir_case1_outputs_are_byte_identical_with_one_and_two_threads() {
             0.3,
             threads,
             &out,
-            &["metrics.csv", "bed_profile.csv"],
+            &["metrics.csv", "bed_profile.csv", "recording.mcap"],
         )
     });
     assert!(
@@ -128,5 +128,9 @@ fn weir_case1_outputs_are_byte_identical_with_one_and_two_threads() {
     assert!(
         one[1] == two[1],
         "bed_profile.csv differs between 1 and 2 threads"
+    );
+    assert!(
+        one[2] == two[2],
+        "recording.mcap differs between 1 and 2 threads"
     );
 }
