@@ -24,6 +24,20 @@ struct Cli {
     command: Command,
 }
 
+/// How a run executes (shared by `run` and `resume`).
+#[derive(clap::Args, Debug)]
+struct Execution {
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// No progress output.
+    #[arg(long)]
+    quiet: bool,
+    /// Time every stage; the table goes to the terminal and summary.json.
+    #[arg(long)]
+    profile: bool,
+}
+
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Run a scene; writes DIR/metrics.csv and DIR/summary.json.
@@ -39,15 +53,8 @@ enum Command {
         /// Override a scalar scene field by its path, e.g. numerics.particle_spacing_m=0.004.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
-        /// Worker threads (default: all cores). Results do not depend on it.
-        #[arg(long)]
-        threads: Option<usize>,
-        /// No progress output.
-        #[arg(long)]
-        quiet: bool,
-        /// Time every stage; the table goes to the terminal and summary.json.
-        #[arg(long)]
-        profile: bool,
+        #[command(flatten)]
+        execution: Execution,
     },
     /// Continue an interrupted run from DIR/checkpoint.bin; its outputs continue as if
     /// it had never stopped.
@@ -58,15 +65,8 @@ enum Command {
         /// completed run).
         #[arg(long)]
         until: Option<f64>,
-        /// Worker threads (default: all cores). Results do not depend on it.
-        #[arg(long)]
-        threads: Option<usize>,
-        /// No progress output.
-        #[arg(long)]
-        quiet: bool,
-        /// Time every stage; the table goes to the terminal and summary.json.
-        #[arg(long)]
-        profile: bool,
+        #[command(flatten)]
+        execution: Execution,
     },
     /// Run an accuracy–cost study: every point of a sweep against a reference; writes
     /// study.csv, study.md and figures.
@@ -130,9 +130,7 @@ fn execute(command: Command, registry: &Registry) -> anyhow::Result<()> {
             out,
             until,
             set,
-            threads,
-            quiet,
-            profile,
+            execution,
         } => {
             let out_dir = out.unwrap_or_else(|| {
                 let stem = scene
@@ -140,7 +138,7 @@ fn execute(command: Command, registry: &Registry) -> anyhow::Result<()> {
                     .map_or("scene".into(), |s| s.to_string_lossy().into_owned());
                 PathBuf::from("runs").join(stem)
             });
-            let options = run_options(out_dir, until, threads, quiet, profile);
+            let options = run_options(out_dir, until, execution);
             run_and_report(&options, || {
                 let mut simulation = load(&scene, &set, registry)?;
                 run(&mut simulation, &options)
@@ -181,34 +179,27 @@ fn execute(command: Command, registry: &Registry) -> anyhow::Result<()> {
         Command::Resume {
             dir,
             until,
-            threads,
-            quiet,
-            profile,
+            execution,
         } => {
-            let options = run_options(dir, until, threads, quiet, profile);
+            let options = run_options(dir, until, execution);
             run_and_report(&options, || crate::run::resume(registry, &options))
         }
     }
 }
 
-fn run_options(
-    out_dir: PathBuf,
-    until_s: Option<f64>,
-    threads: Option<usize>,
-    quiet: bool,
-    profile: bool,
-) -> RunOptions {
+fn run_options(out_dir: PathBuf, until_s: Option<f64>, execution: Execution) -> RunOptions {
     RunOptions {
         out_dir,
         until_s,
-        progress: if quiet {
+        progress: if execution.quiet {
             Progress::Quiet
         } else {
             Progress::Auto
         },
-        threads: threads
+        threads: execution
+            .threads
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
-        profile,
+        profile: execution.profile,
     }
 }
 

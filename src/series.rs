@@ -13,6 +13,29 @@ pub struct TimeSeries {
 }
 
 impl TimeSeries {
+    /// Reads a CSV table of numbers with a header line (`metrics.csv`,
+    /// `bed_profile.csv`); a cell that is not a number reads as NaN.
+    pub fn read_csv(path: &std::path::Path) -> anyhow::Result<Self> {
+        use anyhow::Context;
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        let mut lines = text.lines();
+        let columns = lines
+            .next()
+            .with_context(|| format!("{} is empty", path.display()))?
+            .split(',')
+            .map(str::to_owned)
+            .collect();
+        let rows = lines
+            .map(|l| {
+                l.split(',')
+                    .map(|v| v.parse().unwrap_or(f64::NAN))
+                    .collect()
+            })
+            .collect();
+        Ok(Self { columns, rows })
+    }
+
     /// A column's values.
     ///
     /// # Panics

@@ -226,27 +226,6 @@ fn check_quantity(quantity: &Quantity, source: &SceneSource) -> Result<()> {
     Ok(())
 }
 
-/// Reads a `metrics.csv`.
-fn read_metrics(path: &Path) -> Result<crate::series::TimeSeries> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let mut lines = text.lines();
-    let columns: Vec<String> = lines
-        .next()
-        .context("empty metrics.csv")?
-        .split(',')
-        .map(str::to_owned)
-        .collect();
-    let rows = lines
-        .map(|l| {
-            l.split(',')
-                .map(|v| v.parse().unwrap_or(f64::NAN))
-                .collect()
-        })
-        .collect();
-    Ok(crate::series::TimeSeries { columns, rows })
-}
-
 /// The Koshizuka & Oka data, `(T, x/L)`, up to `T = 3`.
 pub fn koshizuka_oka() -> Vec<(f64, f64)> {
     KOSHIZUKA_OKA_1996
@@ -410,7 +389,7 @@ pub fn run_study(
             .and_then(|s| s["status"].as_str().map(str::to_owned))
             .unwrap_or_else(|| format!("failed ({status})"));
         let error = if status == "completed" {
-            let metrics = read_metrics(&dir.join("metrics.csv"))?;
+            let metrics = crate::series::TimeSeries::read_csv(&dir.join("metrics.csv"))?;
             error_of(&study.quantity, &point.source, &metrics)
                 .with_context(|| format!("point `{}`", point.label))?
         } else {

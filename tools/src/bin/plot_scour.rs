@@ -72,23 +72,8 @@ const EXPERIMENT: [(&str, f64, f64); 3] = [
 ];
 
 fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>)> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let mut lines = text.lines();
-    let header: Vec<String> = lines
-        .next()
-        .context("empty file")?
-        .split(',')
-        .map(str::to_owned)
-        .collect();
-    let rows = lines
-        .map(|l| {
-            l.split(',')
-                .map(|v| v.parse::<f64>().unwrap_or(f64::NAN))
-                .collect()
-        })
-        .collect();
-    Ok((header, rows))
+    let table = scour::series::TimeSeries::read_csv(path)?;
+    Ok((table.columns, table.rows))
 }
 
 fn column(header: &[String], name: &str) -> Result<usize> {
