@@ -82,6 +82,10 @@ enum Command {
         /// Run only these points (indices from 0, comma-separated); all are checked.
         #[arg(long, value_delimiter = ',')]
         points: Option<Vec<usize>>,
+        /// Run nothing: rewrite study.csv, study.md and the figures from the outputs
+        /// of the points already in the directory.
+        #[arg(long)]
+        report_only: bool,
     },
     /// Validate a scene and print what would run, without running it.
     Check {
@@ -149,6 +153,7 @@ fn execute(command: Command, registry: &Registry) -> anyhow::Result<()> {
             out,
             jobs,
             points,
+            report_only,
         } => {
             let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
             let jobs = jobs.unwrap_or(cores).max(1);
@@ -159,6 +164,7 @@ fn execute(command: Command, registry: &Registry) -> anyhow::Result<()> {
                 threads: (cores / jobs).max(1),
                 executable: std::env::current_exe()?,
                 only: points,
+                report_only,
             };
             let results = crate::study::run_study(&study, registry, &options)?;
             for r in &results {

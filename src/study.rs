@@ -114,6 +114,8 @@ pub enum Quantity {
 
 /// A point made ready: its scene, checked.
 struct Planned {
+    /// Index in the study file (names the point's directory).
+    index: usize,
     label: String,
     overrides: Vec<String>,
     source: SceneSource,
@@ -131,6 +133,12 @@ pub struct PointResult {
     pub spacing_m: f64,
     /// Relative error against the reference (NaN when the run did not complete).
     pub error: f64,
+    /// The compared values of the quantity (empty when the run did not complete).
+    pub values: Vec<f64>,
+    /// Relative gap to the point of finest spacing (NaN for that point, and when the
+    /// points share one spacing): the discretisation error alone, whatever the
+    /// reference's own error.
+    pub error_to_finest: f64,
     /// Wall time of the run's step loop (s).
     pub wall_time_s: f64,
     /// Particles × steps.
@@ -168,7 +176,7 @@ fn plan(study: &Study, study_path: &Path, registry: &Registry) -> Result<Vec<Pla
         .unwrap_or(Path::new("."))
         .join(&study.scene);
     let mut planned = Vec::new();
-    for point in &study.points {
+    for (index, point) in study.points.iter().enumerate() {
         let context = || format!("{}: point `{}`", study_path.display(), point.label);
         let mut source = SceneSource::load(&scene_path).with_context(context)?;
         let overrides: Vec<String> = study.set.iter().chain(&point.set).cloned().collect();
@@ -181,6 +189,7 @@ fn plan(study: &Study, study_path: &Path, registry: &Registry) -> Result<Vec<Pla
         let simulation = Simulation::new(source.clone(), registry).with_context(context)?;
         drop(simulation);
         planned.push(Planned {
+            index,
             label: point.label.clone(),
             overrides: overrides
                 .into_iter()
@@ -255,13 +264,21 @@ pub fn terminal_velocity(d: f64, r: f64, nu: f64, g: f64) -> f64 {
     0.5 * (lo + hi)
 }
 
-/// Relative error of a completed run's metrics against the reference.
-pub fn error_of(
+/// The quantity of interest of a completed run, as the values that are compared
+/// (the front `x/L` at each data time; a mean pressure or slip velocity; `z_d` and
+/// `L`), and the reference's values for them.
+pub fn measure(
     quantity: &Quantity,
     source: &SceneSource,
     metrics: &crate::series::TimeSeries,
-) -> Result<f64> {
+) -> Result<(Vec<f64>, Vec<f64>)> {
     let scene = &source.scene;
+    let g = scene.gravity_m_s2.1.abs();
+    let mean_after = |probe: &str, from_s: f64| {
+        metrics
+            .mean_between(probe, from_s, f64::INFINITY)
+            .with_context(|| format!("no rows after {from_s} s"))
+    };
     let last = |name: &str| -> Result<f64> {
         metrics
             .column(name)
@@ -269,20 +286,22 @@ pub fn error_of(
             .copied()
             .with_context(|| format!("no rows of `{name}`"))
     };
-    let error = match quantity {
+    Ok(match quantity {
         Quantity::DamBreakFront {
             probe,
             column_width_m,
         } => {
-            let scale = (2.0 * scene.gravity_m_s2.1.abs() / column_width_m).sqrt();
-            let mut worst: f64 = 0.0;
+            let scale = (2.0 * g / column_width_m).sqrt();
+            let mut measured = Vec::new();
+            let mut data = Vec::new();
             for (t, z) in koshizuka_oka() {
                 let front = metrics.at_time(probe, t / scale).with_context(|| {
                     format!("the run ends before T = {t} (t = {:.4} s)", t / scale)
                 })?;
-                worst = worst.max(((front / column_width_m - z) / z).abs());
+                measured.push(front / column_width_m);
+                data.push(z);
             }
-            worst
+            (measured, data)
         }
         Quantity::StillTankPressure { probe, from_s } => {
             let at = scene
@@ -298,36 +317,39 @@ pub fn error_of(
                 .iter()
                 .flat_map(|f| f.polygon.iter().map(|p| p.1))
                 .fold(f64::NEG_INFINITY, f64::max);
-            let exact =
-                scene.materials.water.density_kg_m3 * scene.gravity_m_s2.1.abs() * (surface - at.1);
-            let mean = metrics
-                .mean_between(probe, *from_s, f64::INFINITY)
-                .with_context(|| format!("no rows after {from_s} s"))?;
-            (mean / exact - 1.0).abs()
+            let exact = scene.materials.water.density_kg_m3 * g * (surface - at.1);
+            (vec![mean_after(probe, *from_s)?], vec![exact])
         }
         Quantity::SettlingVelocity { probe, from_s } => {
             let sand = scene.materials.sand.as_ref().context("no sand")?;
-            let r = sand.specific_gravity_in_water.unwrap_or(1.65);
             let exact = terminal_velocity(
                 sand.diameter_m,
-                r,
+                sand.specific_gravity_in_water.unwrap_or(1.65),
                 scene.materials.water.kinematic_viscosity_m2_s,
-                scene.gravity_m_s2.1.abs(),
+                g,
             );
-            let mean = metrics
-                .mean_between(probe, *from_s, f64::INFINITY)
-                .with_context(|| format!("no rows after {from_s} s"))?;
-            (mean / exact - 1.0).abs()
+            (vec![mean_after(probe, *from_s)?], vec![exact])
         }
-        Quantity::WeirScour { depth_m, length_m } => {
-            let depth = last("scour_depth_m")?;
-            let length = last("scour_length_m")?;
-            ((depth - depth_m) / depth_m)
-                .abs()
-                .max(((length - length_m) / length_m).abs())
-        }
-    };
-    Ok(error)
+        Quantity::WeirScour { depth_m, length_m } => (
+            vec![last("scour_depth_m")?, last("scour_length_m")?],
+            vec![*depth_m, *length_m],
+        ),
+    })
+}
+
+/// The largest relative gap between `values` and `reference`, value by value.
+pub fn relative_gap(values: &[f64], reference: &[f64]) -> f64 {
+    values
+        .iter()
+        .zip(reference)
+        .map(|(v, r)| ((v - r) / r).abs())
+        .fold(0.0, |worst, gap| {
+            if gap.is_nan() {
+                f64::NAN
+            } else {
+                worst.max(gap)
+            }
+        })
 }
 
 /// Options of a study run.
@@ -343,6 +365,9 @@ pub struct StudyOptions {
     pub executable: PathBuf,
     /// Indices of the points to run (all when `None`); every point is checked.
     pub only: Option<Vec<usize>>,
+    /// Run nothing: rewrite the tables and figures from the points' outputs already
+    /// in the directory (after a change to the report, or to add a point).
+    pub report_only: bool,
 }
 
 /// Runs the study in `study_path`: checks every point, runs them, writes the outputs.
@@ -360,24 +385,28 @@ pub fn run_study(
                 planned.len()
             );
         }
-        let mut k = 0;
-        planned.retain(|_| {
-            k += 1;
-            only.contains(&(k - 1))
-        });
+        planned.retain(|p| only.contains(&p.index));
     }
     std::fs::create_dir_all(&options.out_dir)
         .with_context(|| format!("cannot create {}", options.out_dir.display()))?;
-    let dirs: Vec<PathBuf> = (0..planned.len())
-        .map(|k| options.out_dir.join(format!("point-{k:02}")))
+    let dirs: Vec<PathBuf> = planned
+        .iter()
+        .map(|p| options.out_dir.join(format!("point-{:02}", p.index)))
         .collect();
     for (point, dir) in planned.iter().zip(&dirs) {
+        if options.report_only {
+            continue;
+        }
         std::fs::create_dir_all(dir)?;
         let text = ron::ser::to_string_pretty(&point.source.scene, Default::default())
             .context("cannot write a point's scene")?;
         std::fs::write(dir.join("scene.ron"), text)?;
     }
-    let statuses = run_processes(&dirs, options)?;
+    let statuses = if options.report_only {
+        vec!["not run".to_owned(); dirs.len()]
+    } else {
+        run_processes(&dirs, options)?
+    };
     let mut results = Vec::new();
     for ((point, dir), status) in planned.iter().zip(&dirs).zip(statuses) {
         let summary: Option<serde_json::Value> = std::fs::read_to_string(dir.join("summary.json"))
@@ -388,18 +417,23 @@ pub fn run_study(
             .as_ref()
             .and_then(|s| s["status"].as_str().map(str::to_owned))
             .unwrap_or_else(|| format!("failed ({status})"));
-        let error = if status == "completed" {
+        let values = if status == "completed" {
             let metrics = crate::series::TimeSeries::read_csv(&dir.join("metrics.csv"))?;
-            error_of(&study.quantity, &point.source, &metrics)
-                .with_context(|| format!("point `{}`", point.label))?
+            let (values, reference) = measure(&study.quantity, &point.source, &metrics)
+                .with_context(|| format!("point `{}`", point.label))?;
+            Some((values, reference))
         } else {
-            f64::NAN
+            None
         };
         results.push(PointResult {
             label: point.label.clone(),
             settings: point.overrides.join(" "),
             spacing_m: point.spacing_m,
-            error,
+            error: values
+                .as_ref()
+                .map_or(f64::NAN, |(v, reference)| relative_gap(v, reference)),
+            values: values.map(|(v, _)| v).unwrap_or_default(),
+            error_to_finest: f64::NAN,
             wall_time_s: field("wall_time_s").unwrap_or(f64::NAN),
             particle_steps: field("particles_total").unwrap_or(f64::NAN)
                 * field("steps").unwrap_or(f64::NAN),
@@ -407,15 +441,11 @@ pub fn run_study(
             status,
         });
     }
+    compare_with_finest(&mut results);
     write_csv(&options.out_dir.join("study.csv"), &results)?;
     let markdown = markdown(&study, &results);
     std::fs::write(options.out_dir.join("study.md"), &markdown)?;
-    crate::study_plots::plot(
-        &options.out_dir,
-        &study.name,
-        &results,
-        convergence_order(&results),
-    )?;
+    crate::study_plots::plot(&options.out_dir, &study.name, &results)?;
     Ok(results)
 }
 
@@ -462,13 +492,37 @@ fn run_processes(dirs: &[PathBuf], options: &StudyOptions) -> Result<Vec<String>
     Ok(statuses)
 }
 
+/// Sets every point's gap to the completed point of finest spacing (when the
+/// spacings differ).
+pub fn compare_with_finest(results: &mut [PointResult]) {
+    let finest = results
+        .iter()
+        .filter(|r| !r.values.is_empty())
+        .min_by(|a, b| a.spacing_m.total_cmp(&b.spacing_m))
+        .map(|r| (r.spacing_m, r.values.clone()));
+    let Some((spacing, values)) = finest else {
+        return;
+    };
+    for r in results.iter_mut().filter(|r| !r.values.is_empty()) {
+        if r.spacing_m > spacing {
+            r.error_to_finest = relative_gap(&r.values, &values);
+        }
+    }
+}
+
 /// Observed order of convergence: the least-squares slope of `ln error` against
-/// `ln spacing` over the completed points, `None` with fewer than two spacings.
-pub fn convergence_order(results: &[PointResult]) -> Option<(f64, f64)> {
+/// `ln spacing` over the completed points (`error` picks the error: against the
+/// reference, or to the finest point), with the constant of `error = C h^order`;
+/// `None` with fewer than two spacings.
+pub fn convergence_order(
+    results: &[PointResult],
+    error: fn(&PointResult) -> f64,
+) -> Option<(f64, f64)> {
     let points: Vec<(f64, f64)> = results
         .iter()
-        .filter(|r| r.error.is_finite() && r.error > 0.0)
-        .map(|r| (r.spacing_m.ln(), r.error.ln()))
+        .map(|r| (r.spacing_m, error(r)))
+        .filter(|&(_, e)| e.is_finite() && e > 0.0)
+        .map(|(h, e)| (h.ln(), e.ln()))
         .collect();
     let n = points.len() as f64;
     let mean_x = points.iter().map(|p| p.0).sum::<f64>() / n;
@@ -495,16 +549,17 @@ fn write_csv(path: &Path, results: &[PointResult]) -> Result<()> {
     let mut out = std::io::BufWriter::new(std::fs::File::create(path)?);
     writeln!(
         out,
-        "label,settings,spacing_m,error,wall_time_s,particle_steps,particle_steps_per_s,peak_memory_bytes,status"
+        "label,settings,spacing_m,error,error_to_finest,wall_time_s,particle_steps,particle_steps_per_s,peak_memory_bytes,status"
     )?;
     for r in results {
         writeln!(
             out,
-            "{},\"{}\",{},{},{},{},{},{},{}",
+            "{},\"{}\",{},{},{},{},{},{},{},{}",
             r.label,
             r.settings,
             r.spacing_m,
             r.error,
+            r.error_to_finest,
             r.wall_time_s,
             r.particle_steps,
             r.particle_steps / r.wall_time_s,
@@ -517,15 +572,23 @@ fn write_csv(path: &Path, results: &[PointResult]) -> Result<()> {
 
 fn markdown(study: &Study, results: &[PointResult]) -> String {
     let mut md = format!("### {}\n\n{}\n\n", study.name, study.description);
-    md += "| point | settings | spacing (mm) | error | wall time (s) | particle-steps | M particle-steps/s | peak memory (MB) | status |\n";
-    md += "|---|---|---:|---:|---:|---:|---:|---:|---|\n";
+    md += "| point | settings | spacing (mm) | error | to the finest | wall time (s) | particle-steps | M particle-steps/s | peak memory (MB) | status |\n";
+    md += "|---|---|---:|---:|---:|---:|---:|---:|---:|---|\n";
+    let percent = |e: f64| {
+        if e.is_nan() {
+            "–".to_owned()
+        } else {
+            format!("{:.1} %", e * 100.0)
+        }
+    };
     for r in results {
         md += &format!(
-            "| {} | `{}` | {:.2} | {:.1} % | {:.1} | {:.3e} | {:.2} | {} | {} |\n",
+            "| {} | `{}` | {:.2} | {} | {} | {:.1} | {:.3e} | {:.2} | {} | {} |\n",
             r.label,
             r.settings,
             r.spacing_m * 1e3,
-            r.error * 100.0,
+            percent(r.error),
+            percent(r.error_to_finest),
             r.wall_time_s,
             r.particle_steps,
             r.particle_steps / r.wall_time_s / 1e6,
@@ -535,9 +598,18 @@ fn markdown(study: &Study, results: &[PointResult]) -> String {
         );
     }
     md += "\n";
-    match convergence_order(results) {
-        Some((order, _)) => md += &format!("Observed order of convergence: {order:.2}.\n"),
-        None => md += "Observed order of convergence: – (the points share one spacing).\n",
+    for (against, error) in [
+        ("the reference", (|r| r.error) as fn(&PointResult) -> f64),
+        ("the finest point (self-convergence)", |r| r.error_to_finest),
+    ] {
+        md += &match convergence_order(results, error) {
+            Some((order, _)) => {
+                format!("Observed order of convergence against {against}: {order:.2}.\n")
+            }
+            None => format!(
+                "Observed order of convergence against {against}: – (fewer than two spacings).\n"
+            ),
+        };
     }
     for tolerance in [0.05, 0.02] {
         md += &match cheapest_within(results, tolerance) {

@@ -6,7 +6,7 @@ use std::path::Path;
 use anyhow::{Result, anyhow};
 use plotters::prelude::*;
 
-use crate::study::PointResult;
+use crate::study::{PointResult, convergence_order};
 
 /// Range of `values` widened by a factor on each side (for a log axis).
 fn log_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
@@ -21,18 +21,17 @@ fn log_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
     lo / 1.5..hi * 1.5
 }
 
-/// Writes `error_vs_wall_time.svg` and `error_vs_spacing.svg` into `directory`.
-pub fn plot(
-    directory: &Path,
-    name: &str,
-    results: &[PointResult],
-    order: Option<(f64, f64)>,
-) -> Result<()> {
+/// Writes `error_vs_wall_time.svg` and `error_vs_spacing.svg` (with the gaps to the
+/// finest point and both fitted lines) into `directory`.
+pub fn plot(directory: &Path, name: &str, results: &[PointResult]) -> Result<()> {
     let done: Vec<&PointResult> = results
         .iter()
         .filter(|r| r.error.is_finite() && r.error > 0.0)
         .collect();
-    let errors = log_range(done.iter().map(|r| r.error * 100.0));
+    let errors = log_range(
+        done.iter()
+            .flat_map(|r| [r.error * 100.0, r.error_to_finest * 100.0]),
+    );
     for (file, x_desc, x_of) in [
         (
             "error_vs_wall_time.svg",
@@ -80,17 +79,32 @@ pub fn plot(
                 )
             }))
             .map_err(|e| anyhow!("{e}"))?;
-        if let (Some((order, constant)), "error_vs_spacing.svg") = (order, file) {
-            // error = C h^order, h in m; the axis is in mm.
-            let line = (0..=40).map(|k| {
-                let h_mm = xs.start * (xs.end / xs.start).powf(k as f64 / 40.0);
-                (h_mm, constant * (h_mm * 1e-3).powf(order) * 100.0)
-            });
+        if file == "error_vs_spacing.svg" {
             chart
-                .draw_series(LineSeries::new(line, RED.stroke_width(2)))
+                .draw_series(done.iter().filter(|r| r.error_to_finest > 0.0).map(|r| {
+                    TriangleMarker::new((x_of(r), r.error_to_finest * 100.0), 6, GREEN.filled())
+                }))
                 .map_err(|e| anyhow!("{e}"))?
-                .label(format!("fit: order {order:.2}"))
-                .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], RED));
+                .label("gap to the finest point")
+                .legend(|(x, y)| TriangleMarker::new((x + 10, y), 6, GREEN.filled()));
+            for (error, color, what) in [
+                ((|r| r.error) as fn(&PointResult) -> f64, RED, "reference"),
+                (|r| r.error_to_finest, GREEN, "finest"),
+            ] {
+                let Some((order, constant)) = convergence_order(results, error) else {
+                    continue;
+                };
+                // error = C h^order, h in m; the axis is in mm.
+                let line = (0..=40).map(|k| {
+                    let h_mm = xs.start * (xs.end / xs.start).powf(k as f64 / 40.0);
+                    (h_mm, constant * (h_mm * 1e-3).powf(order) * 100.0)
+                });
+                chart
+                    .draw_series(LineSeries::new(line, color.stroke_width(2)))
+                    .map_err(|e| anyhow!("{e}"))?
+                    .label(format!("fit against the {what}: order {order:.2}"))
+                    .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color));
+            }
         }
         chart
             .configure_series_labels()

@@ -8,7 +8,9 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 use common::{repo_path, scratch_dir};
-use scour::study::{PointResult, cheapest_within, convergence_order, terminal_velocity};
+use scour::study::{
+    PointResult, cheapest_within, compare_with_finest, convergence_order, terminal_velocity,
+};
 
 fn study(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_scour"))
@@ -44,17 +46,32 @@ fn a_tiny_study_runs_end_to_end() {
     }
     let md = std::fs::read_to_string(out.join("study.md")).unwrap();
     assert!(md.contains("| L/10 |") && md.contains("| L/14 |"), "{md}");
-    assert!(md.contains("Observed order of convergence: "), "{md}");
+    assert!(
+        md.contains("Observed order of convergence against the reference: "),
+        "{md}"
+    );
+    assert!(
+        md.contains("against the finest point (self-convergence): –"),
+        "{md}"
+    );
     assert!(md.contains("Cheapest within 5 %"), "{md}");
     for figure in ["error_vs_wall_time.svg", "error_vs_spacing.svg"] {
         let svg = std::fs::read_to_string(out.join(figure)).unwrap();
         assert!(svg.contains("<svg") && svg.contains("L/10"), "{figure}");
     }
-    assert!(out.join("error_vs_spacing.svg").exists());
+    // The report alone, from the points' outputs: the same table.
+    let again = study(&[
+        repo_path("tools/studies/ci_tiny.ron").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--report-only",
+    ]);
+    assert!(again.status.success(), "{}", stderr(&again));
+    assert_eq!(std::fs::read_to_string(out.join("study.csv")).unwrap(), csv);
     assert!(
         std::fs::read_to_string(out.join("error_vs_spacing.svg"))
             .unwrap()
-            .contains("fit: order")
+            .contains("fit against the reference: order")
     );
 }
 
@@ -133,6 +150,8 @@ fn point(spacing_m: f64, error: f64, wall_time_s: f64) -> PointResult {
         settings: String::new(),
         spacing_m,
         error,
+        values: vec![error],
+        error_to_finest: f64::NAN,
         wall_time_s,
         particle_steps: 1.0,
         peak_memory_bytes: None,
@@ -148,13 +167,39 @@ fn the_fitted_order_and_the_cheapest_point_are_those_of_the_data() {
         .zip([1.0, 8.0, 64.0])
         .map(|(&h, cost)| point(h, 3.0 * h * h, cost))
         .collect();
-    let (order, constant) = convergence_order(&results).unwrap();
+    let (order, constant) = convergence_order(&results, |r| r.error).unwrap();
     assert!((order - 2.0).abs() < 1e-12, "{order}");
     assert!((constant - 3.0).abs() < 1e-9, "{constant}");
     // 3 h²: 4.8e-3, 1.2e-3, 3e-4; within 2e-3 the cheapest is h = 0.02.
     assert_eq!(cheapest_within(&results, 2e-3).unwrap().spacing_m, 0.02);
     assert!(cheapest_within(&results, 1e-4).is_none());
-    assert!(convergence_order(&results[..1]).is_none());
+    assert!(convergence_order(&results[..1], |r| r.error).is_none());
+}
+
+#[test]
+fn gaps_to_the_finest_point_measure_the_discretisation_alone() {
+    // A quantity converging as q(h) = 1 + h: the gaps to h = 0.01 are h − 0.01 over
+    // 1.01, whatever the reference says.
+    let mut results: Vec<PointResult> = [0.04, 0.02, 0.01]
+        .iter()
+        .map(|&h| PointResult {
+            values: vec![1.0 + h],
+            ..point(h, 0.5, 1.0)
+        })
+        .collect();
+    compare_with_finest(&mut results);
+    for r in &results[..2] {
+        let expected = (r.spacing_m - 0.01) / 1.01;
+        assert!(
+            (r.error_to_finest - expected).abs() < 1e-12,
+            "{}",
+            r.error_to_finest
+        );
+    }
+    assert!(
+        results[2].error_to_finest.is_nan(),
+        "the finest has no gap to itself"
+    );
 }
 
 #[test]
