@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use serde::Serialize;
 
 use crate::checkpoint::{self, Checkpoint, RunState};
@@ -239,6 +239,19 @@ pub fn resume(registry: &Registry, options: &RunOptions) -> Result<Summary> {
     let checkpoint = Checkpoint::read(directory)?;
     let mut simulation = Simulation::new(checkpoint.scene_source()?, registry)?;
     simulation.restore(&checkpoint.world)?;
+    let mut state = checkpoint.run;
+    state.end_s = options.until_s.unwrap_or(state.end_s);
+    let clock = OutputClock::resumed(&simulation, state.end_s, state.next_output);
+    // Nothing to run: refuse before the outputs are touched (the recording would be
+    // moved aside and never written again).
+    if clock.done(&simulation) {
+        bail!(
+            "the run in {} has reached t = {} s, its end at {} s: nothing to resume (extend it with --until)",
+            directory.display(),
+            simulation.time_s(),
+            state.end_s
+        );
+    }
     simulation
         .world_mut()
         .resource_mut::<TextOutputs>()
@@ -248,9 +261,6 @@ pub fn resume(registry: &Registry, options: &RunOptions) -> Result<Summary> {
     if options.profile {
         simulation.enable_profiling();
     }
-    let mut state = checkpoint.run;
-    state.end_s = options.until_s.unwrap_or(state.end_s);
-    let clock = OutputClock::resumed(&simulation, state.end_s, state.next_output);
     run_loop(&mut simulation, options, state, clock)
 }
 

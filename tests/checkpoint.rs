@@ -217,6 +217,30 @@ fn a_run_stopped_by_ctrl_c_resumes_to_the_same_outputs() {
 }
 
 #[test]
+fn resuming_a_finished_run_without_a_later_end_is_refused_and_touches_nothing() {
+    let out = scratch_dir("checkpoint_finished");
+    run_to(weir_with_redeposition(), &out, 0.05);
+    let files = ["metrics.csv", "bed_profile.csv", "recording.mcap"];
+    let before: Vec<Vec<u8>> = files
+        .iter()
+        .map(|f| std::fs::read(out.join(f)).unwrap())
+        .collect();
+    let error = resume(
+        &Registry::with_builtin_effects(),
+        &options(out.clone(), 0.05),
+    )
+    .expect_err("nothing to run");
+    assert!(format!("{error:#}").contains("--until"), "{error:#}");
+    for (file, bytes) in files.iter().zip(&before) {
+        assert_eq!(
+            &std::fs::read(out.join(file)).unwrap(),
+            bytes,
+            "{file} changed"
+        );
+    }
+}
+
+#[test]
 fn resume_refuses_a_directory_without_a_checkpoint_and_a_cut_output() {
     let out = scratch_dir("checkpoint_refused");
     let error = resume(
