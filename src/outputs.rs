@@ -53,15 +53,6 @@ impl TextOutputs {
         Ok(())
     }
 
-    /// Flushes every file (written ones are flushed already; this is for the end).
-    pub fn flush(&mut self) {
-        for output in self.files.values_mut() {
-            if let Some(out) = output.out.as_mut() {
-                let _ = out.flush();
-            }
-        }
-    }
-
     /// After a resume: cuts each file back to its length at the checkpoint and opens
     /// it for appending.
     pub fn reopen(&mut self, directory: &Path) -> Result<()> {

@@ -109,8 +109,10 @@ pub struct RecordingProgress {
 
 /// The messages that a resumed recording copies from the previous file.
 struct Replay {
-    /// The previous file (renamed aside).
+    /// The previous file (renamed aside), deleted once copied.
     source: PathBuf,
+    /// Its bytes, read once when the resume checked them.
+    bytes: Vec<u8>,
     /// Messages to copy (the walls' message included).
     messages: u64,
     /// Where to close chunks.
@@ -296,6 +298,7 @@ pub fn prepare_resume(world: &mut World, directory: &std::path::Path) -> anyhow:
     }
     *recorder.replay.lock().expect("recorder lock") = Some(Replay {
         source,
+        bytes,
         messages: progress.messages,
         flush_points: progress.flush_points,
     });
@@ -540,9 +543,8 @@ fn write_recording(
     write(&mut writer, geometry, 0, &encode(&walls))?;
     if let Some(replay) = replay {
         // Same header records, same channel ids: copy the messages after the walls'.
-        let bytes = std::fs::read(&replay.source)?;
         let messages = mcap::MessageStream::new_with_options(
-            &bytes,
+            &replay.bytes,
             mcap::read::Options::IgnoreEndMagic.into(),
         )?;
         for (k, message) in messages.enumerate().take(replay.messages as usize).skip(1) {
@@ -557,7 +559,6 @@ fn write_recording(
                 writer.flush()?;
             }
         }
-        drop(bytes);
         std::fs::remove_file(&replay.source)?;
     }
 

@@ -1,7 +1,8 @@
 //! Dam break of Koshizuka & Oka (1996), scenes/dam_break.ron at its default
 //! resolution L/20: the surge front x/L against T = t √(2g/L).
 //!
-//! Reference data: ../shared/data/dam_break_koshizuka_oka_1996.csv (Koshizuka, S. and
+//! Reference data: ../shared/data/dam_break_koshizuka_oka_1996.csv, embedded as
+//! `scour::study::KOSHIZUKA_OKA_1996` (Koshizuka, S. and
 //! Oka, Y. (1996), Nuclear Science and Engineering 123: 421–434, as digitised in the
 //! PySPH examples). Tolerance: within 15 % for T ≤ 3. A nearly inviscid scheme runs
 //! ahead of the measured front (gate opening and floor friction slow the experiment):
@@ -10,20 +11,19 @@
 mod common;
 
 use common::{repo_path, run_outputs, scene, scratch_dir, simulate, with_threads};
+use scour::study::{KOSHIZUKA_OKA_1996, koshizuka_oka};
 
 const COLUMN_WIDTH_M: f64 = 0.146;
 
-fn koshizuka_oka() -> Vec<(f64, f64)> {
+#[test]
+fn the_embedded_reference_data_is_the_shared_file() {
     let path = repo_path("../shared/data/dam_break_koshizuka_oka_1996.csv");
-    let text = std::fs::read_to_string(&path)
+    let shared = std::fs::read_to_string(&path)
         .unwrap_or_else(|e| panic!("reference data {} missing: {e}", path.display()));
-    text.lines()
-        .filter(|l| l.starts_with(|c: char| c.is_ascii_digit()))
-        .map(|l| {
-            let (t, z) = l.split_once(',').unwrap();
-            (t.parse().unwrap(), z.parse().unwrap())
-        })
-        .collect()
+    assert_eq!(
+        KOSHIZUKA_OKA_1996, shared,
+        "tools/studies/ copy differs from shared/"
+    );
 }
 
 #[test]

@@ -42,17 +42,6 @@ fn run(
     Ok(series)
 }
 
-fn koshizuka_oka() -> anyhow::Result<Vec<(f64, f64)>> {
-    let text = std::fs::read_to_string(repo("../shared/data/dam_break_koshizuka_oka_1996.csv"))?;
-    Ok(text
-        .lines()
-        .filter(|l| l.starts_with(|c: char| c.is_ascii_digit()))
-        .filter_map(|l| l.split_once(','))
-        .map(|(t, z)| (t.parse().unwrap(), z.parse().unwrap()))
-        .filter(|(t, _): &(f64, f64)| *t <= 3.0)
-        .collect())
-}
-
 fn dam_break(
     label: &str,
     divisions: f64,
@@ -85,7 +74,7 @@ fn dam_break(
 }
 
 fn main() -> anyhow::Result<()> {
-    let data = koshizuka_oka()?;
+    let data = scour::study::koshizuka_oka();
     println!("### Dam break: surge front x/L (gap to Koshizuka & Oka 1996)\n");
     let mut header = vec!["spacing".to_owned(), "Courant c·Δt/l0".to_owned()];
     header.extend(data.iter().map(|(t, z)| format!("T = {t:.2} (exp {z:.3})")));
