@@ -320,12 +320,13 @@ fn check_particle_budget(source: &SceneSource) -> Result<(), SceneError> {
         .map(|s| (vector(s[1]) - vector(s[0])).length() / l0 + layers)
         .sum::<f64>()
         * layers;
-    // The neighbour grid covers the domain in cells of about the largest radius.
+    // The neighbour grid covers the domain in cells of a fraction of the largest radius.
     let cell = n
         .number_density_radius_factor
         .max(n.gradient_radius_factor)
         .max(n.laplacian_radius_factor)
-        * l0;
+        * l0
+        / scour_systems::neighbors::CELLS_PER_REACH as f64;
     let (lo, hi) = (vector(scene.domain.min_m), vector(scene.domain.max_m));
     let cells = ((hi.x - lo.x) / cell + 3.0) * ((hi.y - lo.y) / cell + 3.0);
     let total = fluid + sand + walls + cells;

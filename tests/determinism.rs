@@ -11,7 +11,7 @@ use scour_systems::components::{ParticleId, Position, Velocity};
 /// Update this, deliberately, when the physics changes on purpose: run
 /// `cargo test --release --test determinism -- --nocapture` and copy the hash it
 /// prints, saying in the commit message why the numbers changed.
-const EXPECTED_HASH: u64 = 0x83f49cb369cdb632;
+const EXPECTED_HASH: u64 = 0xaaa8ae56f9f45f38;
 
 fn fnv1a(hash: u64, bytes: &[u8]) -> u64 {
     bytes

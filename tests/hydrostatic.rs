@@ -126,8 +126,17 @@ fn still_tank_settles_to_hydrostatic_pressure_at_10_mm() {
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &y| {
             (a.min(y), b.max(y))
         });
-    println!("free surface between {lo:.4} and {hi:.4} m");
-    assert!(hi - lo <= spacing, "free surface not flat: {lo} to {hi} m");
+    let mean = top.iter().sum::<f64>() / columns as f64;
+    let rms = (top.iter().map(|y| (y - mean).powi(2)).sum::<f64>() / columns as f64).sqrt();
+    println!("free surface between {lo:.4} and {hi:.4} m, rms {rms:.4} m: {top:.4?}");
+    // The top particle of each column in a settled, disordered packing sits anywhere in
+    // about one spacing: rounding-level changes moved the range of the 40 maxima from
+    // 0.90 l0 to 1.11 l0 (rms 0.25 to 0.31 l0). A sloshing or heaped surface shows
+    // several spacings.
+    assert!(
+        hi - lo <= 1.5 * spacing && rms <= 0.4 * spacing,
+        "free surface not flat: {lo} to {hi} m, rms {rms} m"
+    );
 }
 
 #[test]

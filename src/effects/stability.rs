@@ -8,8 +8,8 @@ use crate::scene::vector;
 use crate::schedule::Stage;
 use scour_systems::boundaries::domain::remove_escaped_particles;
 use scour_systems::health::{
-    PlacementMargins, StabilityLimits, WallLines, check_finite_state, check_particle_placement,
-    check_speed_bounds,
+    PlacementMargins, StabilityLimits, WallBand, WallLines, check_finite_state,
+    check_particle_placement, check_speed_bounds,
 };
 use scour_systems::time_step::{TimeStepBounds, TimeStepControl, choose_time_step};
 
@@ -37,13 +37,19 @@ impl Plugin for StabilityMonitorEffect {
             wall_thickness: (n.wall_layers + n.dummy_layers) as f64 * l0,
             min_pair_distance: n.min_pair_distance_factor * l0,
         });
-        builder.world.insert_resource(WallLines(
-            scene
-                .walls
-                .iter()
-                .map(|w| w.points.iter().map(|&p| vector(p)).collect())
-                .collect(),
-        ));
+        let lines: Vec<Vec<_>> = scene
+            .walls
+            .iter()
+            .map(|w| w.points.iter().map(|&p| vector(p)).collect())
+            .collect();
+        let wall_thickness = (n.wall_layers + n.dummy_layers) as f64 * l0;
+        let band = WallBand::new(
+            &lines,
+            vector(scene.domain.min_m) - scour_systems::real::Vector::splat(wall_thickness),
+            vector(scene.domain.max_m) + scour_systems::real::Vector::splat(wall_thickness),
+            wall_thickness,
+        );
+        builder.world.insert_resource(WallLines { lines, band });
         // Until the first check: nothing inside a wall, no pair within the search.
         builder.world.insert_resource(PlacementMargins {
             max_wall_penetration: 0.0,

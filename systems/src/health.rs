@@ -86,7 +86,66 @@ pub struct StabilityLimits {
 
 /// The wall polylines (solid on the right) that particles must stay out of.
 #[derive(Resource, Clone, Debug, Default)]
-pub struct WallLines(pub Vec<Vec<Vector>>);
+pub struct WallLines {
+    /// The polylines (m).
+    pub lines: Vec<Vec<Vector>>,
+    /// Where particles can lie within the wall thickness of them.
+    pub band: WallBand,
+}
+
+/// The cells of a coarse grid over the domain that lie within a band of some wall
+/// line: the penetration check measures the distance to the walls only for particles
+/// in those cells (or outside the grid), since only they can be behind a wall by no
+/// more than the band. Built once; walls do not move.
+#[derive(Clone, Debug, Default)]
+pub struct WallBand {
+    origin: Vector,
+    cell: Real,
+    cells_x: usize,
+    cells_y: usize,
+    near: Vec<bool>,
+}
+
+impl WallBand {
+    /// Marks the cells of side about `band` (m) over `[min, max]` whose centre lies
+    /// within `band` plus half a cell diagonal of a wall line.
+    pub fn new(walls: &[Vec<Vector>], min: Vector, max: Vector, band: Real) -> Self {
+        let extent = (max - min).max(Vector::splat(band));
+        // At most about a million cells, whatever the domain.
+        let cell = band.max((extent.x * extent.y / 1.0e6).sqrt());
+        let cells_x = (extent.x / cell).ceil() as usize;
+        let cells_y = (extent.y / cell).ceil() as usize;
+        let reach = band + cell * std::f64::consts::FRAC_1_SQRT_2;
+        let near = (0..cells_x * cells_y)
+            .map(|c| {
+                let centre = min
+                    + Vector::new((c % cells_x) as Real + 0.5, (c / cells_x) as Real + 0.5) * cell;
+                walls
+                    .iter()
+                    .any(|w| signed_distance_to_polyline(w, centre).abs() <= reach)
+            })
+            .collect();
+        Self {
+            origin: min,
+            cell,
+            cells_x,
+            cells_y,
+            near,
+        }
+    }
+
+    /// Whether a particle at `p` may lie within the band of a wall line (always true
+    /// off the grid, or for a non-finite position).
+    #[inline]
+    pub fn may_contain(&self, p: Vector) -> bool {
+        let rel = (p - self.origin) / self.cell;
+        if !(rel.x >= 0.0 && rel.y >= 0.0) {
+            return true;
+        }
+        let (cx, cy) = (rel.x as usize, rel.y as usize);
+        cx >= self.cells_x || cy >= self.cells_y || self.near[cy * self.cells_x + cx]
+    }
+}
 
 /// How close the state came to the placement criteria at the last check.
 #[derive(Resource, Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -99,15 +158,19 @@ pub struct PlacementMargins {
 }
 
 /// Slot and depth (m) of the particle (fluid or grain) deepest behind a wall line,
-/// counting depths up to `band` only; `None` when no particle is behind any.
+/// counting depths up to `band` only; `None` when no particle is behind any. With a
+/// [`WallBand`] of the same band, only particles that it may contain are measured.
 pub fn deepest_wall_penetration(
     position: &[Vector],
     phase: &[Phase],
     walls: &[Vec<Vector>],
     band: Real,
+    near_walls: Option<&WallBand>,
 ) -> Option<(usize, Real)> {
     let depth = |i: usize| {
-        if !matches!(phase[i], Phase::Fluid | Phase::Solid) {
+        if !matches!(phase[i], Phase::Fluid | Phase::Solid)
+            || near_walls.is_some_and(|b| !b.may_contain(position[i]))
+        {
             return 0.0;
         }
         walls
@@ -147,6 +210,25 @@ pub fn closest_fluid_pair(
         .map(|(i, closeness)| (i, radius - closeness))
 }
 
+/// [`closest_fluid_pair`] from the nearest-neighbour distances that the number-density
+/// pass recorded (`nearest[i]`, m).
+pub fn closest_measured_pair(
+    role: &[FluidRole],
+    nearest: &[Real],
+    radius: Real,
+) -> Option<(usize, Real)> {
+    let closeness = |i: usize| {
+        if role[i] == FluidRole::Fluid {
+            radius - nearest[i].min(radius)
+        } else {
+            0.0
+        }
+    };
+    arg_max(role.len(), closeness)
+        .filter(|&(_, closeness)| closeness > 0.0)
+        .map(|(i, closeness)| (i, radius - closeness))
+}
+
 /// System, stability monitor: stops the run when a particle lies inside a wall
 /// (`wall_penetration`) or two particles seen by the water cluster (`clustering`),
 /// and records the margins for the metrics.
@@ -164,21 +246,32 @@ pub fn check_particle_placement(
     }
     refresh_neighbor_grid(&mut particles, &mut neighbors);
     let p = &*particles;
-    let penetration =
-        deepest_wall_penetration(&p.position, &p.phase, &walls.0, limits.wall_thickness);
+    let penetration = deepest_wall_penetration(
+        &p.position,
+        &p.phase,
+        &walls.lines,
+        limits.wall_thickness,
+        Some(&walls.band),
+    );
     // The cost is the cell scan, whatever the radius: search out to l0 so that the
     // metrics show the margin.
     let radius = limits
         .spacing
         .max(limits.min_pair_distance)
         .min(neighbors.grid.max_radius());
-    let cluster = closest_fluid_pair(
-        &neighbors.grid,
-        &p.position,
-        &p.role,
-        &p.wall_presence,
-        radius,
-    );
+    let cluster = if p.nearest_neighbor_is_current {
+        // The number-density pass of this step measured every fluid particle's
+        // nearest neighbour (at r*, where the singular weight acts): no scan needed.
+        closest_measured_pair(&p.role, &p.nearest_neighbor, radius)
+    } else {
+        closest_fluid_pair(
+            &neighbors.grid,
+            &p.position,
+            &p.role,
+            &p.wall_presence,
+            radius,
+        )
+    };
     *margins = PlacementMargins {
         max_wall_penetration: penetration.map_or(0.0, |(_, d)| d),
         min_pair_distance: cluster.map_or(radius, |(_, r)| r),
@@ -268,5 +361,91 @@ pub fn check_speed_bounds(
     };
     if let Some((criterion, detail)) = criterion {
         instability.0 = Some(diagnose(&particles, &clock, i, criterion, detail));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::emps::number_density::number_density;
+    use crate::kernels::NumberDensityWeight;
+
+    #[test]
+    fn clustering_from_the_density_pass_matches_the_dedicated_scan() {
+        let (l0, radius) = (0.01, 0.012);
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as Real / (1u64 << 53) as Real
+        };
+        let cloud: Vec<Vector> = (0..2500)
+            .map(|_| Vector::new(next(), next()) * 0.5)
+            .collect();
+        let weight = NumberDensityWeight { re: 2.1 * l0 };
+        let mut grid = CellGrid::new(Vector::ZERO, Vector::splat(0.5), weight.re, 0.3 * l0);
+        let order = grid.build(&cloud).to_vec();
+        let position: Vec<Vector> = order.iter().map(|&k| cloud[k as usize]).collect();
+        let roles = [
+            FluidRole::Fluid,
+            FluidRole::Fluid,
+            FluidRole::Wall,
+            FluidRole::Dummy,
+            FluidRole::Ignored,
+        ];
+        let role: Vec<FluidRole> = (0..position.len()).map(|i| roles[i % 5]).collect();
+        let scale = vec![1.0; position.len()];
+        let presence: Vec<Real> = (0..position.len())
+            .map(|i| if i % 7 == 0 { 0.5 } else { 1.0 })
+            .collect();
+        let (mut n, mut nearest) = (vec![0.0; position.len()], vec![0.0; position.len()]);
+        number_density(
+            &grid,
+            &position,
+            &role,
+            &scale,
+            &presence,
+            weight,
+            &mut n,
+            &mut nearest,
+        );
+        let scanned = closest_fluid_pair(&grid, &position, &role, &presence, radius);
+        let measured = closest_measured_pair(&role, &nearest, radius);
+        assert!(scanned.is_some());
+        assert_eq!(measured, scanned);
+    }
+
+    #[test]
+    fn wall_band_holds_every_point_within_the_band_of_a_wall() {
+        // A weir-like polyline: floor, step down, slope, floor.
+        let wall = vec![
+            Vector::new(0.0, 0.1),
+            Vector::new(0.3, 0.1),
+            Vector::new(0.3, 0.0),
+            Vector::new(0.5, 0.04),
+            Vector::new(1.0, 0.04),
+        ];
+        let band = 0.02;
+        let (min, max) = (Vector::new(-0.05, -0.05), Vector::new(1.05, 0.3));
+        let mask = WallBand::new(std::slice::from_ref(&wall), min, max, band);
+        let (mut inside, mut skipped) = (0, 0);
+        for i in 0..400 {
+            for j in 0..120 {
+                let p = Vector::new(-0.1 + i as Real * 0.003, -0.1 + j as Real * 0.0035);
+                let d = signed_distance_to_polyline(&wall, p).abs();
+                if d <= band {
+                    inside += 1;
+                    assert!(mask.may_contain(p), "{p:?} at {d} m from the wall");
+                } else if !mask.may_contain(p) {
+                    skipped += 1;
+                }
+            }
+        }
+        assert!(inside > 1000, "the sample crosses the band");
+        // The mask must also spare most of the open water, or it saves nothing.
+        assert!(skipped > 20_000, "only {skipped} points skipped");
+        assert!(mask.may_contain(Vector::new(Real::NAN, 0.0)));
+        assert!(mask.may_contain(Vector::new(5.0, 5.0)));
     }
 }

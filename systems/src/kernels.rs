@@ -32,7 +32,8 @@ impl Weight for NumberDensityWeight {
     }
     #[inline]
     fn weight(&self, r: Real) -> Real {
-        self.re / r + r / self.re - 2.0
+        // `1 / re` is loop-invariant and hoisted: one division per pair, not two.
+        self.re / r + r * (1.0 / self.re) - 2.0
     }
 }
 
@@ -50,7 +51,16 @@ impl Weight for GradientWeight {
     }
     #[inline]
     fn weight(&self, r: Real) -> Real {
-        self.re / r - r / self.re
+        self.re / r - r * (1.0 / self.re)
+    }
+}
+
+impl GradientWeight {
+    /// `wg(r) / r²` (1/m²), the factor of eq. 11, with one division.
+    #[inline]
+    pub fn weight_over_r_squared(&self, r: Real) -> Real {
+        let inverse = 1.0 / r;
+        (self.re * inverse - r * (1.0 / self.re)) * inverse * inverse
     }
 }
 
@@ -103,5 +113,7 @@ mod tests {
         assert!((NumberDensityWeight { re: 3.0 }.weight(1.5) - 0.5).abs() < 1e-15);
         // re/r − r/re at r = re/2: 2 − 0.5 = 1.5.
         assert!((GradientWeight { re: 3.0 }.weight(1.5) - 1.5).abs() < 1e-15);
+        let over_r2 = GradientWeight { re: 3.0 }.weight_over_r_squared(1.5);
+        assert!((over_r2 - 1.5 / 2.25).abs() < 1e-15);
     }
 }

@@ -1,14 +1,19 @@
 //! Cell-linked neighbour search by counting sort.
 //!
-//! The domain is cut into square cells of side `h ≥ re_max + skin`. A build sorts the
-//! particles by cell (a stable counting sort, O(N)), and the caller permutes its buffers
-//! into that order, so that the particles of one cell — and of a whole row of cells —
-//! lie contiguously in memory. A neighbour query then scans the 3 × 3 cells around the
-//! particle's cell: three contiguous ranges.
+//! The domain is cut into square cells of side `h = (re_max + skin) / 2`. A build sorts
+//! the particles by cell (a stable counting sort, O(N)), and the caller permutes its
+//! buffers into that order, so that the particles of one cell — and of a whole row of
+//! cells — lie contiguously in memory.
 //!
 //! The grid stays valid while no particle has moved more than `skin / 2` since the
-//! build: two particles closer than `re` now were closer than `re + skin` then, so they
-//! sit in adjacent cells. [`CellGrid::is_stale`] tells when to rebuild.
+//! build: a particle `j` closer than `re` to a point now lay closer than `re + skin / 2`
+//! to it at the build. A query of radius `re` therefore scans, in each row of cells
+//! that the disc of radius `re + skin / 2` touches, the contiguous run of cells that
+//! the disc covers in that row. At the density radius (2.1 l0, skin 0.3 l0) that is
+//! about 2.3 times the disc's area, where the 3 × 3 cells of the full reach were 6.5
+//! times; smaller cells fit closer but cost more rows than they save (measured: a
+//! third of the reach was slower than a half). [`CellGrid::is_stale`] tells when to
+//! rebuild.
 //!
 //! Cell coordinates are clamped to the grid, so particles outside the domain still
 //! find their neighbours (clamping never separates two cells by more than one).
@@ -76,18 +81,21 @@ pub fn is_within(offset: Vector, radius: Real) -> bool {
     offset.length_squared() < radius * radius
 }
 
+/// Cells per largest query reach (`re_max + skin`): more cells fit the scanned runs
+/// closer to the query disc, at the cost of more rows to visit.
+pub const CELLS_PER_REACH: usize = 2;
+
 /// Uniform cell grid over a rectangular domain, rebuilt by counting sort.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct CellGrid {
     origin: Vector,
     cell_size: Real,
+    max_radius: Real,
     skin: Real,
     cells_x: usize,
     cells_y: usize,
     /// `cell_start[c]..cell_start[c + 1]` are the (sorted) particles of cell `c`.
     cell_start: Vec<u32>,
-    /// Cell of each sorted particle at build time.
-    cell_of: Vec<u32>,
     /// Positions at build time (sorted order), for the staleness test.
     built_at: Vec<Vector>,
     /// Sort permutation of the last build: sorted slot `k` held old slot `order[k]`.
@@ -105,18 +113,18 @@ impl CellGrid {
             max_radius > 0.0 && skin >= 0.0,
             "radius and skin must be positive"
         );
-        let cell_size = max_radius + skin;
+        let cell_size = (max_radius + skin) / CELLS_PER_REACH as Real;
         let extent = (max - min).max(Vector::splat(cell_size));
         let cells_x = (extent.x / cell_size).ceil().max(1.0) as usize;
         let cells_y = (extent.y / cell_size).ceil().max(1.0) as usize;
         Self {
             origin: min,
             cell_size,
+            max_radius,
             skin,
             cells_x,
             cells_y,
             cell_start: vec![0; cells_x * cells_y + 1],
-            cell_of: Vec::new(),
             built_at: Vec::new(),
             order: Vec::new(),
             key: Vec::new(),
@@ -131,25 +139,26 @@ impl CellGrid {
 
     /// Largest query radius (m) the grid answers exactly.
     pub fn max_radius(&self) -> Real {
-        self.cell_size - self.skin
+        self.max_radius
     }
 
     /// Number of particles at the last build.
     pub fn len(&self) -> usize {
-        self.cell_of.len()
+        self.built_at.len()
     }
 
     /// Whether the last build had no particle.
     pub fn is_empty(&self) -> bool {
-        self.cell_of.is_empty()
+        self.built_at.is_empty()
     }
 
     #[inline]
     fn cell_coords(&self, p: Vector) -> (usize, usize) {
         let rel = (p - self.origin) / self.cell_size;
-        // `as usize` saturates NaN and negatives to 0; the min clamps the far side.
-        let cx = (rel.x.floor().max(0.0) as usize).min(self.cells_x - 1);
-        let cy = (rel.y.floor().max(0.0) as usize).min(self.cells_y - 1);
+        // `as usize` truncates (the floor, for the non-negative) and saturates NaN and
+        // negatives to 0; the min clamps the far side.
+        let cx = (rel.x as usize).min(self.cells_x - 1);
+        let cy = (rel.y as usize).min(self.cells_y - 1);
         (cx, cy)
     }
 
@@ -178,15 +187,12 @@ impl CellGrid {
         self.cursor.extend_from_slice(&self.cell_start[..cells]);
         self.order.clear();
         self.order.resize(n, 0);
-        self.cell_of.clear();
-        self.cell_of.resize(n, 0);
         self.built_at.clear();
         self.built_at.resize(n, Vector::ZERO);
         for (old, &k) in self.key.iter().enumerate() {
             let slot = self.cursor[k as usize] as usize;
             self.cursor[k as usize] += 1;
             self.order[slot] = old as u32;
-            self.cell_of[slot] = k;
             self.built_at[slot] = positions[old];
         }
         &self.order
@@ -217,10 +223,8 @@ impl CellGrid {
         mut visit: impl FnMut(usize, Vector, Real),
     ) {
         debug_assert!(radius <= self.max_radius() * (1.0 + 1e-12));
-        let c = self.cell_of[i] as usize;
-        let (cx, cy) = (c % self.cells_x, c / self.cells_x);
         let xi = positions[i];
-        self.scan_block(cx, cy, |j| {
+        self.scan_disc(xi, radius, |j| {
             let offset = positions[j] - xi;
             if j != i && is_within(offset, radius) {
                 visit(j, offset, offset.length());
@@ -238,8 +242,7 @@ impl CellGrid {
         mut visit: impl FnMut(usize, Vector, Real),
     ) {
         debug_assert!(radius <= self.max_radius() * (1.0 + 1e-12));
-        let (cx, cy) = self.cell_coords(point);
-        self.scan_block(cx, cy, |j| {
+        self.scan_disc(point, radius, |j| {
             let offset = positions[j] - point;
             if is_within(offset, radius) {
                 visit(j, offset, offset.length());
@@ -247,18 +250,32 @@ impl CellGrid {
         });
     }
 
-    /// Visits the slots of the 3 × 3 cells around `(cx, cy)`: one contiguous range per
-    /// row of cells.
+    /// Visits, row by row, the slots of the cells that the disc of radius
+    /// `radius + skin / 2` around `point` covers: one contiguous range per row. Cells on
+    /// the grid's edge hold everything beyond it, so coordinates are clamped, never
+    /// dropped (a NaN point scans the first cell and finds nothing).
     #[inline(always)]
-    fn scan_block(&self, cx: usize, cy: usize, mut visit: impl FnMut(usize)) {
-        let x0 = cx.saturating_sub(1);
-        let x1 = (cx + 1).min(self.cells_x - 1);
-        let y0 = cy.saturating_sub(1);
-        let y1 = (cy + 1).min(self.cells_y - 1);
-        for row in y0..=y1 {
+    fn scan_disc(&self, point: Vector, radius: Real, mut visit: impl FnMut(usize)) {
+        let reach = radius + 0.5 * self.skin;
+        let rel = (point - self.origin) / self.cell_size;
+        let reach_cells = reach / self.cell_size;
+        // `as usize` truncates, which is the floor for the non-negative, and saturates
+        // negatives and NaN to 0, which is the clamp (no libm `floor` call).
+        let column = |x: Real| (x as usize).min(self.cells_x - 1);
+        let row_of = |y: Real| (y as usize).min(self.cells_y - 1);
+        let home = row_of(rel.y);
+        for row in row_of(rel.y - reach_cells)..=row_of(rel.y + reach_cells) {
+            // Distance (in cells) from the point to the row's band; the home row also
+            // holds whatever lies beyond the grid's edge, hence zero.
+            let gap = match row.cmp(&home) {
+                std::cmp::Ordering::Less => rel.y - (row + 1) as Real,
+                std::cmp::Ordering::Equal => 0.0,
+                std::cmp::Ordering::Greater => row as Real - rel.y,
+            };
+            let half_width = (reach_cells * reach_cells - gap * gap).max(0.0).sqrt();
             let base = row * self.cells_x;
-            let start = self.cell_start[base + x0] as usize;
-            let end = self.cell_start[base + x1 + 1] as usize;
+            let start = self.cell_start[base + column(rel.x - half_width)] as usize;
+            let end = self.cell_start[base + column(rel.x + half_width) + 1] as usize;
             for j in start..end {
                 visit(j);
             }

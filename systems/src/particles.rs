@@ -80,6 +80,11 @@ pub struct ParticleBuffers {
     pub pressure: Vec<Real>,
     /// Pressure acceleration `−∇P/ρ0` of the step (m/s², eq. 11).
     pub pressure_acceleration: Vec<Vector>,
+    /// Distance (m) from each fluid particle to its nearest neighbour seen by the
+    /// water, up to the density radius, at the pressure evaluation of this step.
+    pub nearest_neighbor: Vec<Real>,
+    /// Whether [`Self::nearest_neighbor`] was computed in this step.
+    pub nearest_neighbor_is_current: bool,
     /// Slot of each gather-time slot after this step's re-sorts (None: no re-sort).
     pub slot_remap: Option<Vec<u32>>,
     /// Set when the particle set changed and the slots must be rebuilt from the World.
@@ -182,6 +187,7 @@ pub fn gather_particles(
         }
     }
     p.acceleration.fill(Vector::ZERO);
+    p.nearest_neighbor_is_current = false;
 }
 
 /// Rebuilds every slot from the World: particles that had a slot keep their relative
@@ -280,6 +286,7 @@ impl ParticleBuffers {
         self.number_density.resize(n, 0.0);
         self.pressure.resize(n, 0.0);
         self.pressure_acceleration.resize(n, Vector::ZERO);
+        self.nearest_neighbor.resize(n, 0.0);
     }
 
     /// Reorders every column so that new slot `k` holds old slot `order[k]`, and
@@ -301,6 +308,7 @@ impl ParticleBuffers {
         permute(&mut self.number_density, order);
         permute(&mut self.pressure, order);
         permute(&mut self.pressure_acceleration, order);
+        permute(&mut self.nearest_neighbor, order);
         let remap = self
             .slot_remap
             .get_or_insert_with(|| (0..order.len() as u32).collect());

@@ -98,9 +98,12 @@ pub fn solve_pressure(
         &p.position,
         &p.role,
         &p.density_scale,
+        &p.wall_presence,
         emps.density_weight,
         &mut p.number_density,
+        &mut p.nearest_neighbor,
     );
+    p.nearest_neighbor_is_current = true;
     oochi2010_pressure::pressure(
         &p.role,
         &p.number_density,
@@ -141,13 +144,16 @@ pub fn elastic_energy(
     refresh_neighbor_grid(particles, neighbors);
     let p = &*particles;
     let mut density = vec![0.0; p.len()];
+    let mut nearest = vec![0.0; p.len()];
     number_density::number_density(
         &neighbors.grid,
         &p.position,
         &p.role,
         &p.density_scale,
+        &p.wall_presence,
         emps.density_weight,
         &mut density,
+        &mut nearest,
     );
     let stiffness = 2.0 * emps.rest_density * emps.sound_speed * emps.sound_speed;
     crate::parallel::deterministic_sum(p.len(), |i| {

@@ -16,7 +16,7 @@
 use rayon::prelude::*;
 
 use crate::emps::DIMENSIONS;
-use crate::kernels::{GradientWeight, Weight};
+use crate::kernels::GradientWeight;
 use crate::neighbors::CellGrid;
 use crate::parallel::MIN_PARTICLES_PER_TASK;
 use crate::particles::FluidRole;
@@ -87,7 +87,7 @@ pub fn pressure_acceleration(
             grid.for_each_neighbor(position, i, weight.re, |j, offset, r| {
                 if role[j].carries_pressure() {
                     gradient += offset
-                        * (wall_presence[j] * (pressure[j] + pi) * weight.weight(r) / (r * r));
+                        * (wall_presence[j] * (pressure[j] + pi) * weight.weight_over_r_squared(r));
                 }
             });
             *a = gradient * factor;
@@ -98,6 +98,7 @@ pub fn pressure_acceleration(
 mod tests {
     use super::*;
     use crate::emps::reference::square_lattice_sum;
+    use crate::kernels::Weight;
 
     #[test]
     fn pressure_is_zero_below_the_reference_density() {
