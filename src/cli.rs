@@ -242,6 +242,17 @@ fn run_and_report(
                 1e6 * line.seconds / steps
             );
         }
+        eprintln!("profile (wall time per system):");
+        for line in summary.system_profile.iter().flatten() {
+            eprintln!(
+                "  {:<20} {:<40} {:>9.3} s {:>6.1} %  {:>9.2} us/step",
+                line.stage,
+                line.system,
+                line.seconds,
+                100.0 * line.fraction,
+                1e6 * line.seconds / steps
+            );
+        }
     }
     if let Some(d) = &summary.diagnosis
         && summary.status == RunStatus::Unstable

@@ -129,6 +129,7 @@ impl SimulationBuilder<'_> {
         systems: impl IntoScheduleConfigs<ScheduleSystem, M>,
     ) -> &mut Self {
         let configs: ScheduleConfigs<ScheduleSystem> = systems.into_configs().in_set(stage);
+        let configs = crate::profile::with_system_stamps(configs, stage.schedule());
         match stage.schedule() {
             ScheduleKind::Observe => {
                 let taken = &mut self.output_slots[usize::from(stage == Stage::Record)];

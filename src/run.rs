@@ -106,6 +106,9 @@ pub struct Summary {
     /// Wall time per stage (`--profile`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub profile: Option<Vec<crate::profile::StageProfile>>,
+    /// Wall time per system (`--profile`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub system_profile: Option<Vec<crate::profile::SystemProfile>>,
 }
 
 /// Appends the current metrics row to `DIR/metrics.csv` (header first).
@@ -376,6 +379,7 @@ fn run_loop(
         effects: scene.effects.clone(),
         settling,
         profile: simulation.profile(),
+        system_profile: simulation.system_profile(),
     };
     simulation.finish(RunOutcome {
         status: serde_json::to_value(status)?

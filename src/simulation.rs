@@ -91,6 +91,7 @@ impl Simulation {
                 .map_err(|m| effect_invalid(&source, k, m))?;
         }
         let mut world = World::new();
+        world.insert_resource(crate::profile::SystemTimes::default());
         world.insert_resource(Metrics::default());
         world.insert_resource(crate::checkpoint::CheckpointRegistry::default());
         world.insert_resource(crate::outputs::TextOutputs::default());
@@ -348,6 +349,9 @@ impl Simulation {
     pub fn enable_profiling(&mut self) {
         self.world
             .insert_resource(crate::profile::StageTimes::default());
+        self.world
+            .resource::<crate::profile::SystemTimes>()
+            .enable();
         crate::profile::add_stamps(&mut self.step, &mut self.observe);
         for schedule in [&mut self.step, &mut self.observe] {
             schedule
@@ -361,6 +365,25 @@ impl Simulation {
         self.world
             .get_resource::<crate::profile::StageTimes>()
             .map(crate::profile::profile)
+    }
+
+    /// Wall time per system so far, when profiling is on.
+    pub fn system_profile(&self) -> Option<Vec<crate::profile::SystemProfile>> {
+        self.world.get_resource::<crate::profile::StageTimes>()?;
+        // The stamped systems: all but the stage stamps and bevy's sync points.
+        let stamped = |schedule: &Schedule| -> Vec<String> {
+            schedule
+                .systems()
+                .expect("initialized in new()")
+                .map(|(_, system)| system.name().shortname().to_string())
+                .filter(|name| !name.contains("add_stamps") && !name.contains("apply_deferred"))
+                .collect()
+        };
+        let names = [stamped(&self.step), stamped(&self.observe)];
+        Some(crate::profile::system_profile(
+            self.world.resource::<crate::profile::SystemTimes>(),
+            names,
+        ))
     }
 
     /// The systems that run, per schedule, in execution order.

@@ -503,6 +503,38 @@ fn profile_times_every_stage_and_changes_no_result() {
     ] {
         assert!(stages.contains(&stage), "{stage} missing from {stages:?}");
     }
+    // Per system: each named system sits in its own stage, and the systems' times add
+    // up to the stages' (the stamps split the same wall time).
+    let systems = summary["system_profile"]
+        .as_array()
+        .expect("a system profile");
+    let stage_of = |name: &str| {
+        systems
+            .iter()
+            .find(|s| s["system"] == name)
+            .unwrap_or_else(|| panic!("{name} missing from {systems:?}"))["stage"]
+            .as_str()
+            .unwrap()
+            .to_string()
+    };
+    assert_eq!(stage_of("gather_particles"), "Gather");
+    assert_eq!(stage_of("apply_viscosity"), "ViscousForces");
+    assert_eq!(stage_of("solve_pressure"), "Pressure");
+    assert_eq!(stage_of("check_particle_placement"), "Check");
+    assert_eq!(stage_of("scatter_particles"), "Scatter");
+    assert_eq!(stage_of("measure_state"), "Measure");
+    let seconds = |lines: &Vec<serde_json::Value>| -> f64 {
+        lines.iter().map(|s| s["seconds"].as_f64().unwrap()).sum()
+    };
+    let (by_stage, by_system) = (
+        seconds(summary["profile"].as_array().unwrap()),
+        seconds(systems),
+    );
+    assert!(
+        by_system <= by_stage && by_system > 0.9 * by_stage,
+        "systems {by_system} s against stages {by_stage} s"
+    );
+    assert!(terminal.contains("profile (wall time per system):"));
     assert_eq!(
         std::fs::read(plain.join("metrics.csv")).unwrap(),
         std::fs::read(profiled.join("metrics.csv")).unwrap(),
