@@ -6,10 +6,12 @@
 //!   the build and the steps);
 //! - `sand_pile` (DEM only): the collapsing column at about 10 k and 50 k grains (the
 //!   grain diameter scaled down); grain-steps per second counted per DEM sub-step, and
-//!   contact evaluations per second (each pair is evaluated by both its grains).
+//!   contact evaluations per second (each pair is evaluated by both its grains);
+//! - `weir` (coupled): weir Case 1 at its shipped 5 mm, from the start (inflow, DEM,
+//!   drag, lift, bed release, re-deposition off), with the share of each stage.
 //!
 //! ```text
-//! cargo run --release -p scour-tools --bin bench -- [--case dam_break|sand_pile|all] [--steps 200]
+//! cargo run --release -p scour-tools --bin bench -- [--case dam_break|sand_pile|weir|recording|all] [--steps 200]
 //! ```
 
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -50,7 +52,7 @@ static ALLOCATOR: CountingAllocator = CountingAllocator;
 #[derive(Parser, Debug)]
 #[command(about = "Benchmarks of scour: particle-steps per second and bytes per particle")]
 struct Args {
-    /// Which benchmark: dam_break, sand_pile or all.
+    /// Which benchmark: dam_break, sand_pile, weir, recording or all.
     #[arg(long, default_value = "all")]
     case: String,
     /// Timed steps per case (after the warm-up).
@@ -78,6 +80,9 @@ fn main() -> anyhow::Result<()> {
     }
     if args.case == "sand_pile" || args.case == "all" {
         sand_pile(&args)?;
+    }
+    if args.case == "weir" || args.case == "all" {
+        weir(&args)?;
     }
     if args.case == "recording" || args.case == "all" {
         recording(&args)?;
@@ -227,6 +232,52 @@ fn dam_break(args: &Args) -> anyhow::Result<()> {
                 peak as f64 / all as f64
             );
         }
+    }
+    Ok(())
+}
+
+/// Weir Case 1, coupled, with the profile's share per stage.
+fn weir(args: &Args) -> anyhow::Result<()> {
+    println!(
+        "\n| particles | threads | steps | ms/step | particle-steps/s | peak bytes/particle | stages (share of the step) |"
+    );
+    println!("|---:|---:|---:|---:|---:|---:|---|");
+    for &threads in &args.threads {
+        let steps = args.steps;
+        let ((seconds, particles, stages), peak) = measured(
+            threads,
+            "weir_case1.ron",
+            Vec::new(),
+            |_| {},
+            |simulation| {
+                for _ in 0..10 {
+                    simulation.step();
+                }
+                simulation.enable_profiling();
+                let started = Instant::now();
+                let mut particle_steps = 0usize;
+                for _ in 0..steps {
+                    simulation.step();
+                    particle_steps += simulation.particle_count();
+                }
+                let seconds = started.elapsed().as_secs_f64();
+                let stages = simulation
+                    .profile()
+                    .unwrap_or_default()
+                    .iter()
+                    .filter(|line| line.fraction >= 0.01)
+                    .map(|line| format!("{} {:.0} %", line.stage, 100.0 * line.fraction))
+                    .collect::<Vec<_>>()
+                    .join(", ");
+                (seconds, particle_steps as f64 / steps as f64, stages)
+            },
+        )?;
+        println!(
+            "| {particles:.0} | {threads} | {steps} | {:.3} | {:.3e} | {:.0} | {stages} |",
+            seconds * 1e3 / steps as f64,
+            particles * steps as f64 / seconds,
+            peak as f64 / particles
+        );
     }
     Ok(())
 }
