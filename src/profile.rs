@@ -90,8 +90,9 @@ impl SystemTimes {
         usize::from(kind == ScheduleKind::Observe)
     }
 
-    /// A system starts: the one before it ends.
-    fn start_system(&self, kind: ScheduleKind) {
+    /// Ends the running system of schedule `kind` now, then lets `next` update the
+    /// clock; nothing while profiling is off.
+    fn stamp(&self, kind: ScheduleKind, next: impl FnOnce(&mut SystemClock, Instant)) {
         if !self.enabled.load(Ordering::Relaxed) {
             return;
         }
@@ -99,27 +100,29 @@ impl SystemTimes {
         let mut clocks = self.clocks.lock().expect("no panic while stamping");
         let clock = &mut clocks[Self::clock(kind)];
         clock.end_current(now);
-        if clock.systems.len() <= clock.next {
-            clock.systems.push((0.0, clock.stage));
-        }
-        clock.next += 1;
-        clock.since = Some(now);
+        next(clock, now);
+    }
+
+    /// A system starts: the one before it ends.
+    fn start_system(&self, kind: ScheduleKind) {
+        self.stamp(kind, |clock, now| {
+            if clock.systems.len() <= clock.next {
+                clock.systems.push((0.0, clock.stage));
+            }
+            clock.next += 1;
+            clock.since = Some(now);
+        });
     }
 
     /// A stage boundary: the running system ends; `stage` starts (`None` after the
     /// last one).
     fn stage_boundary(&self, kind: ScheduleKind, stage: Option<Stage>, first: bool) {
-        if !self.enabled.load(Ordering::Relaxed) {
-            return;
-        }
-        let now = Instant::now();
-        let mut clocks = self.clocks.lock().expect("no panic while stamping");
-        let clock = &mut clocks[Self::clock(kind)];
-        clock.end_current(now);
-        if first {
-            clock.next = 0;
-        }
-        clock.stage = stage;
+        self.stamp(kind, |clock, _| {
+            if first {
+                clock.next = 0;
+            }
+            clock.stage = stage;
+        });
     }
 }
 
