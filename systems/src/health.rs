@@ -192,7 +192,7 @@ pub fn closest_fluid_pair(
     wall_presence: &[Real],
     radius: Real,
 ) -> Option<(usize, Real)> {
-    let closeness = |i: usize| {
+    let nearest = |i: usize| {
         let mut nearest = radius;
         if role[i] == FluidRole::Fluid {
             grid.for_each_neighbor(position, i, radius, |j, _, r| {
@@ -203,11 +203,9 @@ pub fn closest_fluid_pair(
                 }
             });
         }
-        radius - nearest
+        nearest
     };
-    arg_max(position.len(), closeness)
-        .filter(|&(_, closeness)| closeness > 0.0)
-        .map(|(i, closeness)| (i, radius - closeness))
+    closest_pair(position.len(), radius, nearest)
 }
 
 /// [`closest_fluid_pair`] from the nearest-neighbour distances that the number-density
@@ -217,14 +215,24 @@ pub fn closest_measured_pair(
     nearest: &[Real],
     radius: Real,
 ) -> Option<(usize, Real)> {
-    let closeness = |i: usize| {
+    let nearest = |i: usize| {
         if role[i] == FluidRole::Fluid {
-            radius - nearest[i].min(radius)
+            nearest[i].min(radius)
         } else {
-            0.0
+            radius
         }
     };
-    arg_max(role.len(), closeness)
+    closest_pair(role.len(), radius, nearest)
+}
+
+/// The slot whose `nearest(i)` (m, at most `radius`) is smallest, lowest slot on ties,
+/// and that distance; `None` when none is closer than `radius`.
+fn closest_pair(
+    n: usize,
+    radius: Real,
+    nearest: impl Fn(usize) -> Real + Sync,
+) -> Option<(usize, Real)> {
+    arg_max(n, |i| radius - nearest(i))
         .filter(|&(_, closeness)| closeness > 0.0)
         .map(|(i, closeness)| (i, radius - closeness))
 }
