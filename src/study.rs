@@ -1,11 +1,11 @@
 //! `scour study STUDY.ron`: what accuracy costs in time.
 //!
 //! A study names a scene, the points of a sweep — each a list of `--set` overrides
-//! and, for model variants, effects to add — and the quantity of interest with its
-//! reference. Every point is checked before anything runs (an unknown parameter path,
-//! a wrong type or a quantity the scene cannot measure is refused, naming the point);
-//! then each runs as a `scour run` process, several at once with `--jobs`, and the
-//! study writes into its directory:
+//! and, for model variants, effects to add with their parameter sections — and the
+//! quantity of interest with its reference. Every point is checked before anything
+//! runs (an unknown parameter path, a wrong type or a quantity the scene cannot
+//! measure is refused, naming the point); then each runs as a `scour run` process,
+//! several at once with `--jobs`, and the study writes into its directory:
 //!
 //! - `study.csv`: per point the overrides, the particle spacing, the error against the
 //!   reference, wall time, particle-steps, particle-steps per second and peak memory;
@@ -76,6 +76,10 @@ pub struct StudyPoint {
     /// Effects added to the scene's (model variants).
     #[serde(default)]
     pub effects: Vec<String>,
+    /// Parameter sections set in the scene's `parameters` (a variant's settings,
+    /// `{"corrected_pressure_gradient": (form: "matrix")}`).
+    #[serde(default)]
+    pub parameters: std::collections::BTreeMap<String, ron::Value>,
 }
 
 /// The quantity of interest and its reference.
@@ -182,6 +186,7 @@ fn plan(study: &Study, study_path: &Path, registry: &Registry) -> Result<Vec<Pla
         let overrides: Vec<String> = study.set.iter().chain(&point.set).cloned().collect();
         source.apply_overrides(&overrides).with_context(context)?;
         source.scene.effects.extend(point.effects.iter().cloned());
+        source.scene.parameters.extend(point.parameters.clone());
         if let Some(until) = study.until_s {
             source.scene.end_time_s = until;
         }
@@ -194,6 +199,10 @@ fn plan(study: &Study, study_path: &Path, registry: &Registry) -> Result<Vec<Pla
             overrides: overrides
                 .into_iter()
                 .chain(point.effects.iter().map(|e| format!("+{e}")))
+                .chain(point.parameters.iter().map(|(effect, section)| {
+                    let section = ron::to_string(section).unwrap_or_default();
+                    format!("{effect}: {section}")
+                }))
                 .collect(),
             spacing_m: source.scene.numerics.particle_spacing_m,
             source,
@@ -572,8 +581,8 @@ fn write_csv(path: &Path, results: &[PointResult]) -> Result<()> {
 
 fn markdown(study: &Study, results: &[PointResult]) -> String {
     let mut md = format!("### {}\n\n{}\n\n", study.name, study.description);
-    md += "| point | settings | spacing (mm) | error | to the finest | wall time (s) | particle-steps | M particle-steps/s | peak memory (MB) | status |\n";
-    md += "|---|---|---:|---:|---:|---:|---:|---:|---:|---|\n";
+    md += "| point | settings | spacing (mm) | measured | error | to the finest | wall time (s) | particle-steps | M particle-steps/s | peak memory (MB) | status |\n";
+    md += "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|\n";
     let percent = |e: f64| {
         if e.is_nan() {
             "–".to_owned()
@@ -581,12 +590,36 @@ fn markdown(study: &Study, results: &[PointResult]) -> String {
             format!("{:.1} %", e * 100.0)
         }
     };
+    // The compared values, where there are one or two (a probe's mean, z_d and L); a
+    // front history is in the figures.
+    let measured = |values: &[f64]| {
+        if values.is_empty() || values.len() > 2 {
+            return "–".to_owned();
+        }
+        let text: Vec<String> = values
+            .iter()
+            .map(|v| {
+                if v.abs() >= 100.0 {
+                    format!("{v:.1}")
+                } else {
+                    format!("{v:.4}")
+                }
+            })
+            .collect();
+        text.join(", ")
+    };
     for r in results {
+        let settings = if r.settings.is_empty() {
+            "(the scene as written)".to_owned()
+        } else {
+            format!("`{}`", r.settings)
+        };
         md += &format!(
-            "| {} | `{}` | {:.2} | {} | {} | {:.1} | {:.3e} | {:.2} | {} | {} |\n",
+            "| {} | {} | {:.2} | {} | {} | {} | {:.1} | {:.3e} | {:.2} | {} | {} |\n",
             r.label,
-            r.settings,
+            settings,
             r.spacing_m * 1e3,
+            measured(&r.values),
             percent(r.error),
             percent(r.error_to_finest),
             r.wall_time_s,

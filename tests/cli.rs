@@ -131,7 +131,7 @@ fn unknown_effect_lists_the_known_ones() {
             "effect.ron:",
             "effects.5",
             "unknown effect `warp_drive`",
-            "known effects: gravity, viscosity, emps_pressure, dem_contacts, recorder, stability_monitor",
+            "known effects: gravity, viscosity, emps_pressure, corrected_pressure_gradient, dem_contacts, recorder, stability_monitor",
         ],
     );
 }

@@ -117,6 +117,45 @@ fn a_study_with_an_unknown_parameter_path_is_refused_before_anything_runs() {
 }
 
 #[test]
+fn a_model_variant_with_a_bad_parameter_section_is_refused_before_anything_runs() {
+    let dir = scratch_dir("study_bad_variant");
+    let path = study_file(
+        &dir,
+        "bad_variant",
+        r#"    points: [
+        StudyPoint(label: "eq. 11"),
+        StudyPoint(label: "corrected", effects: ["corrected_pressure_gradient"], parameters: {"corrected_pressure_gradient": (form: "matrix")}),
+        StudyPoint(label: "cubic", effects: ["corrected_pressure_gradient"], parameters: {"corrected_pressure_gradient": (form: "cubic")}),
+    ],
+    quantity: DamBreakFront(probe: "front_x_m", column_width_m: 0.146),"#,
+    );
+    assert_refused_before_running(
+        &dir,
+        &path,
+        &[
+            "point `cubic`",
+            "corrected_pressure_gradient",
+            "form",
+            "unknown form `cubic`",
+        ],
+    );
+    // A section for an effect the point does not add is refused too.
+    let path = study_file(
+        &dir,
+        "unlisted_variant",
+        r#"    points: [
+        StudyPoint(label: "forgot the effect", parameters: {"corrected_pressure_gradient": (form: "matrix")}),
+    ],
+    quantity: DamBreakFront(probe: "front_x_m", column_width_m: 0.146),"#,
+    );
+    assert_refused_before_running(
+        &dir,
+        &path,
+        &["point `forgot the effect`", "corrected_pressure_gradient"],
+    );
+}
+
+#[test]
 fn a_study_with_an_unknown_reference_is_refused_with_its_line() {
     let dir = scratch_dir("study_unknown_reference");
     let path = study_file(

@@ -1,14 +1,16 @@
-//! Effects of the water model: `gravity`, `viscosity` (eq. 12), `emps_pressure` (eqs. 8–11).
+//! Effects of the water model: `gravity`, `viscosity` (eq. 12), `emps_pressure`
+//! (eqs. 8–11) and its variant `corrected_pressure_gradient`.
 
 use bevy_ecs::prelude::*;
 
 use super::{requires_fluid, requires_moving_particles};
 use crate::metrics::Metrics;
-use crate::plugin::{Plugin, SceneContext, SimulationBuilder};
+use crate::plugin::{EffectParameters, ParameterSection, Plugin, SceneContext, SimulationBuilder};
 use crate::scene::vector;
 use crate::schedule::Stage;
 use scour_systems::clock::Discretisation;
-use scour_systems::emps::{self, EmpsParameters};
+use scour_systems::emps::khayyer_gotoh2011_gradient::CorrectionForm;
+use scour_systems::emps::{self, CorrectedGradient, EmpsParameters};
 use scour_systems::gravity::{Gravity, apply_gravity};
 use scour_systems::neighbors::NeighborGrid;
 use scour_systems::particles::ParticleBuffers;
@@ -73,6 +75,87 @@ impl Plugin for EmpsPressureEffect {
         builder
             .add_systems(Stage::Pressure, emps::solve_pressure)
             .add_systems(Stage::Measure, measure_elastic_energy);
+    }
+}
+
+/// `parameters: {"corrected_pressure_gradient": (form: "isotropic", min_eigenvalue: 0.8)}`.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CorrectedGradientParameters {
+    /// `"isotropic"` (the default: the still tank settles to `ρ g h`) or `"matrix"`
+    /// (the full corrective matrix, first-order consistent). A string, because the
+    /// scene's parameter sections pass through `ron::Value`, which drops enum names.
+    pub form: String,
+    /// Smallest eigenvalue of a particle's corrective matrix `A_i` (1 on the full
+    /// lattice, about 0.5 at the free surface) for which the correction applies; below
+    /// it the particle keeps eq. 11.
+    pub min_eigenvalue: f64,
+}
+
+impl Default for CorrectedGradientParameters {
+    fn default() -> Self {
+        Self {
+            form: "isotropic".into(),
+            min_eigenvalue: 0.8,
+        }
+    }
+}
+
+impl CorrectedGradientParameters {
+    /// The form named by `form`.
+    pub fn correction_form(&self) -> Result<CorrectionForm, String> {
+        match self.form.as_str() {
+            "isotropic" => Ok(CorrectionForm::Isotropic),
+            "matrix" => Ok(CorrectionForm::Matrix),
+            other => Err(format!(
+                "unknown form `{other}`: expected \"isotropic\" or \"matrix\""
+            )),
+        }
+    }
+}
+
+impl EffectParameters for CorrectedGradientParameters {
+    fn validate(&self) -> Result<(), (&'static str, String)> {
+        self.correction_form().map_err(|m| ("form", m))?;
+        if self.min_eigenvalue > 0.0 && self.min_eigenvalue <= 1.0 {
+            Ok(())
+        } else {
+            Err((
+                "min_eigenvalue",
+                "must lie in (0, 1]: 1 is the full lattice, 0 a singular matrix".into(),
+            ))
+        }
+    }
+}
+
+/// `corrected_pressure_gradient`: eq. 11 with the corrective matrix of Khayyer & Gotoh
+/// (2011), symmetrised pair by pair
+/// ([`scour_systems::emps::khayyer_gotoh2011_gradient`]).
+pub struct CorrectedPressureGradientEffect;
+
+impl Plugin for CorrectedPressureGradientEffect {
+    fn effect(&self) -> &'static str {
+        "corrected_pressure_gradient"
+    }
+    fn summary(&self) -> &'static str {
+        "pressure gradient with the corrective matrix of Khayyer & Gotoh (2011), first-order consistent (eq. 11 corrected)"
+    }
+    fn requires(&self) -> &'static [&'static str] {
+        &["emps_pressure"]
+    }
+    fn parameters(&self) -> Option<ParameterSection> {
+        Some(ParameterSection::of::<CorrectedGradientParameters>())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        let parameters: CorrectedGradientParameters = builder.parameters();
+        // `solve_pressure` takes the corrected form wherever this resource exists.
+        builder.world.insert_resource(CorrectedGradient {
+            form: parameters
+                .correction_form()
+                .expect("validated with the scene"),
+            min_eigenvalue: parameters.min_eigenvalue,
+            matrices: Vec::new(),
+        });
     }
 }
 

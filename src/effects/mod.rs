@@ -7,6 +7,7 @@
 //! | `gravity` | `apply_gravity` | body forces |
 //! | `viscosity` | `apply_viscosity` (eq. 12) | viscous forces |
 //! | `emps_pressure` | `solve_pressure` (eqs. 8–11) | pressure |
+//! | `corrected_pressure_gradient` (`parameters`) | (`solve_pressure` with the corrective matrix of Khayyer & Gotoh 2011) | pressure |
 //! | `stability_monitor` | `check_speed_bounds` (particle Courant bound, runaway speed), `check_particle_placement` (wall penetration, clustering) | check |
 //! | `adaptive_time_step` (`parameters`) | `choose_time_step` (Courant, viscous, DEM bounds) | check |
 //! | `bed_as_wall` | (bed-bound grains are walls for the water, eq. 8 scaling `n0/ns0`) | gather |
@@ -33,7 +34,10 @@ pub use coupling::{
     RedepositionEffect, RedepositionParameters, measure_bed, measure_redeposition,
     packed_number_density,
 };
-pub use fluid::{EmpsPressureEffect, GravityEffect, ViscosityEffect};
+pub use fluid::{
+    CorrectedGradientParameters, CorrectedPressureGradientEffect, EmpsPressureEffect,
+    GravityEffect, ViscosityEffect,
+};
 pub use sand::{
     DemContactsEffect, DemTiming, SAND_COLUMNS, dem_timing, measure_sand, sand_properties,
 };
@@ -49,6 +53,7 @@ pub fn register_builtin(registry: &mut Registry) {
         .register(GravityEffect)
         .register(ViscosityEffect)
         .register(EmpsPressureEffect)
+        .register(CorrectedPressureGradientEffect)
         .register(DemContactsEffect)
         .register(crate::recorder::RecorderEffect)
         .register(StabilityMonitorEffect)

@@ -8,3 +8,6 @@ pub type Real = f64;
 
 /// A vector in the vertical plane: `x` downstream, `y` up (m, m/s, m/s², …).
 pub type Vector = glam::DVec2;
+
+/// A 2×2 matrix in the vertical plane (the corrective matrix of the gradient, 1).
+pub type Matrix = glam::DMat2;

@@ -6,9 +6,11 @@
 //! | [`reference`] | reference densities `n0`, `ng0`, `λ0` of a square lattice | 6, 11, 12 |
 //! | [`number_density`] | particle number density with the solid scaling | 5, 6, 8 |
 //! | [`oochi2010_pressure`] | weakly compressible pressure and its gradient | 9, 10, 11 |
+//! | [`khayyer_gotoh2011_gradient`] | corrected pressure gradient (optional effect) | 11 with the corrective matrix |
 //! | [`laplacian_viscosity`] | Laplacian model of the viscous term | 12 |
 //! | [`oochi2010_time_step`] | predictor–corrector of the E-MPS step | 2 |
 
+pub mod khayyer_gotoh2011_gradient;
 pub mod laplacian_viscosity;
 pub mod number_density;
 pub mod oochi2010_pressure;
@@ -18,7 +20,7 @@ pub mod reference;
 use bevy_ecs::prelude::*;
 
 use crate::kernels::{GradientWeight, NumberDensityWeight};
-use crate::real::Real;
+use crate::real::{Matrix, Real};
 pub use reference::ReferenceDensities;
 
 /// Number of space dimensions, `d` in eqs. 11–12 (vertical 2D).
@@ -41,6 +43,19 @@ pub struct EmpsParameters {
     pub laplacian_weight: NumberDensityWeight,
     /// Reference values of the lattice at the radii above.
     pub reference: ReferenceDensities,
+}
+
+/// The corrected pressure gradient chosen by the scene
+/// ([`khayyer_gotoh2011_gradient`]): its criterion and the per-particle matrices of the
+/// current step (scratch, recomputed at every `r*`).
+#[derive(Resource, Clone, Debug)]
+pub struct CorrectedGradient {
+    /// The full corrective matrix or its isotropic part.
+    pub form: khayyer_gotoh2011_gradient::CorrectionForm,
+    /// Smallest eigenvalue of the corrective matrix `A_i` that is inverted (1).
+    pub min_eigenvalue: Real,
+    /// `L_i` of every particle, in sorted order.
+    pub matrices: Vec<Matrix>,
 }
 
 use crate::clock::StepClock;
@@ -82,12 +97,14 @@ pub fn predict_fluid(mut particles: ResMut<ParticleBuffers>, clock: Res<StepCloc
 }
 
 /// System, steps 2–3 of the E-MPS step: number density (eq. 8) and pressure (eq. 9)
-/// at `r*`, then the pressure-gradient correction (eq. 11).
+/// at `r*`, then the pressure-gradient correction (eq. 11, or its corrected form where
+/// the scene asks for it).
 pub fn solve_pressure(
     mut particles: ResMut<ParticleBuffers>,
     mut neighbors: ResMut<NeighborGrid>,
     emps: Res<EmpsParameters>,
     clock: Res<StepClock>,
+    corrected: Option<ResMut<CorrectedGradient>>,
 ) {
     let p = &mut *particles;
     // The predictor moved the fluid: keep the grid exact for the r* evaluation.
@@ -112,17 +129,46 @@ pub fn solve_pressure(
         emps.rest_density,
         &mut p.pressure,
     );
-    oochi2010_pressure::pressure_acceleration(
-        grid,
-        &p.position,
-        &p.role,
-        &p.wall_presence,
-        &p.pressure,
-        emps.gradient_weight,
-        emps.reference.ng0,
-        emps.rest_density,
-        &mut p.pressure_acceleration,
-    );
+    match corrected {
+        None => oochi2010_pressure::pressure_acceleration(
+            grid,
+            &p.position,
+            &p.role,
+            &p.wall_presence,
+            &p.pressure,
+            emps.gradient_weight,
+            &oochi2010_pressure::ReferenceNormalisation::new(emps.reference.ng0, emps.rest_density),
+            &mut p.pressure_acceleration,
+        ),
+        Some(mut corrected) => {
+            let corrected = &mut *corrected;
+            corrected.matrices.resize(p.len(), Matrix::IDENTITY);
+            khayyer_gotoh2011_gradient::corrective_matrices(
+                grid,
+                &p.position,
+                &p.role,
+                &p.wall_presence,
+                emps.gradient_weight,
+                emps.reference.ng0,
+                corrected.form,
+                corrected.min_eigenvalue,
+                &mut corrected.matrices,
+            );
+            oochi2010_pressure::pressure_acceleration(
+                grid,
+                &p.position,
+                &p.role,
+                &p.wall_presence,
+                &p.pressure,
+                emps.gradient_weight,
+                &khayyer_gotoh2011_gradient::CorrectiveNormalisation {
+                    matrices: &corrected.matrices,
+                    rest_density: emps.rest_density,
+                },
+                &mut p.pressure_acceleration,
+            );
+        }
+    }
     oochi2010_time_step::correct(
         &p.pressure_acceleration,
         clock.dt_s,

@@ -55,24 +55,65 @@ pub fn pressure(
         });
 }
 
-/// Writes `−⟨∇P⟩_i / ρ0` (m/s², eq. 11) of every fluid particle into `acceleration`;
-/// other slots get zero.
+/// How eq. 11's pair terms `t_ij = (P_j + P_i) r_ij wg/|r_ij|²` become the pressure
+/// acceleration `−⟨∇P⟩_i/ρ0`: through the paper's scalar `d/ng0`
+/// ([`ReferenceNormalisation`]) or a per-particle matrix (the corrected gradient,
+/// [`crate::emps::khayyer_gotoh2011_gradient`]).
+pub trait GradientNormalisation: Sync {
+    /// What the neighbour loop accumulates.
+    type Sum: Copy + Default;
+    /// Adds neighbour `j`'s pair term (Pa/m).
+    fn add(&self, sum: &mut Self::Sum, j: usize, term: Vector);
+    /// `−⟨∇P⟩_i/ρ0` (m/s²) from particle `i`'s accumulated sum.
+    fn acceleration(&self, i: usize, sum: Self::Sum) -> Vector;
+}
+
+/// Eq. 11 as printed: `⟨∇P⟩_i = d/ng0 Σ_j t_ij`.
+pub struct ReferenceNormalisation {
+    /// `−d/(ng0 ρ0)`.
+    factor: Real,
+}
+
+impl ReferenceNormalisation {
+    /// For the lattice reference `ng0` of the gradient weight and the rest density
+    /// `rest_density` (kg/m³).
+    pub fn new(ng0: Real, rest_density: Real) -> Self {
+        Self {
+            factor: -DIMENSIONS / (ng0 * rest_density),
+        }
+    }
+}
+
+impl GradientNormalisation for ReferenceNormalisation {
+    type Sum = Vector;
+
+    #[inline]
+    fn add(&self, sum: &mut Vector, _j: usize, term: Vector) {
+        *sum += term;
+    }
+
+    #[inline]
+    fn acceleration(&self, _i: usize, sum: Vector) -> Vector {
+        sum * self.factor
+    }
+}
+
+/// Writes `−⟨∇P⟩_i / ρ0` (m/s², eq. 11 under `normalisation`) of every fluid particle
+/// into `acceleration`; other slots get zero.
 #[allow(
     clippy::too_many_arguments,
     reason = "a model over slices names each input"
 )]
-pub fn pressure_acceleration(
+pub fn pressure_acceleration<N: GradientNormalisation>(
     grid: &CellGrid,
     position: &[Vector],
     role: &[FluidRole],
     wall_presence: &[Real],
     pressure: &[Real],
     weight: GradientWeight,
-    ng0: Real,
-    rest_density: Real,
+    normalisation: &N,
     acceleration: &mut [Vector],
 ) {
-    let factor = -DIMENSIONS / (ng0 * rest_density);
     acceleration
         .par_iter_mut()
         .with_min_len(MIN_PARTICLES_PER_TASK)
@@ -83,14 +124,15 @@ pub fn pressure_acceleration(
                 return;
             }
             let pi = pressure[i];
-            let mut gradient = Vector::ZERO;
+            let mut sum = N::Sum::default();
             grid.for_each_neighbor(position, i, weight.re, |j, offset, r| {
                 if role[j].carries_pressure() {
-                    gradient += offset
+                    let term = offset
                         * (wall_presence[j] * (pressure[j] + pi) * weight.weight_over_r_squared(r));
+                    normalisation.add(&mut sum, j, term);
                 }
             });
-            *a = gradient * factor;
+            *a = normalisation.acceleration(i, sum);
         });
 }
 
@@ -132,7 +174,8 @@ mod tests {
         let role = vec![FluidRole::Fluid; pos.len()];
         let mut acc = vec![Vector::ZERO; pos.len()];
         let presence = vec![1.0; pos.len()];
-        pressure_acceleration(&grid, &pos, &role, &presence, &p, w, ng0, 1000.0, &mut acc);
+        let norm = ReferenceNormalisation::new(ng0, 1000.0);
+        pressure_acceleration(&grid, &pos, &role, &presence, &p, w, &norm, &mut acc);
         let c = pos
             .iter()
             .position(|x| (*x - centre_at).length() < 1e-9)
