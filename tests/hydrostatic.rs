@@ -84,24 +84,31 @@ fn report_profile(spacing: f64, profile: &[(f64, f64)]) {
     }
 }
 
+/// The bottom probe's mean over 2–3 s against `ρ g (0.30 − 0.02)`, within `tolerance`
+/// (relative).
+fn assert_bottom_pressure_within(series: &scour::series::TimeSeries, tolerance: f64) {
+    let bottom = series
+        .mean_between("bottom_pressure_pa", 2.0, 3.01)
+        .unwrap();
+    let exact = RHO_G * (DEPTH_M - 0.02);
+    println!(
+        "bottom_pressure_pa: {bottom:.1} Pa against {exact:.1} Pa ({:+.2} %)",
+        (bottom / exact - 1.0) * 100.0
+    );
+    assert!(
+        (bottom / exact - 1.0).abs() < tolerance,
+        "bottom pressure {bottom} Pa, expected {exact} Pa ± {} %",
+        tolerance * 100.0
+    );
+}
+
 #[test]
 fn still_tank_settles_to_hydrostatic_pressure_at_10_mm() {
     let spacing = 0.01;
     let (mut simulation, series, profile) = run_tank(spacing, 3.0, None);
     report_profile(spacing, &profile);
 
-    let bottom = series
-        .mean_between("bottom_pressure_pa", 2.0, 3.01)
-        .unwrap();
-    let exact = RHO_G * (DEPTH_M - 0.02);
-    println!(
-        "bottom_pressure_pa: {bottom:.1} Pa against {exact:.1} Pa ({:+.1} %)",
-        (bottom / exact - 1.0) * 100.0
-    );
-    assert!(
-        (bottom / exact - 1.0).abs() < 0.10,
-        "bottom pressure {bottom} Pa, expected {exact} Pa ± 10 %"
-    );
+    assert_bottom_pressure_within(&series, 0.10);
 
     // Kinetic energy decays: the last half second holds a small fraction of the first.
     let early = series.mean_between("kinetic_energy_j", 0.0, 0.5).unwrap();
@@ -166,14 +173,7 @@ fn still_tank_pressure_profile_at_20_mm() {
     let spacing = 0.02;
     let (_, series, profile) = run_tank(spacing, 3.0, None);
     report_profile(spacing, &profile);
-    let bottom = series
-        .mean_between("bottom_pressure_pa", 2.0, 3.01)
-        .unwrap();
-    let exact = RHO_G * (DEPTH_M - 0.02);
-    assert!(
-        (bottom / exact - 1.0).abs() < 0.10,
-        "bottom pressure {bottom} Pa, expected {exact} Pa ± 10 %"
-    );
+    assert_bottom_pressure_within(&series, 0.10);
     // Below the top two rows, every probe is within 10 % of rho g (h − y).
     for &(y, p) in profile.iter().filter(|(y, _)| *y < DEPTH_M - 2.0 * spacing) {
         let exact = RHO_G * (DEPTH_M - y);
@@ -224,18 +224,7 @@ fn still_tank_with_the_corrected_gradient_comes_within_3_percent_at_10_mm() {
     let spacing = 0.01;
     let (mut simulation, series, profile) = run_tank(spacing, 3.0, Some(r#"(form: "isotropic")"#));
     report_profile(spacing, &profile);
-    let bottom = series
-        .mean_between("bottom_pressure_pa", 2.0, 3.01)
-        .unwrap();
-    let exact = RHO_G * (DEPTH_M - 0.02);
-    println!(
-        "bottom_pressure_pa: {bottom:.1} Pa against {exact:.1} Pa ({:+.2} %)",
-        (bottom / exact - 1.0) * 100.0
-    );
-    assert!(
-        (bottom / exact - 1.0).abs() < 0.03,
-        "bottom pressure {bottom} Pa, expected {exact} Pa ± 3 %"
-    );
+    assert_bottom_pressure_within(&series, 0.03);
     let fluid = fluid_positions(&mut simulation);
     for &(y, p) in &profile {
         let weight = weight_above(&fluid, spacing, y, 0.10);

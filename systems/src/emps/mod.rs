@@ -130,15 +130,11 @@ pub fn solve_pressure(
         &mut p.pressure,
     );
     match corrected {
-        None => oochi2010_pressure::pressure_acceleration(
+        None => pressure_gradient(
+            p,
             grid,
-            &p.position,
-            &p.role,
-            &p.wall_presence,
-            &p.pressure,
-            emps.gradient_weight,
+            &emps,
             &oochi2010_pressure::ReferenceNormalisation::new(emps.reference.ng0, emps.rest_density),
-            &mut p.pressure_acceleration,
         ),
         Some(mut corrected) => {
             let corrected = &mut *corrected;
@@ -154,19 +150,11 @@ pub fn solve_pressure(
                 corrected.min_eigenvalue,
                 &mut corrected.matrices,
             );
-            oochi2010_pressure::pressure_acceleration(
-                grid,
-                &p.position,
-                &p.role,
-                &p.wall_presence,
-                &p.pressure,
-                emps.gradient_weight,
-                &khayyer_gotoh2011_gradient::CorrectiveNormalisation {
-                    matrices: &corrected.matrices,
-                    rest_density: emps.rest_density,
-                },
-                &mut p.pressure_acceleration,
-            );
+            let normalisation = khayyer_gotoh2011_gradient::CorrectiveNormalisation {
+                matrices: &corrected.matrices,
+                rest_density: emps.rest_density,
+            };
+            pressure_gradient(p, grid, &emps, &normalisation);
         }
     }
     oochi2010_time_step::correct(
@@ -174,6 +162,25 @@ pub fn solve_pressure(
         clock.dt_s,
         &mut p.velocity,
         &mut p.position,
+    );
+}
+
+/// Eq. 11 under `normalisation` into the pressure acceleration of every particle.
+fn pressure_gradient<N: oochi2010_pressure::GradientNormalisation>(
+    p: &mut ParticleBuffers,
+    grid: &crate::neighbors::CellGrid,
+    emps: &EmpsParameters,
+    normalisation: &N,
+) {
+    oochi2010_pressure::pressure_acceleration(
+        grid,
+        &p.position,
+        &p.role,
+        &p.wall_presence,
+        &p.pressure,
+        emps.gradient_weight,
+        normalisation,
+        &mut p.pressure_acceleration,
     );
 }
 
