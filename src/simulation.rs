@@ -105,6 +105,10 @@ impl Simulation {
             text: source.text.clone(),
         });
         spawn_particles(&mut world, &particles);
+        let initial_counts = Phase::ALL.map(|p| particles.count(p));
+        // The generated particles now live in the World: free them before the
+        // buffers and the grid are built, which is when the heap peaks.
+        drop(particles);
         let mut prepare = new_schedule(ScheduleKind::Prepare);
         let mut step = new_schedule(ScheduleKind::Step);
         let mut observe = new_schedule(ScheduleKind::Observe);
@@ -143,7 +147,6 @@ impl Simulation {
             }
         }
         prepare.run(&mut world);
-        let initial_counts = Phase::ALL.map(|p| particles.count(p));
         Ok(Self {
             world,
             prepare,

@@ -96,13 +96,14 @@ pub struct CellGrid {
     cells_y: usize,
     /// `cell_start[c]..cell_start[c + 1]` are the (sorted) particles of cell `c`.
     cell_start: Vec<u32>,
-    /// Positions at build time (sorted order), for the staleness test.
-    built_at: Vec<Vector>,
+    /// Positions at build time (sorted order), for the staleness test. Single
+    /// precision: its rounding (1e-7 m in a domain of metres) is a ten-thousandth of a
+    /// skin of 0.3 l0 at l0 = 1 mm, and it saves 8 bytes per particle.
+    built_at: Vec<glam::Vec2>,
     /// Sort permutation of the last build: sorted slot `k` held old slot `order[k]`.
     order: Vec<u32>,
-    /// Scratch of the counting sort.
+    /// Scratch of the counting sort: each particle's cell.
     key: Vec<u32>,
-    cursor: Vec<u32>,
 }
 
 impl CellGrid {
@@ -128,7 +129,6 @@ impl CellGrid {
             built_at: Vec::new(),
             order: Vec::new(),
             key: Vec::new(),
-            cursor: Vec::new(),
         }
     }
 
@@ -183,18 +183,21 @@ impl CellGrid {
         for c in 0..cells {
             self.cell_start[c + 1] += self.cell_start[c];
         }
-        self.cursor.clear();
-        self.cursor.extend_from_slice(&self.cell_start[..cells]);
         self.order.clear();
         self.order.resize(n, 0);
         self.built_at.clear();
-        self.built_at.resize(n, Vector::ZERO);
+        self.built_at.resize(n, glam::Vec2::ZERO);
+        // `cell_start[k]` is cell k's fill cursor (no separate array: the grid has
+        // several cells per particle), and ends at the start of cell k + 1 ...
         for (old, &k) in self.key.iter().enumerate() {
-            let slot = self.cursor[k as usize] as usize;
-            self.cursor[k as usize] += 1;
+            let slot = self.cell_start[k as usize] as usize;
+            self.cell_start[k as usize] += 1;
             self.order[slot] = old as u32;
-            self.built_at[slot] = positions[old];
+            self.built_at[slot] = positions[old].as_vec2();
         }
+        // ... so one shift restores the starts.
+        self.cell_start.copy_within(0..cells, 1);
+        self.cell_start[0] = 0;
         &self.order
     }
 
@@ -208,7 +211,7 @@ impl CellGrid {
         positions
             .iter()
             .zip(&self.built_at)
-            .any(|(p, b)| (*p - *b).length_squared() > limit)
+            .any(|(p, b)| (*p - b.as_dvec2()).length_squared() > limit)
     }
 
     /// Calls `visit(j, x_j − x_i, |x_j − x_i|)` for every particle `j ≠ i` strictly

@@ -294,21 +294,22 @@ impl ParticleBuffers {
     /// entities' slots.
     pub fn permute(&mut self, order: &[u32]) {
         assert_eq!(order.len(), self.len(), "permutation of the wrong length");
-        permute(&mut self.entity, order);
-        permute(&mut self.id, order);
-        permute(&mut self.phase, order);
-        permute(&mut self.role, order);
-        permute(&mut self.density_scale, order);
-        permute(&mut self.wall_presence, order);
-        permute(&mut self.bed_bound, order);
-        permute(&mut self.position, order);
-        permute(&mut self.velocity, order);
-        permute(&mut self.angular_velocity, order);
-        permute(&mut self.acceleration, order);
-        permute(&mut self.number_density, order);
-        permute(&mut self.pressure, order);
-        permute(&mut self.pressure_acceleration, order);
-        permute(&mut self.nearest_neighbor, order);
+        let mut done = vec![false; order.len()];
+        permute_in_place(&mut self.entity, order, &mut done);
+        permute_in_place(&mut self.id, order, &mut done);
+        permute_in_place(&mut self.phase, order, &mut done);
+        permute_in_place(&mut self.role, order, &mut done);
+        permute_in_place(&mut self.density_scale, order, &mut done);
+        permute_in_place(&mut self.wall_presence, order, &mut done);
+        permute_in_place(&mut self.bed_bound, order, &mut done);
+        permute_in_place(&mut self.position, order, &mut done);
+        permute_in_place(&mut self.velocity, order, &mut done);
+        permute_in_place(&mut self.angular_velocity, order, &mut done);
+        permute_in_place(&mut self.acceleration, order, &mut done);
+        permute_in_place(&mut self.number_density, order, &mut done);
+        permute_in_place(&mut self.pressure, order, &mut done);
+        permute_in_place(&mut self.pressure_acceleration, order, &mut done);
+        permute_in_place(&mut self.nearest_neighbor, order, &mut done);
         let remap = self
             .slot_remap
             .get_or_insert_with(|| (0..order.len() as u32).collect());
@@ -328,16 +329,49 @@ impl ParticleBuffers {
     }
 }
 
-/// Gathers `column[order[k]]` into slot `k`. Re-sorts happen every few steps, not per
-/// pair or per particle, so one allocation per column and re-sort is acceptable.
-fn permute<T: Copy>(column: &mut Vec<T>, order: &[u32]) {
-    let sorted: Vec<T> = order.iter().map(|&k| column[k as usize]).collect();
-    *column = sorted;
+/// Gathers `column[order[k]]` into slot `k`, in place, cycle by cycle: a copy of the
+/// column would be the step's heap peak. `done` (one flag per slot, any content) is
+/// scratch.
+fn permute_in_place<T: Copy>(column: &mut [T], order: &[u32], done: &mut [bool]) {
+    done.fill(false);
+    for start in 0..column.len() {
+        if done[start] {
+            continue;
+        }
+        let first = column[start];
+        let mut k = start;
+        loop {
+            done[k] = true;
+            let source = order[k] as usize;
+            if source == start {
+                column[k] = first;
+                break;
+            }
+            column[k] = column[source];
+            k = source;
+        }
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_in_place_permutation_is_the_gather() {
+        let n = 1000;
+        // k -> (37 k + 11) mod n: a permutation (37 and 1000 are coprime).
+        let order: Vec<u32> = (0..n).map(|k| ((k * 37 + 11) % n) as u32).collect();
+        let column: Vec<f64> = (0..n).map(|k| k as f64 * 0.5).collect();
+        let expected: Vec<f64> = order.iter().map(|&k| column[k as usize]).collect();
+        let mut permuted = column.clone();
+        let mut done = vec![true; n];
+        permute_in_place(&mut permuted, &order, &mut done);
+        assert_eq!(permuted, expected);
+        let identity: Vec<u32> = (0..n as u32).collect();
+        permute_in_place(&mut permuted, &identity, &mut done);
+        assert_eq!(permuted, expected);
+    }
 
     #[test]
     fn permutations_compose_into_the_slot_remap() {

@@ -164,15 +164,22 @@ fn scene(name: &str) -> std::path::PathBuf {
         .join(name)
 }
 
+/// Heap of one benchmark (bytes): the peak over build and run, and what is live at
+/// the end of the run (the simulation's working set).
+struct Heap {
+    peak: usize,
+    live: usize,
+}
+
 /// Builds a scene with `overrides` inside a pool of `threads`, runs `run` on it, and
-/// returns its result with the peak heap (bytes) over build and run.
+/// returns its result with its heap.
 fn measured<T: Send>(
     threads: usize,
     scene_name: &str,
     overrides: Vec<String>,
     edit: impl FnOnce(&mut Scene) + Send,
     run: impl FnOnce(&mut Simulation) -> T + Send,
-) -> anyhow::Result<(T, usize)> {
+) -> anyhow::Result<(T, Heap)> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()?;
@@ -184,15 +191,19 @@ fn measured<T: Send>(
         edit(&mut source.scene);
         let mut simulation = Simulation::new(source, &Registry::with_builtin_effects())?;
         let result = run(&mut simulation);
-        Ok((result, PEAK.load(Ordering::Relaxed).saturating_sub(base)))
+        let heap = Heap {
+            peak: PEAK.load(Ordering::Relaxed).saturating_sub(base),
+            live: LIVE.load(Ordering::Relaxed).saturating_sub(base),
+        };
+        Ok((result, heap))
     })
 }
 
 fn dam_break(args: &Args) -> anyhow::Result<()> {
     println!(
-        "| fluid particles | all particles | threads | steps | ms/step | particle-steps/s (all) | fluid particle-steps/s | peak bytes/particle |"
+        "| fluid particles | all particles | threads | steps | ms/step | particle-steps/s (all) | fluid particle-steps/s | peak bytes/particle | live bytes/particle |"
     );
-    println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for &target in &args.sizes {
         // The column holds (L/l0) × (2L/l0) particles.
         let per_width = (target as f64 / 2.0).sqrt().round();
@@ -204,7 +215,7 @@ fn dam_break(args: &Args) -> anyhow::Result<()> {
                 format!("numerics.time_step_s={dt}"),
             ];
             let steps = args.steps;
-            let ((seconds, all, fluid), peak) = measured(
+            let ((seconds, all, fluid), heap) = measured(
                 threads,
                 "dam_break.ron",
                 overrides,
@@ -225,11 +236,12 @@ fn dam_break(args: &Args) -> anyhow::Result<()> {
                 },
             )?;
             println!(
-                "| {fluid} | {all} | {threads} | {steps} | {:.3} | {:.3e} | {:.3e} | {:.0} |",
+                "| {fluid} | {all} | {threads} | {steps} | {:.3} | {:.3e} | {:.3e} | {:.0} | {:.0} |",
                 seconds * 1e3 / steps as f64,
                 all as f64 * steps as f64 / seconds,
                 fluid as f64 * steps as f64 / seconds,
-                peak as f64 / all as f64
+                heap.peak as f64 / all as f64,
+                heap.live as f64 / all as f64
             );
         }
     }
@@ -244,7 +256,7 @@ fn weir(args: &Args) -> anyhow::Result<()> {
     println!("|---:|---:|---:|---:|---:|---:|---|");
     for &threads in &args.threads {
         let steps = args.steps;
-        let ((seconds, particles, stages), peak) = measured(
+        let ((seconds, particles, stages), heap) = measured(
             threads,
             "weir_case1.ron",
             Vec::new(),
@@ -276,7 +288,7 @@ fn weir(args: &Args) -> anyhow::Result<()> {
             "| {particles:.0} | {threads} | {steps} | {:.3} | {:.3e} | {:.0} | {stages} |",
             seconds * 1e3 / steps as f64,
             particles * steps as f64 / seconds,
-            peak as f64 / particles
+            heap.peak as f64 / particles
         );
     }
     Ok(())
@@ -298,7 +310,7 @@ fn sand_pile(args: &Args) -> anyhow::Result<()> {
                 format!("numerics.time_step_s={}", 2.0 * diameter * 1e-2),
             ];
             let steps = args.steps;
-            let ((seconds, grains, substeps, evaluations, all), peak) = measured(
+            let ((seconds, grains, substeps, evaluations, all), heap) = measured(
                 threads,
                 "sand_pile.ron",
                 overrides,
@@ -334,7 +346,7 @@ fn sand_pile(args: &Args) -> anyhow::Result<()> {
                 seconds * 1e3 / steps as f64,
                 (grains * steps * substeps) as f64 / seconds,
                 evaluations as f64 / seconds,
-                peak as f64 / all as f64
+                heap.peak as f64 / all as f64
             );
         }
     }
