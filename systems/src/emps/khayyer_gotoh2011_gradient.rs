@@ -19,11 +19,13 @@
 //! where the neighbourhood is also isotropic. Both keep the repulsive `(P_i + P_j)` of
 //! eq. 11 that holds particles apart (the difference form `P_j − P_i` lets them pair).
 //!
-//! What the still tank shows (tests/hydrostatic.rs): the isotropic form settles to
-//! `ρ g h` within a fraction of a per cent. The matrix form removes the shear rigidity
-//! that the packing's anisotropy gives eq. 11 as well, so nothing but the (tiny)
-//! viscosity damps the start-up motion: its mean pressure is as close, but it wanders
-//! by a few per cent for seconds.
+//! What the still tank shows (tests/hydrostatic.rs,
+//! tools/studies/still_tank_gradient.ron): the isotropic form settles to `ρ g h` within
+//! a fraction of a per cent. The matrix form removes the shear rigidity that the
+//! packing's anisotropy gives eq. 11 as well, so nothing but the (tiny) viscosity damps
+//! the start-up motion: at an instant its pressure through the depth is within 1–2 % of
+//! `ρ g h`, but the bottom probe's mean over a second wanders by a few per cent for
+//! seconds (3.9 % low over 2–3 s).
 //!
 //! Where `A_i` is nearly singular (the free surface, a splash, a lone particle) its
 //! inverse would amplify a one-sided sum; there `L_i` falls back to eq. 11's `d/ng0`.
