@@ -51,7 +51,7 @@ pub fn smaller_eigenvalue(m: Matrix) -> Real {
 }
 
 /// Which part of the corrective matrix normalises the gradient.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum CorrectionForm {
     /// `L_i = (d / tr A_i) d/ng0 I`: the local `ng_i` in place of `ng0`.
     Isotropic,

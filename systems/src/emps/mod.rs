@@ -52,7 +52,8 @@ pub struct EmpsParameters {
 pub struct CorrectedGradient {
     /// The full corrective matrix or its isotropic part.
     pub form: khayyer_gotoh2011_gradient::CorrectionForm,
-    /// Smallest eigenvalue of the corrective matrix `A_i` that is inverted (1).
+    /// Smallest eigenvalue of the corrective matrix `A_i` for which the correction
+    /// applies (1).
     pub min_eigenvalue: Real,
     /// `L_i` of every particle, in sorted order.
     pub matrices: Vec<Matrix>,
