@@ -138,7 +138,7 @@ impl Plugin for CorrectedPressureGradientEffect {
         "corrected_pressure_gradient"
     }
     fn summary(&self) -> &'static str {
-        "pressure gradient with the corrective matrix of Khayyer & Gotoh (2011), first-order consistent (eq. 11 corrected)"
+        "eq. 11 normalised by the corrective matrix of Khayyer & Gotoh (2011): its isotropic part (default) or the full matrix (first-order consistent)"
     }
     fn requires(&self) -> &'static [&'static str] {
         &["emps_pressure"]
