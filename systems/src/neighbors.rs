@@ -18,11 +18,20 @@
 //! Cell coordinates are clamped to the grid, so particles outside the domain still
 //! find their neighbours (clamping never separates two cells by more than one).
 //!
+//! After each build and re-sort, [`CellGrid::build_lists`] records for every particle
+//! its Verlet list: the slots within `re_max + skin`, ascending. Particle queries read
+//! that list instead of scanning the cells, which was most of the cost of a pair pass;
+//! the list and the cell scan visit the same neighbours in the same order, so results
+//! do not depend on which one answers.
+//!
 //! [`CellGrid::for_each_neighbor`] is the single neighbour-iteration primitive of the
 //! engine: every model's pair loop goes through it.
 
 use bevy_ecs::prelude::*;
 
+use rayon::prelude::*;
+
+use crate::parallel::MIN_PARTICLES_PER_TASK;
 use crate::particles::ParticleBuffers;
 use crate::real::{Real, Vector};
 
@@ -61,6 +70,7 @@ pub fn refresh_neighbor_grid(
     }
     let order = neighbors.grid.build(&particles.position);
     particles.permute(order);
+    neighbors.grid.build_lists(&particles.position);
     neighbors.force_rebuild = false;
     neighbors.builds += 1;
     true
@@ -85,8 +95,9 @@ pub fn is_within(offset: Vector, radius: Real) -> bool {
 /// closer to the query disc, at the cost of more rows to visit.
 pub const CELLS_PER_REACH: usize = 2;
 
-/// Rows that a query at the largest reach spans: at most `2 CELLS_PER_REACH + 1`.
-const MAX_ROWS: usize = 2 * CELLS_PER_REACH + 1;
+/// Rows that a scan spans: `2 CELLS_PER_REACH + 1` at the lists' reach of exactly
+/// `CELLS_PER_REACH` cells, one more for its rounding.
+const MAX_ROWS: usize = 2 * CELLS_PER_REACH + 2;
 
 /// Uniform cell grid over a rectangular domain, rebuilt by counting sort.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -107,6 +118,14 @@ pub struct CellGrid {
     order: Vec<u32>,
     /// Scratch of the counting sort: each particle's cell.
     key: Vec<u32>,
+    /// Verlet lists ([`Self::build_lists`]): the neighbours of sorted particle `i` are
+    /// `list[list_start[i]..list_start[i + 1]]`. Empty until built for the current
+    /// order (and after a checkpoint is read back): queries then scan the cells.
+    #[serde(skip)]
+    list_start: Vec<u32>,
+    /// Slots of the Verlet lists, ascending within each particle's list.
+    #[serde(skip)]
+    list: Vec<u32>,
 }
 
 impl CellGrid {
@@ -132,6 +151,8 @@ impl CellGrid {
             built_at: Vec::new(),
             order: Vec::new(),
             key: Vec::new(),
+            list_start: Vec::new(),
+            list: Vec::new(),
         }
     }
 
@@ -170,6 +191,8 @@ impl CellGrid {
     /// before querying. Stable: particles of one cell keep their relative order.
     pub fn build(&mut self, positions: &[Vector]) -> &[u32] {
         let n = positions.len();
+        // The slots change: the lists of the previous order are void.
+        self.list_start.clear();
         let cells = self.cells_x * self.cells_y;
         let mut key = std::mem::take(&mut self.key);
         key.clear();
@@ -217,6 +240,88 @@ impl CellGrid {
             .any(|(p, b)| (*p - b.as_dvec2()).length_squared() > limit)
     }
 
+    /// Builds the Verlet lists of the current order from `positions` (sorted order,
+    /// as at the last [`Self::build`]): for every particle, the slots within
+    /// `max_radius + skin` of it, ascending. While no particle has moved more than
+    /// `skin / 2` since, every pair now closer than `max_radius` is in them, so queries
+    /// read a particle's list instead of scanning its cells: the scan, not the models'
+    /// arithmetic, was most of a pair pass (a density pass on a 40 k lattice: 100 ns
+    /// per particle scanning, 37 from a list). The lists cost 4 bytes per entry,
+    /// about 36 entries per particle at the Laplacian radius.
+    pub fn build_lists(&mut self, positions: &[Vector]) {
+        let n = positions.len();
+        debug_assert_eq!(n, self.built_at.len(), "lists follow a build");
+        let radius = self.max_radius + self.skin;
+        let mut list_start = std::mem::take(&mut self.list_start);
+        let mut list = std::mem::take(&mut self.list);
+        list_start.clear();
+        list_start.resize(n + 1, 0);
+        let grid = &*self;
+        list_start[1..]
+            .par_iter_mut()
+            .with_min_len(MIN_PARTICLES_PER_TASK)
+            .enumerate()
+            .for_each(|(i, count)| {
+                let mut listed = 0;
+                grid.for_each_listed(positions, i, radius, |_| listed += 1);
+                *count = listed;
+            });
+        let mut total: u64 = 0;
+        for start in list_start.iter_mut() {
+            total += u64::from(*start);
+            *start = u32::try_from(total).unwrap_or(u32::MAX);
+        }
+        if total >= u64::from(u32::MAX) {
+            // Too many pairs to index with 32 bits: scan the cells instead.
+            list_start.clear();
+            self.list_start = list_start;
+            self.list = list;
+            return;
+        }
+        list.clear();
+        list.resize(total as usize, 0);
+        // Each task fills the lists of a fixed block of particles: a contiguous piece.
+        let mut pieces = Vec::with_capacity(n.div_ceil(MIN_PARTICLES_PER_TASK));
+        let mut rest = &mut list[..];
+        for first in (0..n).step_by(MIN_PARTICLES_PER_TASK) {
+            let last = (first + MIN_PARTICLES_PER_TASK).min(n);
+            let length = (list_start[last] - list_start[first]) as usize;
+            let (piece, tail) = rest.split_at_mut(length);
+            pieces.push((first..last, piece));
+            rest = tail;
+        }
+        pieces.into_par_iter().for_each(|(block, piece)| {
+            let mut at = 0;
+            for i in block {
+                grid.for_each_listed(positions, i, radius, |j| {
+                    piece[at] = j;
+                    at += 1;
+                });
+            }
+        });
+        self.list_start = list_start;
+        self.list = list;
+    }
+
+    /// Calls `add(j)` for every slot `j ≠ i` within `radius` of particle `i` at the
+    /// build-time `positions`, ascending.
+    #[inline]
+    fn for_each_listed(
+        &self,
+        positions: &[Vector],
+        i: usize,
+        radius: Real,
+        mut add: impl FnMut(u32),
+    ) {
+        let xi = positions[i];
+        // The cells were sorted from these very positions: no displacement margin.
+        self.scan_disc(xi, radius - 0.5 * self.skin, |j| {
+            if j != i && is_within(positions[j] - xi, radius) {
+                add(j as u32);
+            }
+        });
+    }
+
     /// Calls `visit(j, x_j − x_i, |x_j − x_i|)` for every particle `j ≠ i` strictly
     /// within `radius` (m) of sorted particle `i`, in a fixed order (cell by cell,
     /// then by slot), so that any sum over neighbours is reproducible.
@@ -230,12 +335,21 @@ impl CellGrid {
     ) {
         debug_assert!(radius <= self.max_radius() * (1.0 + 1e-12));
         let xi = positions[i];
-        self.scan_disc(xi, radius, |j| {
+        let mut visit_within = |j: usize| {
             let offset = positions[j] - xi;
             if j != i && is_within(offset, radius) {
                 visit(j, offset, offset.length());
             }
-        });
+        };
+        // Both paths visit the same slots in the same (ascending) order.
+        if self.list_start.len() == positions.len() + 1 {
+            let listed = self.list_start[i] as usize..self.list_start[i + 1] as usize;
+            for &j in &self.list[listed] {
+                visit_within(j as usize);
+            }
+        } else {
+            self.scan_disc(xi, radius, visit_within);
+        }
     }
 
     /// Calls `visit(j, x_j − point, |x_j − point|)` for every particle strictly within
@@ -277,7 +391,10 @@ impl CellGrid {
         // quarter of a density pass).
         let mut runs = [(0u32, 0u32); MAX_ROWS];
         let rows = last_row - first_row + 1;
-        debug_assert!(rows <= MAX_ROWS, "a query reaches past the grid's largest radius");
+        debug_assert!(
+            rows <= MAX_ROWS,
+            "a query reaches past the grid's largest radius"
+        );
         let rows = rows.min(MAX_ROWS);
         for (k, run) in runs[..rows].iter_mut().enumerate() {
             let row = first_row + k;
@@ -393,6 +510,50 @@ mod tests {
         }
         pos[7] += Vector::new(0.6 * skin, 0.0);
         assert!(grid.is_stale(&pos));
+    }
+
+    /// Visits in the order they come (the lists' order must be the scan's).
+    fn visited(
+        grid: &CellGrid,
+        pos: &[Vector],
+        i: usize,
+        radius: Real,
+    ) -> Vec<(usize, Vector, Real)> {
+        let mut found = Vec::new();
+        grid.for_each_neighbor(pos, i, radius, |j, offset, r| found.push((j, offset, r)));
+        found
+    }
+
+    #[test]
+    fn verlet_lists_visit_what_the_cell_scan_visits_in_the_same_order() {
+        let (radius, skin) = (0.02, 0.004);
+        let pos = cloud(2000, 0.25);
+        let mut grid = CellGrid::new(Vector::ZERO, Vector::splat(0.25), radius, skin);
+        let mut pos = sorted(&mut grid, &pos);
+        let scanned = grid.clone();
+        grid.build_lists(&pos);
+        assert!(!grid.list_start.is_empty(), "lists built");
+        // Within half the skin of the build, at the full and at a smaller radius.
+        for (k, p) in pos.iter_mut().enumerate() {
+            let angle = k as Real * 2.399;
+            *p += Vector::new(angle.cos(), angle.sin()) * (0.499 * skin);
+        }
+        assert!(!grid.is_stale(&pos));
+        for query in [radius, 0.6 * radius] {
+            for i in 0..pos.len() {
+                let listed = visited(&grid, &pos, i, query);
+                assert_eq!(listed, visited(&scanned, &pos, i, query));
+                let slots: Vec<usize> = listed.iter().map(|v| v.0).collect();
+                assert_eq!(
+                    slots,
+                    naive_neighbors(&pos, i, query),
+                    "ascending, complete"
+                );
+            }
+        }
+        // A new sort voids the lists: queries scan again.
+        grid.build(&pos);
+        assert!(grid.list_start.is_empty());
     }
 
     #[test]
