@@ -335,20 +335,16 @@ impl CellGrid {
     ) {
         debug_assert!(radius <= self.max_radius() * (1.0 + 1e-12));
         let xi = positions[i];
-        let mut visit_within = |j: usize| {
-            let offset = positions[j] - xi;
-            if j != i && is_within(offset, radius) {
-                visit(j, offset, offset.length());
-            }
-        };
         // Both paths visit the same slots in the same (ascending) order.
         if self.list_start.len() == positions.len() + 1 {
             let listed = self.list_start[i] as usize..self.list_start[i + 1] as usize;
             for &j in &self.list[listed] {
-                visit_within(j as usize);
+                visit_if_within(positions, i, xi, radius, j as usize, &mut visit);
             }
         } else {
-            self.scan_disc(xi, radius, visit_within);
+            self.scan_disc(xi, radius, |j| {
+                visit_if_within(positions, i, xi, radius, j, &mut visit);
+            });
         }
     }
 
@@ -417,6 +413,24 @@ impl CellGrid {
                 visit(j);
             }
         }
+    }
+}
+
+/// Calls `visit(j, x_j − x_i, |x_j − x_i|)` if slot `j` is not `i` and lies within
+/// `radius` of `xi` (a function rather than a closure, so that both query paths
+/// inline it).
+#[inline(always)]
+fn visit_if_within(
+    positions: &[Vector],
+    i: usize,
+    xi: Vector,
+    radius: Real,
+    j: usize,
+    visit: &mut impl FnMut(usize, Vector, Real),
+) {
+    let offset = positions[j] - xi;
+    if j != i && is_within(offset, radius) {
+        visit(j, offset, offset.length());
     }
 }
 

@@ -275,6 +275,23 @@ impl DemState {
 /// `(unit normal from the grain towards the wall, overlap, partner id)`.
 #[inline]
 pub fn wall_contact(p: Vector, r: Real, k: usize, s: &WallSegment) -> Option<(Vector, Real, u32)> {
+    // A contact puts the centre within `r` of the segment, so inside its bounding box
+    // grown by `r`: most segments of a wall are culled here, before the root and
+    // divisions below (grown a little more, so that rounding never culls a contact
+    // that the exact test finds).
+    let reach = r * (1.0 + 1e-9);
+    if p.x + reach < s.a.x.min(s.b.x)
+        || p.x - reach > s.a.x.max(s.b.x)
+        || p.y + reach < s.a.y.min(s.b.y)
+        || p.y - reach > s.a.y.max(s.b.y)
+    {
+        return None;
+    }
+    segment_contact(p, r, k, s)
+}
+
+/// [`wall_contact`] without the bounding-box cull: the exact test.
+fn segment_contact(p: Vector, r: Real, k: usize, s: &WallSegment) -> Option<(Vector, Real, u32)> {
     let ab = s.b - s.a;
     let length = ab.length();
     let t = (p - s.a).dot(ab) / (length * length);
@@ -599,6 +616,42 @@ fn distance_to_segment(p: Vector, a: Vector, b: Vector) -> Real {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_bounding_box_cull_never_drops_a_contact() {
+        // Sloped and axis-aligned segments, both vertex kinds; points on a fine grid
+        // around them, including the ones whose contact is just at `r`.
+        let segments = [
+            WallSegment {
+                a: Vector::new(0.0, 0.0),
+                b: Vector::new(0.1, 0.03),
+                start_vertex: true,
+            },
+            WallSegment {
+                a: Vector::new(0.1, 0.03),
+                b: Vector::new(0.1, -0.05),
+                start_vertex: false,
+            },
+            WallSegment {
+                a: Vector::new(0.2, 0.0),
+                b: Vector::new(0.0, 0.0),
+                start_vertex: true,
+            },
+        ];
+        let r = 0.0025;
+        let mut contacts = 0;
+        for (k, segment) in segments.iter().enumerate() {
+            for ix in -40..=240 {
+                for iy in -120..=80 {
+                    let p = Vector::new(ix as Real, iy as Real) * 1.0e-3 * 0.999;
+                    let culled = wall_contact(p, r, k, segment);
+                    assert_eq!(culled, segment_contact(p, r, k, segment), "{p} {k}");
+                    contacts += culled.is_some() as usize;
+                }
+            }
+        }
+        assert!(contacts > 500, "the grid reaches the contacts ({contacts})");
+    }
 
     #[test]
     fn sphere_mass_and_inertia() {
