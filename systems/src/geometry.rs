@@ -63,13 +63,28 @@ pub fn depth_behind_polyline(polyline: &[Vector], p: Vector) -> Option<Real> {
 /// pit under a slope). Beyond the free ends of the polyline is the open side: a wall
 /// has no solid past its ends.
 pub fn signed_distance_to_polyline(polyline: &[Vector], p: Vector) -> Real {
+    signed_distance_to_polyline_within(polyline, p, Real::INFINITY)
+}
+
+/// [`signed_distance_to_polyline`] where it is shorter than `limit` (m), else `limit`:
+/// segments that cannot come closer than `limit`, or than the closest one found so
+/// far, are skipped on their bounding box alone, before the division and root of the
+/// exact distance.
+pub fn signed_distance_to_polyline_within(polyline: &[Vector], p: Vector, limit: Real) -> Real {
     let left_normal = |a: Vector, b: Vector| {
         let ab = (b - a).normalize_or_zero();
         Vector::new(-ab.y, ab.x)
     };
-    let mut best = (Real::INFINITY, 1.0);
+    let mut best = (limit, 1.0);
     for (k, seg) in polyline.windows(2).enumerate() {
         let (a, b) = (seg[0], seg[1]);
+        // The box's distance is a lower bound of the segment's; the margin keeps a
+        // rounding of either from skipping a segment that the exact test keeps.
+        let below = (a.x.min(b.x) - p.x).max(p.x - a.x.max(b.x)).max(0.0);
+        let beside = (a.y.min(b.y) - p.y).max(p.y - a.y.max(b.y)).max(0.0);
+        if below * below + beside * beside > best.0 * best.0 * (1.0 + 1e-9) {
+            continue;
+        }
         let ab = b - a;
         let len2 = ab.length_squared();
         if len2 == 0.0 {
@@ -203,6 +218,35 @@ pub fn bounding_box(points: &[Vector]) -> (Vector, Vector) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_limited_distance_is_the_distance_below_its_limit() {
+        // A weir-like wall: floor, vertical face, crest, slope down, floor.
+        let wall = [
+            v(-0.1, 0.0),
+            v(0.0, 0.0),
+            v(0.0, 0.05),
+            v(0.02, 0.05),
+            v(0.08, -0.03),
+            v(0.2, -0.03),
+        ];
+        let limit = 0.01;
+        let mut near = 0;
+        for ix in -130..=230 {
+            for iy in -70..=80 {
+                let p = v(ix as Real, iy as Real) * 1.0e-3 * 0.9993;
+                let exact = signed_distance_to_polyline(&wall, p);
+                let limited = signed_distance_to_polyline_within(&wall, p, limit);
+                if exact.abs() < limit {
+                    assert_eq!(limited, exact, "{p}");
+                    near += 1;
+                } else {
+                    assert_eq!(limited, limit, "{p}");
+                }
+            }
+        }
+        assert!(near > 1000, "points near the wall: {near}");
+    }
 
     fn v(x: Real, y: Real) -> Vector {
         Vector::new(x, y)

@@ -16,7 +16,7 @@ use serde::Serialize;
 
 use crate::clock::StepClock;
 use crate::components::Phase;
-use crate::geometry::signed_distance_to_polyline;
+use crate::geometry::{signed_distance_to_polyline, signed_distance_to_polyline_within};
 use crate::neighbors::{CellGrid, NeighborGrid, refresh_neighbor_grid};
 use crate::parallel::arg_max;
 use crate::particles::{FluidRole, ParticleBuffers};
@@ -175,7 +175,7 @@ pub fn deepest_wall_penetration(
         }
         walls
             .iter()
-            .map(|wall| -signed_distance_to_polyline(wall, position[i]))
+            .map(|wall| -signed_distance_to_polyline_within(wall, position[i], 2.0 * band))
             .filter(|&d| d <= band)
             .fold(0.0, Real::max)
     };
