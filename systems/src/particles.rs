@@ -6,6 +6,8 @@
 //! buffers are a cache of the `World`, never the other way round: a plug-in that edits
 //! a component between steps sees its edit taken into account.
 
+use std::sync::atomic::AtomicBool;
+
 use bevy_ecs::prelude::*;
 
 use crate::components::{BedBound, BufferSlot, ParticleId, Phase, Position, Pressure, Velocity};
@@ -85,6 +87,11 @@ pub struct ParticleBuffers {
     pub nearest_neighbor: Vec<Real>,
     /// Whether [`Self::nearest_neighbor`] was computed in this step.
     pub nearest_neighbor_is_current: bool,
+    /// Scratch of the number-density pass: walls within the gradient radius of the
+    /// water ([`crate::emps::number_density::number_density_near_water`]). All clear
+    /// between passes, so never permuted nor saved; the pressure stage sizes it.
+    #[serde(skip)]
+    pub wet_wall: Vec<AtomicBool>,
     /// Slot of each gather-time slot after this step's re-sorts (None: no re-sort).
     pub slot_remap: Option<Vec<u32>>,
     /// Set when the particle set changed and the slots must be rebuilt from the World.

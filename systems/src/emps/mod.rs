@@ -111,13 +111,18 @@ pub fn solve_pressure(
     // The predictor moved the fluid: keep the grid exact for the r* evaluation.
     refresh_neighbor_grid(p, &mut neighbors);
     let grid = &neighbors.grid;
-    number_density::number_density(
+    // Scratch that checkpoints do not hold: sized here, after a resume too.
+    let n = p.len();
+    p.wet_wall.resize_with(n, Default::default);
+    number_density::number_density_near_water(
         grid,
         &p.position,
         &p.role,
         &p.density_scale,
         &p.wall_presence,
         emps.density_weight,
+        emps.gradient_weight.re,
+        &p.wet_wall,
         &mut p.number_density,
         &mut p.nearest_neighbor,
     );

@@ -9,6 +9,8 @@
 //! neighbour seen by the water: the stability monitor's clustering criterion then costs
 //! no neighbour scan of its own.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use rayon::prelude::*;
 
 use crate::kernels::{NumberDensityWeight, Weight};
@@ -35,35 +37,205 @@ pub fn number_density(
     number_density: &mut [Real],
     nearest_neighbor: &mut [Real],
 ) {
+    let inputs = Inputs {
+        grid,
+        position,
+        role,
+        density_scale,
+        wall_presence,
+        weight,
+    };
+    for_each_slot(number_density, nearest_neighbor, |i, n, nearest| {
+        (*n, *nearest) = if role[i].carries_pressure() {
+            inputs.density_and_nearest(i, |_, _| {})
+        } else {
+            (0.0, weight.re)
+        };
+    });
+}
+
+/// [`number_density`] where the water needs it: for every fluid particle, and for the
+/// walls (and bed grains) that lie within `gradient_radius` (m) of one, the only
+/// walls whose pressure enters a gradient (eq. 11). The others, most of a bed and of
+/// a weir's walls, get 0 and so no pressure. The fluid particles' pass marks those
+/// walls in `wet` (flags set only, so the set does not depend on the threads) and the
+/// walls' pass clears the marks again. Where `gradient_radius` exceeds the density
+/// radius the marks would miss walls: every wall is then computed.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a model over slices names each input"
+)]
+pub fn number_density_near_water(
+    grid: &CellGrid,
+    position: &[Vector],
+    role: &[FluidRole],
+    density_scale: &[Real],
+    wall_presence: &[Real],
+    weight: NumberDensityWeight,
+    gradient_radius: Real,
+    wet: &[AtomicBool],
+    number_density: &mut [Real],
+    nearest_neighbor: &mut [Real],
+) {
+    let inputs = Inputs {
+        grid,
+        position,
+        role,
+        density_scale,
+        wall_presence,
+        weight,
+    };
+    let marks = gradient_radius <= weight.re;
+    for_each_slot(number_density, nearest_neighbor, |i, n, nearest| {
+        if role[i] == FluidRole::Fluid {
+            (*n, *nearest) = inputs.density_and_nearest(i, |j, r| {
+                if marks && r < gradient_radius && role[j] == FluidRole::Wall {
+                    wet[j].store(true, Ordering::Relaxed);
+                }
+            });
+        }
+    });
+    for_each_slot(number_density, nearest_neighbor, |i, n, nearest| {
+        if role[i] == FluidRole::Wall && (!marks || wet[i].swap(false, Ordering::Relaxed)) {
+            (*n, *nearest) = inputs.density_and_nearest(i, |_, _| {});
+        } else if role[i] != FluidRole::Fluid {
+            (*n, *nearest) = (0.0, weight.re);
+        }
+    });
+}
+
+/// What a particle's number density reads.
+struct Inputs<'a> {
+    grid: &'a CellGrid,
+    position: &'a [Vector],
+    role: &'a [FluidRole],
+    density_scale: &'a [Real],
+    wall_presence: &'a [Real],
+    weight: NumberDensityWeight,
+}
+
+impl Inputs<'_> {
+    /// Eq. 8 at slot `i`, and its nearest neighbour seen by the water (fluid only);
+    /// `seen(j, r)` is called with every neighbour.
+    #[inline(always)]
+    fn density_and_nearest(&self, i: usize, mut seen: impl FnMut(usize, Real)) -> (Real, Real) {
+        let (role, weight) = (self.role, self.weight);
+        let is_fluid = role[i] == FluidRole::Fluid;
+        let (mut n, mut nearest) = (0.0, weight.re);
+        self.grid
+            .for_each_neighbor(self.position, i, weight.re, |j, _, r| {
+                if role[j].counts_in_number_density() {
+                    n += self.density_scale[j] * weight.weight(r);
+                    // A re-deposited grain still growing into the bed is not yet a
+                    // wall: the water it displaces is moving aside.
+                    if is_fluid && self.wall_presence[j] == 1.0 {
+                        nearest = nearest.min(r);
+                    }
+                }
+                seen(j, r);
+            });
+        (n, nearest)
+    }
+}
+
+/// Calls `write(i, n_i, nearest_i)` for every slot, in parallel.
+fn for_each_slot(
+    number_density: &mut [Real],
+    nearest_neighbor: &mut [Real],
+    write: impl Fn(usize, &mut Real, &mut Real) + Sync,
+) {
     number_density
         .par_iter_mut()
         .zip(nearest_neighbor.par_iter_mut())
         .with_min_len(MIN_PARTICLES_PER_TASK)
         .enumerate()
-        .for_each(|(i, (n, nearest))| {
-            *n = 0.0;
-            *nearest = weight.re;
-            if !role[i].carries_pressure() {
-                return;
-            }
-            let is_fluid = role[i] == FluidRole::Fluid;
-            grid.for_each_neighbor(position, i, weight.re, |j, _, r| {
-                if role[j].counts_in_number_density() {
-                    *n += density_scale[j] * weight.weight(r);
-                    // A re-deposited grain still growing into the bed is not yet a
-                    // wall: the water it displaces is moving aside.
-                    if is_fluid && wall_presence[j] == 1.0 {
-                        *nearest = nearest.min(r);
-                    }
-                }
-            });
-        });
+        .for_each(|(i, (n, nearest))| write(i, n, nearest));
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::emps::reference::square_lattice_sum;
+
+    #[test]
+    fn near_water_pass_skips_only_the_walls_that_no_gradient_reads() {
+        // A wall floor 30 particles long under water over its first 10 only, with
+        // dummy layers below it.
+        let l0 = 0.01;
+        let w = NumberDensityWeight { re: 2.1 * l0 };
+        let gradient_radius = 2.1 * l0;
+        let (mut pos, mut role) = (Vec::new(), Vec::new());
+        for i in 0..30 {
+            for j in -3..6 {
+                let kind = match j {
+                    ..0 => FluidRole::Dummy,
+                    0 => FluidRole::Wall,
+                    _ if i < 10 => FluidRole::Fluid,
+                    _ => continue,
+                };
+                // Slightly compressed water, so that the pressures are not zero.
+                pos.push(Vector::new(i as Real * l0, j as Real * 0.97 * l0));
+                role.push(kind);
+            }
+        }
+        let mut grid = CellGrid::new(Vector::splat(-0.05), Vector::splat(0.35), w.re, 0.003);
+        let order = grid.build(&pos).to_vec();
+        let pos: Vec<Vector> = order.iter().map(|&k| pos[k as usize]).collect();
+        let role: Vec<FluidRole> = order.iter().map(|&k| role[k as usize]).collect();
+        grid.build_lists(&pos);
+        let ones = vec![1.0; pos.len()];
+        let (mut full, mut full_nearest) = (vec![0.0; pos.len()], vec![0.0; pos.len()]);
+        number_density(
+            &grid,
+            &pos,
+            &role,
+            &ones,
+            &ones,
+            w,
+            &mut full,
+            &mut full_nearest,
+        );
+        let wet: Vec<AtomicBool> = (0..pos.len()).map(|_| AtomicBool::new(false)).collect();
+        let (mut near, mut near_nearest) = (vec![9.0; pos.len()], vec![9.0; pos.len()]);
+        number_density_near_water(
+            &grid,
+            &pos,
+            &role,
+            &ones,
+            &ones,
+            w,
+            gradient_radius,
+            &wet,
+            &mut near,
+            &mut near_nearest,
+        );
+        let (mut kept, mut skipped) = (0, 0);
+        for i in 0..pos.len() {
+            let wetted = role[i] == FluidRole::Wall
+                && (0..pos.len()).any(|f| {
+                    role[f] == FluidRole::Fluid && (pos[f] - pos[i]).length() < gradient_radius
+                });
+            if role[i] == FluidRole::Fluid || wetted {
+                assert_eq!(
+                    (near[i], near_nearest[i]),
+                    (full[i], full_nearest[i]),
+                    "slot {i}"
+                );
+                kept += (role[i] == FluidRole::Wall) as usize;
+            } else {
+                assert_eq!((near[i], near_nearest[i]), (0.0, w.re), "slot {i}");
+                skipped += (role[i] == FluidRole::Wall) as usize;
+            }
+        }
+        assert!(
+            kept >= 10 && skipped >= 15,
+            "kept {kept}, skipped {skipped}"
+        );
+        assert!(
+            wet.iter().all(|flag| !flag.load(Ordering::Relaxed)),
+            "marks cleared"
+        );
+    }
 
     #[test]
     fn interior_lattice_particle_has_the_reference_number_density() {
