@@ -351,6 +351,13 @@ pub struct Numerics {
     /// moved half of it.
     #[serde(default = "default_skin")]
     pub neighbor_skin_factor: Real,
+    /// Whether each grid build also records every particle's Verlet list (the
+    /// neighbours within the largest radius plus the skin), which particle queries
+    /// then read instead of scanning cells: about twice as fast a pair pass, for
+    /// about 4 bytes per listed neighbour (some 150 bytes per particle). Results are
+    /// the same either way.
+    #[serde(default = "default_neighbor_lists")]
+    pub neighbor_lists: bool,
     /// Effect `stability_monitor`: the run stops when a particle's Courant number
     /// `|u| Δt / l0` exceeds this.
     #[serde(default = "default_particle_courant")]
@@ -412,6 +419,10 @@ fn default_dummy_layers() -> u32 {
 }
 fn default_skin() -> Real {
     0.3
+}
+
+fn default_neighbor_lists() -> bool {
+    true
 }
 
 /// A wall: a polyline with the solid on its right-hand side.

@@ -64,3 +64,26 @@ fn dam_break_state_after_2000_steps_matches_the_stored_hash() {
         );
     }
 }
+
+/// The Verlet lists are a cache of the cell scan: with them off, the same 2 000 steps
+/// give the same state to the bit.
+#[test]
+fn verlet_lists_do_not_change_the_numbers() {
+    let hash = with_threads(2, || {
+        let mut source = scene("scenes/dam_break.ron");
+        source
+            .apply_overrides(&["numerics.neighbor_lists=false".to_string()])
+            .unwrap();
+        let mut simulation = Simulation::new(source, &Registry::default()).unwrap();
+        for _ in 0..2000 {
+            simulation.step();
+        }
+        let builds = simulation
+            .world()
+            .resource::<scour_systems::neighbors::NeighborGrid>()
+            .builds;
+        assert!(builds > 10, "the run re-sorts often enough to test the lists: {builds}");
+        state_hash(&mut simulation)
+    });
+    assert_eq!(hash, EXPECTED_HASH, "cell scan without lists: {hash:#018x}");
+}

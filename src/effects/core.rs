@@ -86,7 +86,9 @@ impl Plugin for Core {
             bed_density_scale: 1.0,
             ..Default::default()
         });
-        builder.world.insert_resource(NeighborGrid::new(grid));
+        builder
+            .world
+            .insert_resource(NeighborGrid::new(grid).with_lists(n.neighbor_lists));
         builder.world.insert_resource(StepClock {
             dt_s: n.time_step_s,
             ..Default::default()

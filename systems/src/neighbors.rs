@@ -45,6 +45,13 @@ pub struct NeighborGrid {
     pub force_rebuild: bool,
     /// Number of builds so far (for profiles).
     pub builds: u64,
+    /// Whether a build also records the Verlet lists ([`CellGrid::build_lists`]).
+    #[serde(default = "lists_by_default")]
+    pub lists: bool,
+}
+
+fn lists_by_default() -> bool {
+    true
 }
 
 impl NeighborGrid {
@@ -54,7 +61,15 @@ impl NeighborGrid {
             grid,
             force_rebuild: true,
             builds: 0,
+            lists: true,
         }
+    }
+
+    /// With (`true`, the default) or without Verlet lists: the same results, lists are
+    /// faster and cost memory.
+    pub fn with_lists(mut self, lists: bool) -> Self {
+        self.lists = lists;
+        self
     }
 }
 
@@ -70,7 +85,9 @@ pub fn refresh_neighbor_grid(
     }
     let order = neighbors.grid.build(&particles.position);
     particles.permute(order);
-    neighbors.grid.build_lists(&particles.position);
+    if neighbors.lists {
+        neighbors.grid.build_lists(&particles.position);
+    }
     neighbors.force_rebuild = false;
     neighbors.builds += 1;
     true

@@ -67,6 +67,9 @@ struct Args {
     /// Thread counts.
     #[arg(long, value_delimiter = ',', default_value = "1,2")]
     threads: Vec<usize>,
+    /// Dam break with the Verlet lists (`numerics.neighbor_lists`) on, off, or both.
+    #[arg(long, value_delimiter = ',', default_value = "true")]
+    neighbor_lists: Vec<bool>,
 }
 
 const COLUMN_WIDTH_M: f64 = 0.146;
@@ -199,23 +202,65 @@ fn measured<T: Send>(
     })
 }
 
+/// The stages that took at least 1 % of the profiled steps, with their shares.
+fn stage_shares(simulation: &Simulation) -> String {
+    simulation
+        .profile()
+        .unwrap_or_default()
+        .iter()
+        .filter(|line| line.fraction >= 0.01)
+        .map(|line| format!("{} {:.0} %", line.stage, 100.0 * line.fraction))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Wall time (s) of one neighbour-grid build with its re-sort and Verlet lists,
+/// forced at the current state.
+fn timed_neighbor_build(simulation: &mut Simulation) -> f64 {
+    use scour_systems::neighbors::{NeighborGrid, refresh_neighbor_grid};
+    use scour_systems::particles::ParticleBuffers;
+    let world = simulation.world_mut();
+    let mut neighbors = world
+        .remove_resource::<NeighborGrid>()
+        .expect("the engine's grid");
+    neighbors.force_rebuild = true;
+    let started = Instant::now();
+    refresh_neighbor_grid(&mut world.resource_mut::<ParticleBuffers>(), &mut neighbors);
+    let seconds = started.elapsed().as_secs_f64();
+    world.insert_resource(neighbors);
+    seconds
+}
+
+/// Neighbour-grid (and Verlet-list) builds so far.
+fn neighbor_builds(simulation: &Simulation) -> u64 {
+    simulation
+        .world()
+        .resource::<scour_systems::neighbors::NeighborGrid>()
+        .builds
+}
+
 fn dam_break(args: &Args) -> anyhow::Result<()> {
     println!(
-        "| fluid particles | all particles | threads | steps | ms/step | particle-steps/s (all) | fluid particle-steps/s | peak bytes/particle | live bytes/particle |"
+        "| fluid particles | all particles | lists | threads | steps | ms/step | particle-steps/s (all) | fluid particle-steps/s | peak bytes/particle | live bytes/particle | neighbour builds in the steps | ms/build | stages (share of the step) |"
     );
-    println!("|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|");
     for &target in &args.sizes {
         // The column holds (L/l0) × (2L/l0) particles.
         let per_width = (target as f64 / 2.0).sqrt().round();
         let spacing = COLUMN_WIDTH_M / per_width;
         let dt = COURANT * spacing / SOUND_SPEED_M_S;
-        for &threads in &args.threads {
+        for (&lists, &threads) in args
+            .neighbor_lists
+            .iter()
+            .flat_map(|lists| args.threads.iter().map(move |threads| (lists, threads)))
+        {
             let overrides = vec![
                 format!("numerics.particle_spacing_m={spacing}"),
                 format!("numerics.time_step_s={dt}"),
+                format!("numerics.neighbor_lists={lists}"),
             ];
             let steps = args.steps;
-            let ((seconds, all, fluid), heap) = measured(
+            let (measurement, heap) = measured(
                 threads,
                 "dam_break.ron",
                 overrides,
@@ -224,6 +269,8 @@ fn dam_break(args: &Args) -> anyhow::Result<()> {
                     for _ in 0..10 {
                         simulation.step();
                     }
+                    simulation.enable_profiling();
+                    let builds = neighbor_builds(simulation);
                     let started = Instant::now();
                     for _ in 0..steps {
                         simulation.step();
@@ -232,16 +279,23 @@ fn dam_break(args: &Args) -> anyhow::Result<()> {
                         started.elapsed().as_secs_f64(),
                         simulation.particle_count(),
                         simulation.initial_counts()[0],
+                        neighbor_builds(simulation) - builds,
+                        stage_shares(simulation),
+                        timed_neighbor_build(simulation),
                     )
                 },
             )?;
+            let (seconds, all, fluid, builds, stages, build_seconds) = measurement;
+            let lists = if lists { "on" } else { "off" };
             println!(
-                "| {fluid} | {all} | {threads} | {steps} | {:.3} | {:.3e} | {:.3e} | {:.0} | {:.0} |",
+                "| {fluid} | {all} | {} | {threads} | {steps} | {:.3} | {:.3e} | {:.3e} | {:.0} | {:.0} | {builds} | {:.3} | {stages} |",
+                lists,
                 seconds * 1e3 / steps as f64,
                 all as f64 * steps as f64 / seconds,
                 fluid as f64 * steps as f64 / seconds,
                 heap.peak as f64 / all as f64,
-                heap.live as f64 / all as f64
+                heap.live as f64 / all as f64,
+                build_seconds * 1e3
             );
         }
     }
@@ -273,14 +327,7 @@ fn weir(args: &Args) -> anyhow::Result<()> {
                     particle_steps += simulation.particle_count();
                 }
                 let seconds = started.elapsed().as_secs_f64();
-                let stages = simulation
-                    .profile()
-                    .unwrap_or_default()
-                    .iter()
-                    .filter(|line| line.fraction >= 0.01)
-                    .map(|line| format!("{} {:.0} %", line.stage, 100.0 * line.fraction))
-                    .collect::<Vec<_>>()
-                    .join(", ");
+                let stages = stage_shares(simulation);
                 (seconds, particle_steps as f64 / steps as f64, stages)
             },
         )?;
