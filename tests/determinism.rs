@@ -82,7 +82,10 @@ fn verlet_lists_do_not_change_the_numbers() {
             .world()
             .resource::<scour_systems::neighbors::NeighborGrid>()
             .builds;
-        assert!(builds > 10, "the run re-sorts often enough to test the lists: {builds}");
+        assert!(
+            builds > 10,
+            "the run re-sorts often enough to test the lists: {builds}"
+        );
         state_hash(&mut simulation)
     });
     assert_eq!(hash, EXPECTED_HASH, "cell scan without lists: {hash:#018x}");

@@ -415,6 +415,7 @@ mod tests {
             &scale,
             &presence,
             weight,
+            None,
             &mut n,
             &mut nearest,
         );

@@ -521,17 +521,28 @@ mod tests {
         }
     }
 
-    #[test]
-    fn grid_stays_exact_within_half_the_skin() {
-        let (radius, skin) = (0.02, 0.004);
+    /// A grid over 2 000 random particles in a 25 cm square, and their positions in
+    /// its order.
+    fn sorted_cloud(radius: Real, skin: Real) -> (CellGrid, Vec<Vector>) {
         let pos = cloud(2000, 0.25);
         let mut grid = CellGrid::new(Vector::ZERO, Vector::splat(0.25), radius, skin);
-        let mut pos = sorted(&mut grid, &pos);
-        // Move every particle by just under skin/2 in a pseudo-random direction.
+        let pos = sorted(&mut grid, &pos);
+        (grid, pos)
+    }
+
+    /// Moves every particle by just under `skin / 2` in a pseudo-random direction.
+    fn displace_within_half_the_skin(pos: &mut [Vector], skin: Real) {
         for (k, p) in pos.iter_mut().enumerate() {
             let angle = k as Real * 2.399;
             *p += Vector::new(angle.cos(), angle.sin()) * (0.499 * skin);
         }
+    }
+
+    #[test]
+    fn grid_stays_exact_within_half_the_skin() {
+        let (radius, skin) = (0.02, 0.004);
+        let (mut grid, mut pos) = sorted_cloud(radius, skin);
+        displace_within_half_the_skin(&mut pos, skin);
         assert!(!grid.is_stale(&pos));
         for i in 0..pos.len() {
             assert_eq!(
@@ -558,17 +569,12 @@ mod tests {
     #[test]
     fn verlet_lists_visit_what_the_cell_scan_visits_in_the_same_order() {
         let (radius, skin) = (0.02, 0.004);
-        let pos = cloud(2000, 0.25);
-        let mut grid = CellGrid::new(Vector::ZERO, Vector::splat(0.25), radius, skin);
-        let mut pos = sorted(&mut grid, &pos);
+        let (mut grid, mut pos) = sorted_cloud(radius, skin);
         let scanned = grid.clone();
         grid.build_lists(&pos);
         assert!(!grid.list_start.is_empty(), "lists built");
         // Within half the skin of the build, at the full and at a smaller radius.
-        for (k, p) in pos.iter_mut().enumerate() {
-            let angle = k as Real * 2.399;
-            *p += Vector::new(angle.cos(), angle.sin()) * (0.499 * skin);
-        }
+        displace_within_half_the_skin(&mut pos, skin);
         assert!(!grid.is_stale(&pos));
         for query in [radius, 0.6 * radius] {
             for i in 0..pos.len() {

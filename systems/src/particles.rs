@@ -88,7 +88,7 @@ pub struct ParticleBuffers {
     /// Whether [`Self::nearest_neighbor`] was computed in this step.
     pub nearest_neighbor_is_current: bool,
     /// Scratch of the number-density pass: walls within the gradient radius of the
-    /// water ([`crate::emps::number_density::number_density_near_water`]). All clear
+    /// water ([`crate::emps::number_density::DryWalls`]). All clear
     /// between passes, so never permuted nor saved; the pressure stage sizes it.
     #[serde(skip)]
     pub wet_wall: Vec<AtomicBool>,

@@ -114,15 +114,18 @@ pub fn solve_pressure(
     // Scratch that checkpoints do not hold: sized here, after a resume too.
     let n = p.len();
     p.wet_wall.resize_with(n, Default::default);
-    number_density::number_density_near_water(
+    let dry = number_density::DryWalls {
+        gradient_radius: emps.gradient_weight.re,
+        flags: &p.wet_wall,
+    };
+    number_density::number_density(
         grid,
         &p.position,
         &p.role,
         &p.density_scale,
         &p.wall_presence,
         emps.density_weight,
-        emps.gradient_weight.re,
-        &p.wet_wall,
+        Some(dry),
         &mut p.number_density,
         &mut p.nearest_neighbor,
     );
@@ -211,6 +214,7 @@ pub fn elastic_energy(
         &p.density_scale,
         &p.wall_presence,
         emps.density_weight,
+        None,
         &mut density,
         &mut nearest,
     );

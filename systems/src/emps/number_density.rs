@@ -19,10 +19,27 @@ use crate::parallel::MIN_PARTICLES_PER_TASK;
 use crate::particles::FluidRole;
 use crate::real::{Real, Vector};
 
+/// Where the water needs no number density: walls (and bed grains) farther than
+/// `gradient_radius` (m) from every fluid particle, whose pressure enters no gradient
+/// (eq. 11). `flags` (one per slot, all clear) is the pass's scratch.
+#[derive(Clone, Copy)]
+pub struct DryWalls<'a> {
+    /// Radius of the pressure gradient (m).
+    pub gradient_radius: Real,
+    /// One flag per slot, clear before and after the pass.
+    pub flags: &'a [AtomicBool],
+}
+
 /// Writes the number density (dimensionless) of every pressure-carrying particle into
 /// `number_density` (other slots get 0), and into `nearest_neighbor` the distance (m)
 /// from each fluid particle to its closest neighbour seen by the water at full wall
 /// presence, `re` when none is closer (other slots get `re`).
+///
+/// With `skip`, the walls that no gradient reads ([`DryWalls`]) get 0 and so no
+/// pressure: most of a bed and of a weir's walls. The fluid particles' pass marks the
+/// others in the flags (set only, so the set does not depend on the threads), and the
+/// walls' pass clears the marks again. Where the gradient radius exceeds the density
+/// radius the marks would miss walls: every wall is then computed.
 #[allow(
     clippy::too_many_arguments,
     reason = "a model over slices names each input"
@@ -34,6 +51,7 @@ pub fn number_density(
     density_scale: &[Real],
     wall_presence: &[Real],
     weight: NumberDensityWeight,
+    skip: Option<DryWalls>,
     number_density: &mut [Real],
     nearest_neighbor: &mut [Real],
 ) {
@@ -45,58 +63,22 @@ pub fn number_density(
         wall_presence,
         weight,
     };
-    for_each_slot(number_density, nearest_neighbor, |i, n, nearest| {
-        (*n, *nearest) = if role[i].carries_pressure() {
-            inputs.density_and_nearest(i, |_, _| {})
-        } else {
-            (0.0, weight.re)
-        };
-    });
-}
-
-/// [`number_density`] where the water needs it: for every fluid particle, and for the
-/// walls (and bed grains) that lie within `gradient_radius` (m) of one, the only
-/// walls whose pressure enters a gradient (eq. 11). The others, most of a bed and of
-/// a weir's walls, get 0 and so no pressure. The fluid particles' pass marks those
-/// walls in `wet` (flags set only, so the set does not depend on the threads) and the
-/// walls' pass clears the marks again. Where `gradient_radius` exceeds the density
-/// radius the marks would miss walls: every wall is then computed.
-#[allow(
-    clippy::too_many_arguments,
-    reason = "a model over slices names each input"
-)]
-pub fn number_density_near_water(
-    grid: &CellGrid,
-    position: &[Vector],
-    role: &[FluidRole],
-    density_scale: &[Real],
-    wall_presence: &[Real],
-    weight: NumberDensityWeight,
-    gradient_radius: Real,
-    wet: &[AtomicBool],
-    number_density: &mut [Real],
-    nearest_neighbor: &mut [Real],
-) {
-    let inputs = Inputs {
-        grid,
-        position,
-        role,
-        density_scale,
-        wall_presence,
-        weight,
-    };
-    let marks = gradient_radius <= weight.re;
+    let skip = skip.filter(|dry| dry.gradient_radius <= weight.re);
     for_each_slot(number_density, nearest_neighbor, |i, n, nearest| {
         if role[i] == FluidRole::Fluid {
             (*n, *nearest) = inputs.density_and_nearest(i, |j, r| {
-                if marks && r < gradient_radius && role[j] == FluidRole::Wall {
-                    wet[j].store(true, Ordering::Relaxed);
+                if let Some(dry) = skip
+                    && r < dry.gradient_radius
+                    && role[j] == FluidRole::Wall
+                {
+                    dry.flags[j].store(true, Ordering::Relaxed);
                 }
             });
         }
     });
     for_each_slot(number_density, nearest_neighbor, |i, n, nearest| {
-        if role[i] == FluidRole::Wall && (!marks || wet[i].swap(false, Ordering::Relaxed)) {
+        let wet = |dry: DryWalls| dry.flags[i].swap(false, Ordering::Relaxed);
+        if role[i] == FluidRole::Wall && skip.is_none_or(wet) {
             (*n, *nearest) = inputs.density_and_nearest(i, |_, _| {});
         } else if role[i] != FluidRole::Fluid {
             (*n, *nearest) = (0.0, weight.re);
@@ -184,31 +166,27 @@ mod tests {
         let role: Vec<FluidRole> = order.iter().map(|&k| role[k as usize]).collect();
         grid.build_lists(&pos);
         let ones = vec![1.0; pos.len()];
-        let (mut full, mut full_nearest) = (vec![0.0; pos.len()], vec![0.0; pos.len()]);
-        number_density(
-            &grid,
-            &pos,
-            &role,
-            &ones,
-            &ones,
-            w,
-            &mut full,
-            &mut full_nearest,
-        );
+        let pass = |skip: Option<DryWalls>| {
+            let (mut n, mut nearest) = (vec![9.0; pos.len()], vec![9.0; pos.len()]);
+            number_density(
+                &grid,
+                &pos,
+                &role,
+                &ones,
+                &ones,
+                w,
+                skip,
+                &mut n,
+                &mut nearest,
+            );
+            (n, nearest)
+        };
+        let (full, full_nearest) = pass(None);
         let wet: Vec<AtomicBool> = (0..pos.len()).map(|_| AtomicBool::new(false)).collect();
-        let (mut near, mut near_nearest) = (vec![9.0; pos.len()], vec![9.0; pos.len()]);
-        number_density_near_water(
-            &grid,
-            &pos,
-            &role,
-            &ones,
-            &ones,
-            w,
+        let (near, near_nearest) = pass(Some(DryWalls {
             gradient_radius,
-            &wet,
-            &mut near,
-            &mut near_nearest,
-        );
+            flags: &wet,
+        }));
         let (mut kept, mut skipped) = (0, 0);
         for i in 0..pos.len() {
             let wetted = role[i] == FluidRole::Wall
@@ -254,7 +232,17 @@ mod tests {
         let scale = vec![1.0; pos.len()];
         let mut n = vec![0.0; pos.len()];
         let mut nearest = vec![0.0; pos.len()];
-        number_density(&grid, &pos, &role, &scale, &scale, w, &mut n, &mut nearest);
+        number_density(
+            &grid,
+            &pos,
+            &role,
+            &scale,
+            &scale,
+            w,
+            None,
+            &mut n,
+            &mut nearest,
+        );
         let centre = pos
             .iter()
             .position(|p| (*p - Vector::splat(0.04)).length() < 1e-9)
