@@ -541,7 +541,7 @@ mod tests {
     #[test]
     fn grid_stays_exact_within_half_the_skin() {
         let (radius, skin) = (0.02, 0.004);
-        let (mut grid, mut pos) = sorted_cloud(radius, skin);
+        let (grid, mut pos) = sorted_cloud(radius, skin);
         displace_within_half_the_skin(&mut pos, skin);
         assert!(!grid.is_stale(&pos));
         for i in 0..pos.len() {
