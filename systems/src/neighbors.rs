@@ -251,9 +251,12 @@ impl CellGrid {
             return true;
         }
         let limit = 0.25 * self.skin * self.skin;
+        // Several stages ask at every step: in parallel (a yes or no does not depend on
+        // the order of the test).
         positions
-            .iter()
+            .par_iter()
             .zip(&self.built_at)
+            .with_min_len(MIN_PARTICLES_PER_TASK)
             .any(|(p, b)| (*p - b.as_dvec2()).length_squared() > limit)
     }
 

@@ -4,8 +4,10 @@
 //! first, and counts it as outflow.)
 
 use bevy_ecs::prelude::*;
+use rayon::prelude::*;
 
 use crate::components::{ParticleId, Phase};
+use crate::parallel::MIN_PARTICLES_PER_TASK;
 use crate::particles::ParticleBuffers;
 use crate::real::Vector;
 
@@ -39,12 +41,24 @@ pub fn remove_escaped_particles(
     mut exits: ResMut<DomainExits>,
     present: Query<(), With<ParticleId>>,
 ) {
+    let bounds = exits.clone();
+    let escaped = |i: usize| {
+        matches!(particles.phase[i], Phase::Fluid | Phase::Solid)
+            && bounds.is_outside(particles.position[i])
+    };
+    // Escapes are rare: one parallel test, and the despawns only when there are some.
+    let any_escaped = (0..particles.len())
+        .into_par_iter()
+        .with_min_len(MIN_PARTICLES_PER_TASK)
+        .any(escaped);
+    if !any_escaped {
+        return;
+    }
     for i in 0..particles.len() {
-        let phase = particles.phase[i];
-        if !matches!(phase, Phase::Fluid | Phase::Solid) || !exits.is_outside(particles.position[i])
-        {
+        if !escaped(i) {
             continue;
         }
+        let phase = particles.phase[i];
         // The outfall (integrate stage) may have taken it already this step: count
         // each particle once. (The buffers keep it until the next gather.)
         if !present.contains(particles.entity[i]) {
