@@ -3,7 +3,9 @@
 //! `n_i = Σ_{j≠i} s_j w(|r_j − r_i|)`, with `w(r) = re/r + r/re − 2` (eq. 5) and the
 //! contribution factor `s_j` = 1 for fluid and wall particles and `n0/ns0` for
 //! bed-bound sand (eq. 8), so that a packed bed looks as dense as a lattice wall.
-//! Computed for the particles that carry pressure (fluid and wall).
+//! Computed for the particles that carry pressure (fluid and wall); in the step only
+//! for the walls within the gradient radius of some water, the only ones whose
+//! pressure a gradient reads ([`DryWalls`]).
 //!
 //! The same pass records, for each fluid particle, the distance to its nearest
 //! neighbour seen by the water: the stability monitor's clustering criterion then costs
