@@ -351,11 +351,12 @@ pub struct Numerics {
     /// moved half of it.
     #[serde(default = "default_skin")]
     pub neighbor_skin_factor: Real,
-    /// Whether each grid build also records every particle's Verlet list (the
-    /// neighbours within the largest radius plus the skin), which particle queries
-    /// then read instead of scanning cells: about twice as fast a pair pass, for
-    /// about 4 bytes per listed neighbour (some 150 bytes per particle). Results are
-    /// the same either way.
+    /// Whether each grid build also records every particle's Verlet lists (the
+    /// neighbours within the largest radius plus the skin, and within the density
+    /// and gradient radius plus the skin), which particle queries then read instead
+    /// of scanning cells: about twice as fast a pair pass, for about 4 bytes per
+    /// listed neighbour (some 230 bytes per particle). Results are the same either
+    /// way.
     #[serde(default = "default_neighbor_lists")]
     pub neighbor_lists: bool,
     /// Effect `stability_monitor`: the run stops when a particle's Courant number

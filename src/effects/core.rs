@@ -68,7 +68,9 @@ impl Plugin for Core {
             vector(scene.domain.max_m) + grow,
             max_radius,
             n.neighbor_skin_factor * l0,
-        );
+        )
+        // Density and gradient passes are two of the step's three pair passes.
+        .with_inner_radius(density_weight.re.max(gradient_weight.re));
         builder.world.insert_resource(EmpsParameters {
             rest_density: water.density_kg_m3,
             kinematic_viscosity: water.kinematic_viscosity_m2_s,

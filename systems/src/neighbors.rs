@@ -19,9 +19,11 @@
 //! find their neighbours (clamping never separates two cells by more than one).
 //!
 //! After each build and re-sort, [`CellGrid::build_lists`] records for every particle
-//! its Verlet list: the slots within `re_max + skin`, ascending. Particle queries read
-//! that list instead of scanning the cells, which was most of the cost of a pair pass;
-//! the list and the cell scan visit the same neighbours in the same order, so results
+//! its Verlet list: the slots within `re_max + skin`, ascending, and, where the grid
+//! has an inner radius (the density and gradient radius), its inner list within that
+//! radius plus the skin. Particle queries read the shortest list that holds their
+//! radius instead of scanning the cells, which was most of the cost of a pair pass;
+//! lists and the cell scan visit the same neighbours in the same order, so results
 //! do not depend on which one answers.
 //!
 //! [`CellGrid::for_each_neighbor`] is the single neighbour-iteration primitive of the
@@ -135,14 +137,113 @@ pub struct CellGrid {
     order: Vec<u32>,
     /// Scratch of the counting sort: each particle's cell.
     key: Vec<u32>,
-    /// Verlet lists ([`Self::build_lists`]): the neighbours of sorted particle `i` are
-    /// `list[list_start[i]..list_start[i + 1]]`. Empty until built for the current
-    /// order (and after a checkpoint is read back): queries then scan the cells.
+    /// Verlet lists ([`Self::build_lists`]) at `max_radius + skin`. Empty until built
+    /// for the current order (and after a checkpoint is read back): queries then scan
+    /// the cells.
     #[serde(skip)]
-    list_start: Vec<u32>,
-    /// Slots of the Verlet lists, ascending within each particle's list.
+    lists: VerletLists,
+    /// Radius (m) of the inner lists, 0 for none ([`Self::with_inner_radius`]).
+    #[serde(default)]
+    inner_radius: Real,
+    /// Verlet lists at `inner_radius + skin`: the part of [`Self::lists`] that queries
+    /// up to `inner_radius` read.
     #[serde(skip)]
-    list: Vec<u32>,
+    inner_lists: VerletLists,
+}
+
+/// Verlet lists in compressed rows: the neighbours of sorted particle `i` are
+/// `slot[start[i]..start[i + 1]]`, ascending.
+#[derive(Clone, Debug, Default)]
+struct VerletLists {
+    start: Vec<u32>,
+    slot: Vec<u32>,
+}
+
+impl VerletLists {
+    /// Whether the lists hold `n` particles (else they are void).
+    #[inline(always)]
+    fn hold(&self, n: usize) -> bool {
+        self.start.len() == n + 1
+    }
+
+    /// The list of particle `i`.
+    #[inline(always)]
+    fn of(&self, i: usize) -> &[u32] {
+        &self.slot[self.start[i] as usize..self.start[i + 1] as usize]
+    }
+
+    /// Rebuilds the lists of `n` particles, `for_each_listed(i, sink)` adding the
+    /// slots of particle `i` to the sink in ascending order: once to count them (in
+    /// parallel), once to fill each block's contiguous piece. Leaves the lists void
+    /// when there are too many pairs to index with 32 bits.
+    fn rebuild(&mut self, n: usize, for_each_listed: impl Fn(usize, &mut ListSink) + Sync) {
+        let (mut start, mut slot) = (
+            std::mem::take(&mut self.start),
+            std::mem::take(&mut self.slot),
+        );
+        start.clear();
+        start.resize(n + 1, 0);
+        start[1..]
+            .par_iter_mut()
+            .with_min_len(MIN_PARTICLES_PER_TASK)
+            .enumerate()
+            .for_each(|(i, count)| {
+                let mut sink = ListSink::Count(0);
+                for_each_listed(i, &mut sink);
+                if let ListSink::Count(listed) = sink {
+                    *count = listed;
+                }
+            });
+        let mut total: u64 = 0;
+        for start in start.iter_mut() {
+            total += u64::from(*start);
+            *start = u32::try_from(total).unwrap_or(u32::MAX);
+        }
+        slot.clear();
+        if total >= u64::from(u32::MAX) {
+            // Queries scan the cells instead.
+            start.clear();
+            (self.start, self.slot) = (start, slot);
+            return;
+        }
+        slot.resize(total as usize, 0);
+        // Each task fills the lists of a fixed block of particles: a contiguous piece.
+        let mut pieces = Vec::with_capacity(n.div_ceil(MIN_PARTICLES_PER_TASK));
+        let mut rest = &mut slot[..];
+        for first in (0..n).step_by(MIN_PARTICLES_PER_TASK) {
+            let last = (first + MIN_PARTICLES_PER_TASK).min(n);
+            let length = (start[last] - start[first]) as usize;
+            let (piece, tail) = rest.split_at_mut(length);
+            pieces.push((first..last, piece));
+            rest = tail;
+        }
+        pieces.into_par_iter().for_each(|(block, piece)| {
+            let mut sink = ListSink::Fill { piece, at: 0 };
+            for i in block {
+                for_each_listed(i, &mut sink);
+            }
+        });
+        (self.start, self.slot) = (start, slot);
+    }
+}
+
+/// Where [`VerletLists::rebuild`] puts a particle's slots: counted, or written on.
+enum ListSink<'a> {
+    Count(u32),
+    Fill { piece: &'a mut [u32], at: usize },
+}
+
+impl ListSink<'_> {
+    #[inline(always)]
+    fn add(&mut self, j: u32) {
+        match self {
+            Self::Count(count) => *count += 1,
+            Self::Fill { piece, at } => {
+                piece[*at] = j;
+                *at += 1;
+            }
+        }
+    }
 }
 
 impl CellGrid {
@@ -168,9 +269,24 @@ impl CellGrid {
             built_at: Vec::new(),
             order: Vec::new(),
             key: Vec::new(),
-            list_start: Vec::new(),
-            list: Vec::new(),
+            lists: VerletLists::default(),
+            inner_radius: 0.0,
+            inner_lists: VerletLists::default(),
         }
+    }
+
+    /// Also keeps inner lists at `radius` (m, below the largest) plus the skin, which
+    /// queries up to `radius` read instead of the full lists: at the density and
+    /// gradient radius of 2.1 l0 (skin 0.3 l0) they hold half the entries of the
+    /// Laplacian's 3.4 l0, and every entry of a list costs a load and a distance,
+    /// whether it is kept or not. They cost 4 bytes per entry.
+    pub fn with_inner_radius(mut self, radius: Real) -> Self {
+        self.inner_radius = if radius < self.max_radius {
+            radius
+        } else {
+            0.0
+        };
+        self
     }
 
     /// Side of a cell (m).
@@ -209,7 +325,8 @@ impl CellGrid {
     pub fn build(&mut self, positions: &[Vector]) -> &[u32] {
         let n = positions.len();
         // The slots change: the lists of the previous order are void.
-        self.list_start.clear();
+        self.lists.start.clear();
+        self.inner_lists.start.clear();
         let cells = self.cells_x * self.cells_y;
         let mut key = std::mem::take(&mut self.key);
         key.clear();
@@ -272,55 +389,26 @@ impl CellGrid {
         let n = positions.len();
         debug_assert_eq!(n, self.built_at.len(), "lists follow a build");
         let radius = self.max_radius + self.skin;
-        let mut list_start = std::mem::take(&mut self.list_start);
-        let mut list = std::mem::take(&mut self.list);
-        list_start.clear();
-        list_start.resize(n + 1, 0);
-        let grid = &*self;
-        list_start[1..]
-            .par_iter_mut()
-            .with_min_len(MIN_PARTICLES_PER_TASK)
-            .enumerate()
-            .for_each(|(i, count)| {
-                let mut listed = 0;
-                grid.for_each_listed(positions, i, radius, |_| listed += 1);
-                *count = listed;
-            });
-        let mut total: u64 = 0;
-        for start in list_start.iter_mut() {
-            total += u64::from(*start);
-            *start = u32::try_from(total).unwrap_or(u32::MAX);
-        }
-        if total >= u64::from(u32::MAX) {
-            // Too many pairs to index with 32 bits: scan the cells instead.
-            list_start.clear();
-            self.list_start = list_start;
-            self.list = list;
-            return;
-        }
-        list.clear();
-        list.resize(total as usize, 0);
-        // Each task fills the lists of a fixed block of particles: a contiguous piece.
-        let mut pieces = Vec::with_capacity(n.div_ceil(MIN_PARTICLES_PER_TASK));
-        let mut rest = &mut list[..];
-        for first in (0..n).step_by(MIN_PARTICLES_PER_TASK) {
-            let last = (first + MIN_PARTICLES_PER_TASK).min(n);
-            let length = (list_start[last] - list_start[first]) as usize;
-            let (piece, tail) = rest.split_at_mut(length);
-            pieces.push((first..last, piece));
-            rest = tail;
-        }
-        pieces.into_par_iter().for_each(|(block, piece)| {
-            let mut at = 0;
-            for i in block {
-                grid.for_each_listed(positions, i, radius, |j| {
-                    piece[at] = j;
-                    at += 1;
-                });
-            }
+        let mut lists = std::mem::take(&mut self.lists);
+        lists.rebuild(n, |i, sink| {
+            self.for_each_listed(positions, i, radius, |j| sink.add(j));
         });
-        self.list_start = list_start;
-        self.list = list;
+        self.lists = lists;
+        let mut inner_lists = std::mem::take(&mut self.inner_lists);
+        if self.inner_radius > 0.0 && self.lists.hold(n) {
+            let inner = self.inner_radius + self.skin;
+            let lists = &self.lists;
+            inner_lists.rebuild(n, |i, sink| {
+                for &j in lists.of(i) {
+                    if is_within(positions[j as usize] - positions[i], inner) {
+                        sink.add(j);
+                    }
+                }
+            });
+        } else {
+            inner_lists.start.clear();
+        }
+        self.inner_lists = inner_lists;
     }
 
     /// Calls `add(j)` for every slot `j ≠ i` within `radius` of particle `i` at the
@@ -355,10 +443,15 @@ impl CellGrid {
     ) {
         debug_assert!(radius <= self.max_radius() * (1.0 + 1e-12));
         let xi = positions[i];
-        // Both paths visit the same slots in the same (ascending) order.
-        if self.list_start.len() == positions.len() + 1 {
-            let listed = self.list_start[i] as usize..self.list_start[i + 1] as usize;
-            for &j in &self.list[listed] {
+        // Every path visits the same slots in the same (ascending) order.
+        let n = positions.len();
+        let lists = if radius <= self.inner_radius && self.inner_lists.hold(n) {
+            &self.inner_lists
+        } else {
+            &self.lists
+        };
+        if lists.hold(n) {
+            for &j in lists.of(i) {
                 visit_if_within(positions, i, xi, radius, j as usize, &mut visit);
             }
         } else {
@@ -572,15 +665,26 @@ mod tests {
     #[test]
     fn verlet_lists_visit_what_the_cell_scan_visits_in_the_same_order() {
         let (radius, skin) = (0.02, 0.004);
-        let (mut grid, mut pos) = sorted_cloud(radius, skin);
+        let inner_radius = 0.6 * radius;
+        let (grid, mut pos) = sorted_cloud(radius, skin);
         let scanned = grid.clone();
+        let mut grid = grid.with_inner_radius(inner_radius);
         grid.build_lists(&pos);
-        assert!(!grid.list_start.is_empty(), "lists built");
-        // Within half the skin of the build, at the full and at a smaller radius.
+        let n = pos.len();
+        assert!(
+            grid.lists.hold(n) && grid.inner_lists.hold(n),
+            "lists built"
+        );
+        assert!(
+            grid.inner_lists.slot.len() < grid.lists.slot.len() / 2,
+            "the inner lists are the shorter"
+        );
+        // Within half the skin of the build: at the full radius (full lists), between
+        // the radii (full lists), at and below the inner radius (inner lists).
         displace_within_half_the_skin(&mut pos, skin);
         assert!(!grid.is_stale(&pos));
-        for query in [radius, 0.6 * radius] {
-            for i in 0..pos.len() {
+        for query in [radius, 0.8 * radius, inner_radius, 0.4 * radius] {
+            for i in 0..n {
                 let listed = visited(&grid, &pos, i, query);
                 assert_eq!(listed, visited(&scanned, &pos, i, query));
                 let slots: Vec<usize> = listed.iter().map(|v| v.0).collect();
@@ -593,7 +697,7 @@ mod tests {
         }
         // A new sort voids the lists: queries scan again.
         grid.build(&pos);
-        assert!(grid.list_start.is_empty());
+        assert!(!grid.lists.hold(n) && !grid.inner_lists.hold(n));
     }
 
     #[test]
