@@ -55,9 +55,14 @@ pub fn check_finite_state(
     if instability.0.is_some() {
         return;
     }
-    let bad = (0..particles.len())
-        .find(|&i| !(particles.position[i].is_finite() && particles.velocity[i].is_finite()));
-    if let Some(i) = bad {
+    let is_bad =
+        |i: usize| !(particles.position[i].is_finite() & particles.velocity[i].is_finite());
+    // Nothing is wrong at almost every step: a parallel test first, the lowest bad
+    // slot (which is deterministic) only when there is one.
+    if !crate::parallel::any_particle(particles.len(), is_bad) {
+        return;
+    }
+    if let Some(i) = (0..particles.len()).find(|&i| is_bad(i)) {
         let detail = format!(
             "position {:?} m, velocity {:?} m/s",
             particles.position[i], particles.velocity[i]
@@ -100,7 +105,10 @@ pub struct WallLines {
 #[derive(Clone, Debug, Default)]
 pub struct WallBand {
     origin: Vector,
-    cell: Real,
+    /// `1 / cell side` (1/m): a multiplication per particle and step, not two
+    /// divisions. Its rounding may put a point on a cell's edge into the cell beside
+    /// it, which the half diagonal in the band's reach covers.
+    inverse_cell: Real,
     cells_x: usize,
     cells_y: usize,
     near: Vec<bool>,
@@ -127,7 +135,7 @@ impl WallBand {
             .collect();
         Self {
             origin: min,
-            cell,
+            inverse_cell: 1.0 / cell,
             cells_x,
             cells_y,
             near,
@@ -138,7 +146,7 @@ impl WallBand {
     /// off the grid, or for a non-finite position).
     #[inline]
     pub fn may_contain(&self, p: Vector) -> bool {
-        let rel = (p - self.origin) / self.cell;
+        let rel = (p - self.origin) * self.inverse_cell;
         if !(rel.x >= 0.0 && rel.y >= 0.0) {
             return true;
         }

@@ -33,7 +33,7 @@ use bevy_ecs::prelude::*;
 
 use rayon::prelude::*;
 
-use crate::parallel::MIN_PARTICLES_PER_TASK;
+use crate::parallel::{MIN_PARTICLES_PER_TASK, any_particle};
 use crate::particles::ParticleBuffers;
 use crate::real::{Real, Vector};
 
@@ -370,11 +370,9 @@ impl CellGrid {
         let limit = 0.25 * self.skin * self.skin;
         // Several stages ask at every step: in parallel (a yes or no does not depend on
         // the order of the test).
-        positions
-            .par_iter()
-            .zip(&self.built_at)
-            .with_min_len(MIN_PARTICLES_PER_TASK)
-            .any(|(p, b)| (*p - b.as_dvec2()).length_squared() > limit)
+        any_particle(positions.len(), |i| {
+            (positions[i] - self.built_at[i].as_dvec2()).length_squared() > limit
+        })
     }
 
     /// Builds the Verlet lists of the current order from `positions` (sorted order,

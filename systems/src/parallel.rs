@@ -27,20 +27,41 @@ pub fn deterministic_sum(n: usize, term: impl Fn(usize) -> f64 + Sync) -> f64 {
     partial.iter().sum()
 }
 
+/// Whether `holds(i)` for some `i in 0..n`, in parallel over fixed chunks. Within a
+/// chunk every particle is tested (no early exit), so that a branch-free `holds`
+/// (`&`, not `&&`) vectorises: the state checks run every step and find nothing, and
+/// an exit test per particle cost more than the test itself.
+pub fn any_particle(n: usize, holds: impl Fn(usize) -> bool + Sync) -> bool {
+    (0..n.div_ceil(MIN_PARTICLES_PER_TASK))
+        .into_par_iter()
+        .any(|chunk| {
+            let first = chunk * MIN_PARTICLES_PER_TASK;
+            (first..(first + MIN_PARTICLES_PER_TASK).min(n))
+                .fold(false, |found, i| found | holds(i))
+        })
+}
+
 /// Largest `value(i)` for `i in 0..n` with its index (lowest index on ties), or `None`
 /// when `n == 0`. Order-independent, hence deterministic.
 pub fn arg_max(n: usize, value: impl Fn(usize) -> f64 + Sync) -> Option<(usize, f64)> {
-    (0..n)
+    let later_if_larger = |a: (usize, f64), b: (usize, f64)| {
+        if b.1 > a.1 || (b.1 == a.1 && b.0 < a.0) {
+            b
+        } else {
+            a
+        }
+    };
+    // Serial within fixed chunks (a compare per particle, not a task's bookkeeping),
+    // then the chunks' maxima.
+    (0..n.div_ceil(MIN_PARTICLES_PER_TASK))
         .into_par_iter()
-        .with_min_len(MIN_PARTICLES_PER_TASK)
-        .map(|i| (i, value(i)))
-        .reduce_with(|a, b| {
-            if b.1 > a.1 || (b.1 == a.1 && b.0 < a.0) {
-                b
-            } else {
-                a
-            }
+        .map(|chunk| {
+            let first = chunk * MIN_PARTICLES_PER_TASK;
+            (first + 1..(first + MIN_PARTICLES_PER_TASK).min(n))
+                .map(|i| (i, value(i)))
+                .fold((first, value(first)), later_if_larger)
         })
+        .reduce_with(later_if_larger)
 }
 
 #[cfg(test)]
@@ -62,6 +83,16 @@ mod tests {
         let a = one.install(|| deterministic_sum(n, term));
         let b = two.install(|| deterministic_sum(n, term));
         assert_eq!(a.to_bits(), b.to_bits());
+    }
+
+    #[test]
+    fn any_particle_finds_a_single_match_anywhere() {
+        let n = 3 * MIN_PARTICLES_PER_TASK + 7;
+        for hit in [0, MIN_PARTICLES_PER_TASK - 1, MIN_PARTICLES_PER_TASK, n - 1] {
+            assert!(any_particle(n, |i| i == hit));
+        }
+        assert!(!any_particle(n, |i| i >= n));
+        assert!(!any_particle(0, |_| true));
     }
 
     #[test]

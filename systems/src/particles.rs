@@ -9,9 +9,11 @@
 use std::sync::atomic::AtomicBool;
 
 use bevy_ecs::prelude::*;
+use rayon::prelude::*;
 
 use crate::components::{BedBound, BufferSlot, ParticleId, Phase, Position, Pressure, Velocity};
 use crate::neighbors::NeighborGrid;
+use crate::parallel::MIN_PARTICLES_PER_TASK;
 use crate::real::{Real, Vector};
 
 /// How a particle takes part in the E-MPS fluid model (eqs. 8–12).
@@ -244,25 +246,31 @@ pub fn scatter_particles(mut particles: ResMut<ParticleBuffers>, mut query: Scat
     for (mut slots, mut positions, mut velocities, mut pressures, mut beds) in
         query.contiguous_iter_mut().expect(TABLE_COMPONENTS)
     {
-        let slots = slots.bypass_change_detection();
-        let positions = positions.bypass_change_detection();
-        let velocities = velocities.bypass_change_detection();
-        let pressures = pressures.bypass_change_detection();
-        let beds = beds.bypass_change_detection();
-        for k in 0..slots.len() {
-            // Spawned during this step (inflow): the next gather places it.
-            if slots[k] == BufferSlot::UNASSIGNED {
-                continue;
-            }
-            if let Some(remap) = &remap {
-                slots[k].0 = remap[slots[k].0 as usize];
-            }
-            let s = slots[k].0 as usize;
-            positions[k].0 = p.position[s];
-            velocities[k].0 = p.velocity[s];
-            pressures[k].0 = p.pressure[s];
-            beds[k].0 = p.bed_bound[s];
-        }
+        // In table order, each row reading its slot: a gather, so in parallel.
+        let chunk = MIN_PARTICLES_PER_TASK;
+        slots
+            .bypass_change_detection()
+            .par_chunks_mut(chunk)
+            .zip(positions.bypass_change_detection().par_chunks_mut(chunk))
+            .zip(velocities.bypass_change_detection().par_chunks_mut(chunk))
+            .zip(pressures.bypass_change_detection().par_chunks_mut(chunk))
+            .zip(beds.bypass_change_detection().par_chunks_mut(chunk))
+            .for_each(|((((slots, positions), velocities), pressures), beds)| {
+                for k in 0..slots.len() {
+                    // Spawned during this step (inflow): the next gather places it.
+                    if slots[k] == BufferSlot::UNASSIGNED {
+                        continue;
+                    }
+                    if let Some(remap) = &remap {
+                        slots[k].0 = remap[slots[k].0 as usize];
+                    }
+                    let s = slots[k].0 as usize;
+                    positions[k].0 = p.position[s];
+                    velocities[k].0 = p.velocity[s];
+                    pressures[k].0 = p.pressure[s];
+                    beds[k].0 = p.bed_bound[s];
+                }
+            });
     }
 }
 

@@ -4,10 +4,9 @@
 //! first, and counts it as outflow.)
 
 use bevy_ecs::prelude::*;
-use rayon::prelude::*;
 
 use crate::components::{ParticleId, Phase};
-use crate::parallel::MIN_PARTICLES_PER_TASK;
+use crate::parallel::any_particle;
 use crate::particles::ParticleBuffers;
 use crate::real::Vector;
 
@@ -29,7 +28,10 @@ impl DomainExits {
     /// finiteness check).
     #[inline]
     pub fn is_outside(&self, p: Vector) -> bool {
-        p.is_finite() && !(p.cmpge(self.min).all() && p.cmple(self.max).all())
+        // Branch-free: tested for every particle at every step.
+        let inside =
+            (p.x >= self.min.x) & (p.y >= self.min.y) & (p.x <= self.max.x) & (p.y <= self.max.y);
+        p.is_finite() & !inside
     }
 }
 
@@ -44,14 +46,10 @@ pub fn remove_escaped_particles(
     let bounds = exits.clone();
     let escaped = |i: usize| {
         matches!(particles.phase[i], Phase::Fluid | Phase::Solid)
-            && bounds.is_outside(particles.position[i])
+            & bounds.is_outside(particles.position[i])
     };
     // Escapes are rare: one parallel test, and the despawns only when there are some.
-    let any_escaped = (0..particles.len())
-        .into_par_iter()
-        .with_min_len(MIN_PARTICLES_PER_TASK)
-        .any(escaped);
-    if !any_escaped {
+    if !any_particle(particles.len(), escaped) {
         return;
     }
     for i in 0..particles.len() {
