@@ -40,8 +40,10 @@ use scour_systems::real::{Real, Vector};
 /// Name of the checkpoint in the output directory.
 pub const FILE_NAME: &str = "checkpoint.bin";
 
-/// Format tag: a checkpoint of another format is refused, not misread.
-const FORMAT: &str = "scour-checkpoint/1";
+/// Format tag: a checkpoint of another format is refused, not misread. Postcard is
+/// not self-describing, so every change of a checkpointed resource's fields is a new
+/// format (2: the neighbour grid's inner radius, the scene's `neighbor_lists`).
+const FORMAT: &str = "scour-checkpoint/2";
 
 type SaveFn = fn(&World) -> Result<Vec<u8>, postcard::Error>;
 type LoadFn = fn(&mut World, &[u8]) -> Result<(), postcard::Error>;
