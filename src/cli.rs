@@ -219,7 +219,7 @@ fn run_and_report(
         .num_threads(options.threads)
         .build()?;
     crate::run::install_interrupt_handler();
-    let summary = pool.install(go)?;
+    let summary = scour_systems::parallel::install_polling(&pool, go)?;
     eprintln!(
         "{}: {:?} after {} steps, t = {:.4} s, wall {:.1} s, {:.3e} particle-steps/s; outputs in {}",
         summary.scene,

@@ -5,7 +5,45 @@
 //! exception: a floating-point sum depends on the order of its terms, so they are cut
 //! into fixed-size chunks whose partial sums are then added in chunk order.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use rayon::prelude::*;
+
+/// Runs `work` in `pool` while the pool's other workers poll for jobs instead of
+/// going to sleep between parallel loops.
+///
+/// A step is some thirty parallel loops with serial stretches between them (the
+/// schedule, the gather, the recorder). An idle rayon worker sleeps after a few
+/// microseconds, and waking it for the next loop cost 20–30 µs on this project's
+/// 2-core machine: a loop of 80 µs of work took 70 µs with two threads instead of 45,
+/// and the weir cases, whose loops are short, ran no faster with two threads than
+/// with one. The polling workers keep their cores busy while the run lasts; results
+/// do not depend on it (the loops split their work the same way).
+pub fn install_polling<T: Send>(pool: &rayon::ThreadPool, work: impl FnOnce() -> T + Send) -> T {
+    if pool.current_num_threads() < 2 {
+        return pool.install(work);
+    }
+    let done = AtomicBool::new(false);
+    pool.install(|| {
+        let caller = rayon::current_thread_index();
+        rayon::scope(|scope| {
+            scope.spawn_broadcast(|_, worker| {
+                // The caller runs `work`; its share of the broadcast returns at once.
+                if Some(worker.index()) == caller {
+                    return;
+                }
+                while !done.load(Ordering::Relaxed) {
+                    if rayon::yield_now() != Some(rayon::Yield::Executed) {
+                        std::hint::spin_loop();
+                    }
+                }
+            });
+            let result = work();
+            done.store(true, Ordering::Relaxed);
+            result
+        })
+    })
+}
 
 /// Minimum number of particles per rayon task: small enough to balance two cores,
 /// large enough that task overhead stays below a percent of a neighbour loop.
@@ -93,6 +131,27 @@ mod tests {
         }
         assert!(!any_particle(n, |i| i >= n));
         assert!(!any_particle(0, |_| true));
+    }
+
+    #[test]
+    fn polling_workers_run_the_loops_and_stop_with_the_work() {
+        for threads in [1, 2, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let sums = install_polling(&pool, || {
+                (0..50)
+                    .map(|k| deterministic_sum(20_000 + k, |i| (i as f64).sqrt()))
+                    .collect::<Vec<_>>()
+            });
+            let expected: Vec<f64> = (0..50)
+                .map(|k| deterministic_sum(20_000 + k, |i| (i as f64).sqrt()))
+                .collect();
+            assert_eq!(sums, expected, "{threads} threads");
+            // The workers are free again: the pool takes new work.
+            assert_eq!(pool.install(|| 1 + 1), 2);
+        }
     }
 
     #[test]

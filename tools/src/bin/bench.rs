@@ -186,7 +186,7 @@ fn measured<T: Send>(
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()?;
-    pool.install(|| {
+    scour_systems::parallel::install_polling(&pool, || {
         let base = LIVE.load(Ordering::Relaxed);
         PEAK.store(base, Ordering::Relaxed);
         let mut source = SceneSource::load(&scene(scene_name))?;
