@@ -137,110 +137,95 @@ pub struct CellGrid {
     order: Vec<u32>,
     /// Scratch of the counting sort: each particle's cell.
     key: Vec<u32>,
-    /// Verlet lists ([`Self::build_lists`]) at `max_radius + skin`. Empty until built
-    /// for the current order (and after a checkpoint is read back): queries then scan
-    /// the cells.
+    /// Verlet lists ([`Self::build_lists`]). Void until built for the current order
+    /// (and after a checkpoint is read back): queries then scan the cells.
     #[serde(skip)]
     lists: VerletLists,
     /// Radius (m) of the inner lists, 0 for none ([`Self::with_inner_radius`]).
-    #[serde(default)]
     inner_radius: Real,
-    /// Verlet lists at `inner_radius + skin`: the part of [`Self::lists`] that queries
-    /// up to `inner_radius` read.
-    #[serde(skip)]
-    inner_lists: VerletLists,
 }
 
-/// Verlet lists in compressed rows: the neighbours of sorted particle `i` are
-/// `slot[start[i]..start[i + 1]]`, ascending.
+/// Particles per block of the Verlet lists: a task's share (a power of two, so that a
+/// shift finds the block).
+const LIST_BLOCK: usize = MIN_PARTICLES_PER_TASK;
+const _: () = assert!(LIST_BLOCK.is_power_of_two());
+
+/// Verlet lists of every particle, in blocks of [`LIST_BLOCK`] consecutive slots that
+/// each own their storage: one task fills a block in a single scan, with no count
+/// pass and no copy, and keeps its allocations from build to build.
 #[derive(Clone, Debug, Default)]
 struct VerletLists {
-    start: Vec<u32>,
-    slot: Vec<u32>,
+    /// Particles the lists were built for; `None`: void.
+    particles: Option<usize>,
+    /// Whether the blocks hold inner lists too.
+    inner: bool,
+    blocks: Vec<ListBlock>,
+}
+
+/// The lists of one block: particle `k` of the block lists `full[full_start[k]..
+/// full_start[k + 1]]` within the lists' radius and `inner[inner_start[k]..
+/// inner_start[k + 1]]` within the inner radius, ascending.
+#[derive(Clone, Debug, Default)]
+struct ListBlock {
+    full_start: Vec<u32>,
+    full: Vec<u32>,
+    inner_start: Vec<u32>,
+    inner: Vec<u32>,
 }
 
 impl VerletLists {
-    /// Whether the lists hold `n` particles (else they are void).
+    /// The full (or, with `inner`, the inner) list of particle `i` of `n`, if the
+    /// lists hold it.
     #[inline(always)]
-    fn hold(&self, n: usize) -> bool {
-        self.start.len() == n + 1
+    fn of(&self, n: usize, i: usize, inner: bool) -> Option<&[u32]> {
+        if self.particles != Some(n) {
+            return None;
+        }
+        let block = &self.blocks[i / LIST_BLOCK];
+        let k = i % LIST_BLOCK;
+        let (start, slot) = if inner && self.inner {
+            (&block.inner_start, &block.inner)
+        } else {
+            (&block.full_start, &block.full)
+        };
+        Some(&slot[start[k] as usize..start[k + 1] as usize])
     }
 
-    /// The list of particle `i`.
-    #[inline(always)]
-    fn of(&self, i: usize) -> &[u32] {
-        &self.slot[self.start[i] as usize..self.start[i + 1] as usize]
-    }
-
-    /// Rebuilds the lists of `n` particles, `for_each_listed(i, sink)` adding the
-    /// slots of particle `i` to the sink in ascending order: once to count them (in
-    /// parallel), once to fill each block's contiguous piece. Leaves the lists void
-    /// when there are too many pairs to index with 32 bits.
-    fn rebuild(&mut self, n: usize, for_each_listed: impl Fn(usize, &mut ListSink) + Sync) {
-        let (mut start, mut slot) = (
-            std::mem::take(&mut self.start),
-            std::mem::take(&mut self.slot),
-        );
-        start.clear();
-        start.resize(n + 1, 0);
-        start[1..]
-            .par_iter_mut()
-            .with_min_len(MIN_PARTICLES_PER_TASK)
-            .enumerate()
-            .for_each(|(i, count)| {
-                let mut sink = ListSink::Count(0);
-                for_each_listed(i, &mut sink);
-                if let ListSink::Count(listed) = sink {
-                    *count = listed;
-                }
-            });
-        let mut total: u64 = 0;
-        for start in start.iter_mut() {
-            total += u64::from(*start);
-            *start = u32::try_from(total).unwrap_or(u32::MAX);
-        }
-        slot.clear();
-        if total >= u64::from(u32::MAX) {
-            // Queries scan the cells instead.
-            start.clear();
-            (self.start, self.slot) = (start, slot);
-            return;
-        }
-        slot.resize(total as usize, 0);
-        // Each task fills the lists of a fixed block of particles: a contiguous piece.
-        let mut pieces = Vec::with_capacity(n.div_ceil(MIN_PARTICLES_PER_TASK));
-        let mut rest = &mut slot[..];
-        for first in (0..n).step_by(MIN_PARTICLES_PER_TASK) {
-            let last = (first + MIN_PARTICLES_PER_TASK).min(n);
-            let length = (start[last] - start[first]) as usize;
-            let (piece, tail) = rest.split_at_mut(length);
-            pieces.push((first..last, piece));
-            rest = tail;
-        }
-        pieces.into_par_iter().for_each(|(block, piece)| {
-            let mut sink = ListSink::Fill { piece, at: 0 };
-            for i in block {
-                for_each_listed(i, &mut sink);
-            }
-        });
-        (self.start, self.slot) = (start, slot);
+    fn clear(&mut self) {
+        self.particles = None;
     }
 }
 
-/// Where [`VerletLists::rebuild`] puts a particle's slots: counted, or written on.
-enum ListSink<'a> {
-    Count(u32),
-    Fill { piece: &'a mut [u32], at: usize },
-}
+impl ListBlock {
+    fn clear(&mut self) {
+        for starts in [&mut self.full_start, &mut self.inner_start] {
+            starts.clear();
+            starts.push(0);
+        }
+        self.full.clear();
+        self.inner.clear();
+    }
 
-impl ListSink<'_> {
     #[inline(always)]
-    fn add(&mut self, j: u32) {
-        match self {
-            Self::Count(count) => *count += 1,
-            Self::Fill { piece, at } => {
-                piece[*at] = j;
-                *at += 1;
+    fn push(&mut self, j: u32, inner: bool) {
+        self.full.push(j);
+        if inner {
+            self.inner.push(j);
+        }
+    }
+
+    /// Ends the current particle's lists.
+    fn close(&mut self) {
+        self.full_start.push(self.full.len() as u32);
+        self.inner_start.push(self.inner.len() as u32);
+    }
+
+    /// Trims the doubling slack of a block that grew (the lists are a third of the
+    /// memory per particle), to a few per cent of headroom for the next builds.
+    fn trim(&mut self) {
+        for slots in [&mut self.full, &mut self.inner] {
+            if slots.capacity() > slots.len() + slots.len() / 16 {
+                slots.shrink_to(slots.len() + slots.len() / 32);
             }
         }
     }
@@ -271,7 +256,6 @@ impl CellGrid {
             key: Vec::new(),
             lists: VerletLists::default(),
             inner_radius: 0.0,
-            inner_lists: VerletLists::default(),
         }
     }
 
@@ -325,8 +309,7 @@ impl CellGrid {
     pub fn build(&mut self, positions: &[Vector]) -> &[u32] {
         let n = positions.len();
         // The slots change: the lists of the previous order are void.
-        self.lists.start.clear();
-        self.inner_lists.start.clear();
+        self.lists.clear();
         let cells = self.cells_x * self.cells_y;
         let mut key = std::mem::take(&mut self.key);
         key.clear();
@@ -381,51 +364,43 @@ impl CellGrid {
     /// `skin / 2` since, every pair now closer than `max_radius` is in them, so queries
     /// read a particle's list instead of scanning its cells: the scan, not the models'
     /// arithmetic, was most of a pair pass (a density pass on a 40 k lattice: 100 ns
-    /// per particle scanning, 37 from a list). The lists cost 4 bytes per entry,
-    /// about 36 entries per particle at the Laplacian radius.
+    /// per particle scanning, 37 from a list). With an inner radius, the same scan
+    /// also fills each particle's inner list. The lists cost 4 bytes per entry:
+    /// about 36 entries per particle at the Laplacian radius, 18 at the density
+    /// radius.
     pub fn build_lists(&mut self, positions: &[Vector]) {
         let n = positions.len();
         debug_assert_eq!(n, self.built_at.len(), "lists follow a build");
         let radius = self.max_radius + self.skin;
+        let inner = self.inner_radius + self.skin;
+        let has_inner = self.inner_radius > 0.0;
         let mut lists = std::mem::take(&mut self.lists);
-        lists.rebuild(n, |i, sink| {
-            self.for_each_listed(positions, i, radius, |j| sink.add(j));
-        });
-        self.lists = lists;
-        let mut inner_lists = std::mem::take(&mut self.inner_lists);
-        if self.inner_radius > 0.0 && self.lists.hold(n) {
-            let inner = self.inner_radius + self.skin;
-            let lists = &self.lists;
-            inner_lists.rebuild(n, |i, sink| {
-                for &j in lists.of(i) {
-                    if is_within(positions[j as usize] - positions[i], inner) {
-                        sink.add(j);
-                    }
+        lists
+            .blocks
+            .resize_with(n.div_ceil(LIST_BLOCK), ListBlock::default);
+        lists
+            .blocks
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(b, block)| {
+                block.clear();
+                for i in b * LIST_BLOCK..((b + 1) * LIST_BLOCK).min(n) {
+                    let xi = positions[i];
+                    // The cells were sorted from these very positions: no
+                    // displacement margin.
+                    self.scan_disc(xi, radius - 0.5 * self.skin, |j| {
+                        let offset = positions[j] - xi;
+                        if j != i && is_within(offset, radius) {
+                            block.push(j as u32, has_inner && is_within(offset, inner));
+                        }
+                    });
+                    block.close();
                 }
+                block.trim();
             });
-        } else {
-            inner_lists.start.clear();
-        }
-        self.inner_lists = inner_lists;
-    }
-
-    /// Calls `add(j)` for every slot `j ≠ i` within `radius` of particle `i` at the
-    /// build-time `positions`, ascending.
-    #[inline]
-    fn for_each_listed(
-        &self,
-        positions: &[Vector],
-        i: usize,
-        radius: Real,
-        mut add: impl FnMut(u32),
-    ) {
-        let xi = positions[i];
-        // The cells were sorted from these very positions: no displacement margin.
-        self.scan_disc(xi, radius - 0.5 * self.skin, |j| {
-            if j != i && is_within(positions[j] - xi, radius) {
-                add(j as u32);
-            }
-        });
+        lists.particles = Some(n);
+        lists.inner = has_inner;
+        self.lists = lists;
     }
 
     /// Calls `visit(j, x_j − x_i, |x_j − x_i|)` for every particle `j ≠ i` strictly
@@ -442,14 +417,9 @@ impl CellGrid {
         debug_assert!(radius <= self.max_radius() * (1.0 + 1e-12));
         let xi = positions[i];
         // Every path visits the same slots in the same (ascending) order.
-        let n = positions.len();
-        let lists = if radius <= self.inner_radius && self.inner_lists.hold(n) {
-            &self.inner_lists
-        } else {
-            &self.lists
-        };
-        if lists.hold(n) {
-            for &j in lists.of(i) {
+        let inner = radius <= self.inner_radius;
+        if let Some(list) = self.lists.of(positions.len(), i, inner) {
+            for &j in list {
                 visit_if_within(positions, i, xi, radius, j as usize, &mut visit);
             }
         } else {
@@ -670,11 +640,22 @@ mod tests {
         grid.build_lists(&pos);
         let n = pos.len();
         assert!(
-            grid.lists.hold(n) && grid.inner_lists.hold(n),
+            grid.lists.particles == Some(n) && grid.lists.inner,
             "lists built"
         );
         assert!(
-            grid.inner_lists.slot.len() < grid.lists.slot.len() / 2,
+            grid.lists
+                .blocks
+                .iter()
+                .map(|b| b.inner.len())
+                .sum::<usize>()
+                < grid
+                    .lists
+                    .blocks
+                    .iter()
+                    .map(|b| b.full.len())
+                    .sum::<usize>()
+                    / 2,
             "the inner lists are the shorter"
         );
         // Within half the skin of the build: at the full radius (full lists), between
@@ -695,7 +676,7 @@ mod tests {
         }
         // A new sort voids the lists: queries scan again.
         grid.build(&pos);
-        assert!(!grid.lists.hold(n) && !grid.inner_lists.hold(n));
+        assert!(grid.lists.of(n, 0, false).is_none());
     }
 
     #[test]
