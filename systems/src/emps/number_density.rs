@@ -69,9 +69,12 @@ pub fn number_density(
     for_each_slot(number_density, nearest_neighbor, |i, n, nearest| {
         if role[i] == FluidRole::Fluid {
             (*n, *nearest) = inputs.density_and_nearest(i, |j, r| {
+                // Read before writing: a wall is the neighbour of many fluid
+                // particles, and stores by both cores to one cache line contend.
                 if let Some(dry) = skip
                     && r < dry.gradient_radius
                     && role[j] == FluidRole::Wall
+                    && !dry.flags[j].load(Ordering::Relaxed)
                 {
                     dry.flags[j].store(true, Ordering::Relaxed);
                 }
@@ -79,7 +82,14 @@ pub fn number_density(
         }
     });
     for_each_slot(number_density, nearest_neighbor, |i, n, nearest| {
-        let wet = |dry: DryWalls| dry.flags[i].swap(false, Ordering::Relaxed);
+        // A load, and a store only where set: most walls are dry.
+        let wet = |dry: DryWalls| {
+            let wet = dry.flags[i].load(Ordering::Relaxed);
+            if wet {
+                dry.flags[i].store(false, Ordering::Relaxed);
+            }
+            wet
+        };
         if role[i] == FluidRole::Wall && skip.is_none_or(wet) {
             (*n, *nearest) = inputs.density_and_nearest(i, |_, _| {});
         } else if role[i] != FluidRole::Fluid {
