@@ -412,6 +412,22 @@ impl CellGrid {
         positions: &[Vector],
         i: usize,
         radius: Real,
+        visit: impl FnMut(usize, Vector, Real),
+    ) {
+        self.for_each_neighbor_among(positions, i, radius, |_| true, visit);
+    }
+
+    /// [`Self::for_each_neighbor`] over the slots `j` for which `among(j)` holds,
+    /// tested before the distance: a pass that skips a kind of particle (the water
+    /// skips suspended grains, which were 40 % of its neighbours in weir Case 2)
+    /// pays a flag's load for each, not a distance and a root.
+    #[inline]
+    pub fn for_each_neighbor_among(
+        &self,
+        positions: &[Vector],
+        i: usize,
+        radius: Real,
+        among: impl Fn(usize) -> bool,
         mut visit: impl FnMut(usize, Vector, Real),
     ) {
         debug_assert!(radius <= self.max_radius() * (1.0 + 1e-12));
@@ -420,11 +436,15 @@ impl CellGrid {
         let inner = radius <= self.inner_radius;
         if let Some(list) = self.lists.of(positions.len(), i, inner) {
             for &j in list {
-                visit_if_within(positions, i, xi, radius, j as usize, &mut visit);
+                if among(j as usize) {
+                    visit_if_within(positions, i, xi, radius, j as usize, &mut visit);
+                }
             }
         } else {
             self.scan_disc(xi, radius, |j| {
-                visit_if_within(positions, i, xi, radius, j, &mut visit);
+                if among(j) {
+                    visit_if_within(positions, i, xi, radius, j, &mut visit);
+                }
             });
         }
     }
@@ -677,6 +697,28 @@ mod tests {
         // A new sort voids the lists: queries scan again.
         grid.build(&pos);
         assert!(grid.lists.of(n, 0, false).is_none());
+    }
+
+    #[test]
+    fn a_filtered_query_visits_the_kept_slots_in_the_same_order() {
+        let (radius, skin) = (0.02, 0.004);
+        let (grid, pos) = sorted_cloud(radius, skin);
+        let mut listed = grid.clone().with_inner_radius(0.6 * radius);
+        listed.build_lists(&pos);
+        let kept = |j: usize| j % 3 != 1;
+        for grid in [&grid, &listed] {
+            for query in [radius, 0.5 * radius] {
+                for i in 0..pos.len() {
+                    let mut among = Vec::new();
+                    grid.for_each_neighbor_among(&pos, i, query, kept, |j, o, r| {
+                        among.push((j, o, r))
+                    });
+                    let mut all = visited(grid, &pos, i, query);
+                    all.retain(|v| kept(v.0));
+                    assert_eq!(among, all);
+                }
+            }
+        }
     }
 
     #[test]

@@ -86,8 +86,9 @@ pub fn bed_contacts(
         .filter(|(k, wall)| wall_contact(x, 0.5 * reach, *k, wall).is_some())
         .count();
     let mut grains = 0;
-    grid.for_each_neighbor(&particles.position, i, reach, |j, _, _| {
-        grains += usize::from(particles.phase[j] == Phase::Solid && particles.bed_bound[j]);
+    let bed_grain = |j: usize| particles.phase[j] == Phase::Solid && particles.bed_bound[j];
+    grid.for_each_neighbor_among(&particles.position, i, reach, bed_grain, |_, _, _| {
+        grains += 1;
     });
     walls + grains
 }

@@ -59,14 +59,12 @@ pub fn sample_local_fluid(
             }
             let (mut weighted, mut ws_sum, mut n, mut toward) =
                 (Vector::ZERO, 0.0, 0.0, Vector::ZERO);
-            grid.for_each_neighbor(
+            grid.for_each_neighbor_among(
                 &particles.position,
                 slot as usize,
                 radius,
+                |j| particles.role[j] == FluidRole::Fluid,
                 |j, offset, r| {
-                    if particles.role[j] != FluidRole::Fluid {
-                        return;
-                    }
                     if r < velocity_weight.re {
                         let ws = velocity_weight.weight(r);
                         weighted += particles.velocity[j] * ws;

@@ -384,12 +384,13 @@ pub fn contact_forces(
                     count += 1;
                 }
             };
-            grid.for_each_neighbor(
+            grid.for_each_neighbor_among(
                 &particles.position,
                 i,
                 properties.diameter,
+                |j| particles.phase[j] == Phase::Solid,
                 |j, offset, distance| {
-                    if particles.phase[j] != Phase::Solid || distance <= 0.0 {
+                    if distance <= 0.0 {
                         return;
                     }
                     let normal = offset / distance;
