@@ -41,9 +41,10 @@ pub fn add_viscous_acceleration(
             }
             let ui = velocity[i];
             let mut laplacian = Vector::ZERO;
-            let seen = |j: usize| role[j].counts_in_number_density();
-            grid.for_each_neighbor_among(position, i, weight.re, seen, |j, _, r| {
-                laplacian += (velocity[j] - ui) * weight.weight(r);
+            grid.for_each_neighbor(position, i, weight.re, |j, _, r| {
+                if role[j].counts_in_number_density() {
+                    laplacian += (velocity[j] - ui) * weight.weight(r);
+                }
             });
             *a += laplacian * factor;
         });

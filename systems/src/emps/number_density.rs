@@ -110,21 +110,21 @@ struct Inputs<'a> {
 
 impl Inputs<'_> {
     /// Eq. 8 at slot `i`, and its nearest neighbour seen by the water (fluid only);
-    /// `seen(j, r)` is called with every neighbour that counts in it.
+    /// `seen(j, r)` is called with every neighbour.
     #[inline(always)]
     fn density_and_nearest(&self, i: usize, mut seen: impl FnMut(usize, Real)) -> (Real, Real) {
         let (role, weight) = (self.role, self.weight);
         let is_fluid = role[i] == FluidRole::Fluid;
         let (mut n, mut nearest) = (0.0, weight.re);
-        // Grains off the bed count for nothing (and are no walls to mark).
-        let counts = |j: usize| role[j].counts_in_number_density();
         self.grid
-            .for_each_neighbor_among(self.position, i, weight.re, counts, |j, _, r| {
-                n += self.density_scale[j] * weight.weight(r);
-                // A re-deposited grain still growing into the bed is not yet a wall:
-                // the water it displaces is moving aside.
-                if is_fluid && self.wall_presence[j] == 1.0 {
-                    nearest = nearest.min(r);
+            .for_each_neighbor(self.position, i, weight.re, |j, _, r| {
+                if role[j].counts_in_number_density() {
+                    n += self.density_scale[j] * weight.weight(r);
+                    // A re-deposited grain still growing into the bed is not yet a
+                    // wall: the water it displaces is moving aside.
+                    if is_fluid && self.wall_presence[j] == 1.0 {
+                        nearest = nearest.min(r);
+                    }
                 }
                 seen(j, r);
             });

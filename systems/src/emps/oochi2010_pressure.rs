@@ -125,18 +125,13 @@ pub fn pressure_acceleration<N: GradientNormalisation>(
             }
             let pi = pressure[i];
             let mut sum = N::Sum::default();
-            let carries_pressure = |j: usize| role[j].carries_pressure();
-            grid.for_each_neighbor_among(
-                position,
-                i,
-                weight.re,
-                carries_pressure,
-                |j, offset, r| {
+            grid.for_each_neighbor(position, i, weight.re, |j, offset, r| {
+                if role[j].carries_pressure() {
                     let term = offset
                         * (wall_presence[j] * (pressure[j] + pi) * weight.weight_over_r_squared(r));
                     normalisation.add(&mut sum, j, term);
-                },
-            );
+                }
+            });
             *a = normalisation.acceleration(i, sum);
         });
 }
