@@ -418,9 +418,10 @@ impl CellGrid {
     }
 
     /// [`Self::for_each_neighbor`] over the slots `j` for which `among(j)` holds,
-    /// tested before the distance: a pass that skips a kind of particle (the water
-    /// skips suspended grains, which were 40 % of its neighbours in weir Case 2)
-    /// pays a flag's load for each, not a distance and a root.
+    /// tested before the distance: a pass that wants one kind of particle (a grain's
+    /// contacts, the water around a grain) pays a flag's load for each other, not a
+    /// distance and a root. Where nearly every neighbour is kept, the test costs
+    /// more than it saves (the water's passes: 5–10 % on the dam break).
     #[inline]
     pub fn for_each_neighbor_among(
         &self,
