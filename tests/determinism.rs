@@ -4,46 +4,13 @@
 
 mod common;
 
-use common::{scene, with_threads};
+use common::{scene, state_hash, with_threads};
 use scour::prelude::*;
-use scour_systems::components::{ParticleId, Position, Velocity};
 
 /// Update this, deliberately, when the physics changes on purpose: run
 /// `cargo test --release --test determinism -- --nocapture` and copy the hash it
 /// prints, saying in the commit message why the numbers changed.
 const EXPECTED_HASH: u64 = 0xaaa8ae56f9f45f38;
-
-fn fnv1a(hash: u64, bytes: &[u8]) -> u64 {
-    bytes
-        .iter()
-        .fold(hash, |h, &b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3))
-}
-
-fn state_hash(simulation: &mut Simulation) -> u64 {
-    let mut query = simulation
-        .world_mut()
-        .query::<(&ParticleId, &Position, &Velocity)>();
-    let mut state: Vec<(u32, [u64; 4])> = query
-        .iter(simulation.world())
-        .map(|(id, x, u)| {
-            (
-                id.0,
-                [
-                    x.0.x.to_bits(),
-                    x.0.y.to_bits(),
-                    u.0.x.to_bits(),
-                    u.0.y.to_bits(),
-                ],
-            )
-        })
-        .collect();
-    state.sort_unstable_by_key(|s| s.0);
-    state.iter().fold(0xcbf2_9ce4_8422_2325, |h, (id, bits)| {
-        bits.iter().fold(fnv1a(h, &id.to_le_bytes()), |h, b| {
-            fnv1a(h, &b.to_le_bytes())
-        })
-    })
-}
 
 #[test]
 fn dam_break_state_after_2000_steps_matches_the_stored_hash() {

@@ -10,7 +10,7 @@
 
 mod common;
 
-use common::{scene, simulate, with_threads};
+use common::{scene, simulate, state_hash, with_threads};
 use scour::prelude::*;
 
 /// The bed under still water, without settling, with one released grain held 2 cm
@@ -70,6 +70,27 @@ fn a_grain_dropped_on_a_bed_in_still_water_rebinds_only_with_redeposition() {
         *without.column("n_bed_bound").last().unwrap(),
         grains - 1.0,
         "without redeposition the grain must stay released"
+    );
+}
+
+/// The water's Verlet lists leave out the grains that it ignores; a grain that
+/// re-joins the bed must be listed again at once (the gather forces a rebuild). With
+/// the lists off, the same run gives the same state to the bit.
+#[test]
+fn a_grain_rejoining_the_bed_is_seen_as_with_the_cell_scan() {
+    let [listed, scanned] = [true, false].map(|lists| {
+        let mut source = grain_over_the_bed(&["redeposition"]);
+        source.scene.numerics.neighbor_lists = lists;
+        with_threads(2, || {
+            let (mut simulation, series) = simulate(source, 0.3);
+            let redeposited = *series.column("n_redeposited_total").last().unwrap();
+            assert_eq!(redeposited, 1.0, "the grain re-joined the bed by 0.3 s");
+            state_hash(&mut simulation)
+        })
+    });
+    assert_eq!(
+        listed, scanned,
+        "lists {listed:#018x}, cell scan {scanned:#018x}"
     );
 }
 

@@ -33,8 +33,9 @@ use bevy_ecs::prelude::*;
 
 use rayon::prelude::*;
 
+use crate::components::Phase;
 use crate::parallel::{MIN_PARTICLES_PER_TASK, any_particle};
-use crate::particles::ParticleBuffers;
+use crate::particles::{FluidRole, ParticleBuffers};
 use crate::real::{Real, Vector};
 
 /// The engine's neighbour grid, in the order of [`ParticleBuffers`].
@@ -88,7 +89,14 @@ pub fn refresh_neighbor_grid(
     let order = neighbors.grid.build(&particles.position);
     particles.permute(order);
     if neighbors.lists {
-        neighbors.grid.build_lists(&particles.position);
+        let (phase, role) = (&particles.phase, &particles.role);
+        // Every query centred on water or a wall skips the grains that the water
+        // ignores (off the bed): their lists leave them out (in weir Case 2 they
+        // were 16 of a water particle's 41 neighbours within the Laplacian radius).
+        // A grain that the water comes to see again forces a rebuild (the gather).
+        neighbors.grid.build_lists(&particles.position, |i, j| {
+            phase[i] == Phase::Solid || role[j] != FluidRole::Ignored
+        });
     }
     neighbors.force_rebuild = false;
     neighbors.builds += 1;
@@ -368,7 +376,16 @@ impl CellGrid {
     /// also fills each particle's inner list. The lists cost 4 bytes per entry:
     /// about 36 entries per particle at the Laplacian radius, 18 at the density
     /// radius.
-    pub fn build_lists(&mut self, positions: &[Vector]) {
+    ///
+    /// Particle `i`'s lists hold only the slots `j` for which `keeps(i, j)`: the
+    /// caller may leave out what every query centred on `i` skips (and must rebuild
+    /// when that changes). Queries then see the same neighbours from the lists and
+    /// from the cell scan once they skip them.
+    pub fn build_lists(
+        &mut self,
+        positions: &[Vector],
+        keeps: impl Fn(usize, usize) -> bool + Sync,
+    ) {
         let n = positions.len();
         debug_assert_eq!(n, self.built_at.len(), "lists follow a build");
         let radius = self.max_radius + self.skin;
@@ -390,7 +407,7 @@ impl CellGrid {
                     // displacement margin.
                     self.scan_disc(xi, radius - 0.5 * self.skin, |j| {
                         let offset = positions[j] - xi;
-                        if j != i && is_within(offset, radius) {
+                        if j != i && is_within(offset, radius) && keeps(i, j) {
                             block.push(j as u32, has_inner && is_within(offset, inner));
                         }
                     });
@@ -405,7 +422,8 @@ impl CellGrid {
 
     /// Calls `visit(j, x_j − x_i, |x_j − x_i|)` for every particle `j ≠ i` strictly
     /// within `radius` (m) of sorted particle `i`, in a fixed order (cell by cell,
-    /// then by slot), so that any sum over neighbours is reproducible.
+    /// then by slot), so that any sum over neighbours is reproducible. From the lists,
+    /// less what their builder left out ([`Self::build_lists`]).
     #[inline]
     pub fn for_each_neighbor(
         &self,
@@ -658,7 +676,7 @@ mod tests {
         let (grid, mut pos) = sorted_cloud(radius, skin);
         let scanned = grid.clone();
         let mut grid = grid.with_inner_radius(inner_radius);
-        grid.build_lists(&pos);
+        grid.build_lists(&pos, |_, _| true);
         let n = pos.len();
         assert!(
             grid.lists.particles == Some(n) && grid.lists.inner,
@@ -705,7 +723,7 @@ mod tests {
         let (radius, skin) = (0.02, 0.004);
         let (grid, pos) = sorted_cloud(radius, skin);
         let mut listed = grid.clone().with_inner_radius(0.6 * radius);
-        listed.build_lists(&pos);
+        listed.build_lists(&pos, |_, _| true);
         let kept = |j: usize| j % 3 != 1;
         for grid in [&grid, &listed] {
             for query in [radius, 0.5 * radius] {

@@ -182,6 +182,7 @@ pub fn gather_particles(
         return;
     }
     let (scale, bed_is_wall) = (p.bed_density_scale, p.bed_is_wall);
+    let mut seen_again = false;
     for (_, _, phases, beds, slots, positions, velocities) in
         query.contiguous_iter().expect(TABLE_COMPONENTS)
     {
@@ -191,10 +192,15 @@ pub fn gather_particles(
             p.velocity[s] = velocities[k].0;
             p.phase[s] = phases[k];
             p.bed_bound[s] = beds[k].0;
-            (p.role[s], p.density_scale[s]) = fluid_role(phases[k], beds[k].0, scale, bed_is_wall);
+            let (role, density_scale) = fluid_role(phases[k], beds[k].0, scale, bed_is_wall);
+            seen_again |= (p.role[s] == FluidRole::Ignored) & (role != FluidRole::Ignored);
+            (p.role[s], p.density_scale[s]) = (role, density_scale);
             p.wall_presence[s] = 1.0;
         }
     }
+    // The lists of the water and the walls leave out the grains it ignores
+    // (`refresh_neighbor_grid`): one that re-joined the bed must be listed again.
+    neighbors.force_rebuild |= seen_again;
     p.acceleration.fill(Vector::ZERO);
     p.nearest_neighbor_is_current = false;
 }
@@ -386,6 +392,61 @@ mod tests {
         let identity: Vec<u32> = (0..n as u32).collect();
         permute_in_place(&mut permuted, &identity, &mut done);
         assert_eq!(permuted, expected);
+    }
+
+    #[test]
+    fn a_grain_that_the_water_sees_again_forces_a_neighbour_rebuild() {
+        use crate::components::ParticleBundle;
+        use crate::neighbors::CellGrid;
+        let mut world = World::new();
+        world.insert_resource(ParticleBuffers {
+            bed_density_scale: 1.0,
+            bed_is_wall: true,
+            ..Default::default()
+        });
+        world.insert_resource(NeighborGrid::new(CellGrid::new(
+            Vector::ZERO,
+            Vector::splat(1.0),
+            0.1,
+            0.01,
+        )));
+        world.spawn(ParticleBundle::at_rest(
+            0,
+            Phase::Fluid,
+            Vector::new(0.1, 0.1),
+        ));
+        let mut grain = ParticleBundle::at_rest(1, Phase::Solid, Vector::new(0.12, 0.1));
+        grain.bed_bound = BedBound(false);
+        world.spawn(grain);
+        let mut schedule = Schedule::default();
+        schedule.add_systems(gather_particles);
+        let rebuild_after_gather = |world: &mut World, schedule: &mut Schedule| {
+            world.resource_mut::<NeighborGrid>().force_rebuild = false;
+            schedule.run(world);
+            world.resource::<NeighborGrid>().force_rebuild
+        };
+        assert!(
+            rebuild_after_gather(&mut world, &mut schedule),
+            "new particles"
+        );
+        assert!(
+            !rebuild_after_gather(&mut world, &mut schedule),
+            "nothing changed"
+        );
+        // The grain re-joins the bed: a wall for the water, which its lists left out.
+        for mut bed in world.query::<&mut BedBound>().iter_mut(&mut world) {
+            bed.0 = true;
+        }
+        assert!(
+            rebuild_after_gather(&mut world, &mut schedule),
+            "seen again"
+        );
+        assert!(!rebuild_after_gather(&mut world, &mut schedule), "once");
+        // Leaving the bed needs no rebuild: the water skips what it ignores.
+        for mut bed in world.query::<&mut BedBound>().iter_mut(&mut world) {
+            bed.0 = false;
+        }
+        assert!(!rebuild_after_gather(&mut world, &mut schedule), "released");
     }
 
     #[test]

@@ -74,3 +74,37 @@ pub fn run_outputs(
         .map(|f| std::fs::read(out.join(f)).unwrap_or_else(|e| panic!("{f}: {e}")))
         .collect()
 }
+
+fn fnv1a(hash: u64, bytes: &[u8]) -> u64 {
+    bytes
+        .iter()
+        .fold(hash, |h, &b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3))
+}
+
+/// FNV-1a over every particle's id, position and velocity bits, in id order.
+pub fn state_hash(simulation: &mut Simulation) -> u64 {
+    use scour_systems::components::{ParticleId, Position, Velocity};
+    let mut query = simulation
+        .world_mut()
+        .query::<(&ParticleId, &Position, &Velocity)>();
+    let mut state: Vec<(u32, [u64; 4])> = query
+        .iter(simulation.world())
+        .map(|(id, x, u)| {
+            (
+                id.0,
+                [
+                    x.0.x.to_bits(),
+                    x.0.y.to_bits(),
+                    u.0.x.to_bits(),
+                    u.0.y.to_bits(),
+                ],
+            )
+        })
+        .collect();
+    state.sort_unstable_by_key(|s| s.0);
+    state.iter().fold(0xcbf2_9ce4_8422_2325, |h, (id, bits)| {
+        bits.iter().fold(fnv1a(h, &id.to_le_bytes()), |h, b| {
+            fnv1a(h, &b.to_le_bytes())
+        })
+    })
+}

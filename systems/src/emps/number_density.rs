@@ -176,7 +176,7 @@ mod tests {
         let order = grid.build(&pos).to_vec();
         let pos: Vec<Vector> = order.iter().map(|&k| pos[k as usize]).collect();
         let role: Vec<FluidRole> = order.iter().map(|&k| role[k as usize]).collect();
-        grid.build_lists(&pos);
+        grid.build_lists(&pos, |_, _| true);
         let ones = vec![1.0; pos.len()];
         let pass = |skip: Option<DryWalls>| {
             let (mut n, mut nearest) = (vec![9.0; pos.len()], vec![9.0; pos.len()]);
