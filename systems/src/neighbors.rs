@@ -22,9 +22,10 @@
 //! its Verlet list: the slots within `re_max + skin`, ascending, and, where the grid
 //! has an inner radius (the density and gradient radius), its inner list within that
 //! radius plus the skin. Particle queries read the shortest list that holds their
-//! radius instead of scanning the cells, which was most of the cost of a pair pass;
-//! lists and the cell scan visit the same neighbours in the same order, so results
-//! do not depend on which one answers.
+//! radius instead of scanning the cells, which was most of the cost of a pair pass.
+//! The lists of water and walls leave out the grains that the water ignores (every
+//! query centred on them skips those); otherwise lists and the cell scan visit the
+//! same neighbours in the same order, so results do not depend on which one answers.
 //!
 //! [`CellGrid::for_each_neighbor`] is the single neighbour-iteration primitive of the
 //! engine: every model's pair loop goes through it.
