@@ -166,8 +166,6 @@ const _: () = assert!(LIST_BLOCK.is_power_of_two());
 struct VerletLists {
     /// Particles the lists were built for; `None`: void.
     particles: Option<usize>,
-    /// Whether the blocks hold inner lists too.
-    inner: bool,
     blocks: Vec<ListBlock>,
 }
 
@@ -184,7 +182,7 @@ struct ListBlock {
 
 impl VerletLists {
     /// The full (or, with `inner`, the inner) list of particle `i` of `n`, if the
-    /// lists hold it.
+    /// lists hold it. Inner lists exist whenever the grid has an inner radius.
     #[inline(always)]
     fn of(&self, n: usize, i: usize, inner: bool) -> Option<&[u32]> {
         if self.particles != Some(n) {
@@ -192,7 +190,7 @@ impl VerletLists {
         }
         let block = &self.blocks[i / LIST_BLOCK];
         let k = i % LIST_BLOCK;
-        let (start, slot) = if inner && self.inner {
+        let (start, slot) = if inner {
             (&block.inner_start, &block.inner)
         } else {
             (&block.full_start, &block.full)
@@ -279,6 +277,8 @@ impl CellGrid {
         } else {
             0.0
         };
+        // Lists built before have no inner tier.
+        self.lists.clear();
         self
     }
 
@@ -417,7 +417,6 @@ impl CellGrid {
                 block.trim();
             });
         lists.particles = Some(n);
-        lists.inner = has_inner;
         self.lists = lists;
     }
 
@@ -679,10 +678,7 @@ mod tests {
         let mut grid = grid.with_inner_radius(inner_radius);
         grid.build_lists(&pos, |_, _| true);
         let n = pos.len();
-        assert!(
-            grid.lists.particles == Some(n) && grid.lists.inner,
-            "lists built"
-        );
+        assert!(grid.lists.particles == Some(n), "lists built");
         assert!(
             grid.lists
                 .blocks
