@@ -35,7 +35,7 @@ use bevy_ecs::prelude::*;
 use rayon::prelude::*;
 
 use crate::components::Phase;
-use crate::parallel::{MIN_PARTICLES_PER_TASK, any_particle};
+use crate::parallel::any_particle;
 use crate::particles::{FluidRole, ParticleBuffers};
 use crate::real::{Real, Vector};
 
@@ -154,9 +154,10 @@ pub struct CellGrid {
     inner_radius: Real,
 }
 
-/// Particles per block of the Verlet lists: a task's share (a power of two, so that a
-/// shift finds the block).
-const LIST_BLOCK: usize = MIN_PARTICLES_PER_TASK;
+/// Particles per block of the Verlet lists, each block a task of the build (a power of
+/// two, so that a shift finds the block): long enough that the blocks' own vectors
+/// and their trimmed slack stay a few bytes per particle.
+const LIST_BLOCK: usize = 512;
 const _: () = assert!(LIST_BLOCK.is_power_of_two());
 
 /// Verlet lists of every particle, in blocks of [`LIST_BLOCK`] consecutive slots that

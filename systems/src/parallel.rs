@@ -46,8 +46,15 @@ pub fn install_polling<T: Send>(pool: &rayon::ThreadPool, work: impl FnOnce() ->
 }
 
 /// Minimum number of particles per rayon task: small enough to balance two cores,
-/// large enough that task overhead stays below a percent of a neighbour loop.
-pub const MIN_PARTICLES_PER_TASK: usize = 512;
+/// large enough that task overhead stays small against a neighbour loop (64 pair
+/// loops are some 5 µs). A pass often has work in some slots only (the water's in a
+/// weir case is a third of them, in runs of cells): in weir Case 2 (4 700 slots)
+/// tasks of 512 left one core idle for a third of the viscosity pass.
+pub const MIN_PARTICLES_PER_TASK: usize = 64;
+
+/// Chunk length of the whole-state tests ([`any_particle`], [`arg_max`]): a test per
+/// particle is a few instructions, so that a chunk must be long to pay its task.
+const SCAN_CHUNK: usize = 512;
 
 /// Chunk length of deterministic reductions; fixed, never derived from the thread count.
 pub const REDUCTION_CHUNK: usize = 4096;
@@ -70,13 +77,10 @@ pub fn deterministic_sum(n: usize, term: impl Fn(usize) -> f64 + Sync) -> f64 {
 /// (`&`, not `&&`) vectorises: the state checks run every step and find nothing, and
 /// an exit test per particle cost more than the test itself.
 pub fn any_particle(n: usize, holds: impl Fn(usize) -> bool + Sync) -> bool {
-    (0..n.div_ceil(MIN_PARTICLES_PER_TASK))
-        .into_par_iter()
-        .any(|chunk| {
-            let first = chunk * MIN_PARTICLES_PER_TASK;
-            (first..(first + MIN_PARTICLES_PER_TASK).min(n))
-                .fold(false, |found, i| found | holds(i))
-        })
+    (0..n.div_ceil(SCAN_CHUNK)).into_par_iter().any(|chunk| {
+        let first = chunk * SCAN_CHUNK;
+        (first..(first + SCAN_CHUNK).min(n)).fold(false, |found, i| found | holds(i))
+    })
 }
 
 /// Largest `value(i)` for `i in 0..n` with its index (lowest index on ties), or `None`
@@ -91,11 +95,11 @@ pub fn arg_max(n: usize, value: impl Fn(usize) -> f64 + Sync) -> Option<(usize, 
     };
     // Serial within fixed chunks (a compare per particle, not a task's bookkeeping),
     // then the chunks' maxima.
-    (0..n.div_ceil(MIN_PARTICLES_PER_TASK))
+    (0..n.div_ceil(SCAN_CHUNK))
         .into_par_iter()
         .map(|chunk| {
-            let first = chunk * MIN_PARTICLES_PER_TASK;
-            (first + 1..(first + MIN_PARTICLES_PER_TASK).min(n))
+            let first = chunk * SCAN_CHUNK;
+            (first + 1..(first + SCAN_CHUNK).min(n))
                 .map(|i| (i, value(i)))
                 .fold((first, value(first)), later_if_larger)
         })
@@ -125,8 +129,8 @@ mod tests {
 
     #[test]
     fn any_particle_finds_a_single_match_anywhere() {
-        let n = 3 * MIN_PARTICLES_PER_TASK + 7;
-        for hit in [0, MIN_PARTICLES_PER_TASK - 1, MIN_PARTICLES_PER_TASK, n - 1] {
+        let n = 3 * SCAN_CHUNK + 7;
+        for hit in [0, SCAN_CHUNK - 1, SCAN_CHUNK, n - 1] {
             assert!(any_particle(n, |i| i == hit));
         }
         assert!(!any_particle(n, |i| i >= n));

@@ -50,7 +50,7 @@ pub fn sample_local_fluid(
 ) {
     let radius = velocity_weight.re.max(density_weight.re);
     out.par_iter_mut()
-        .with_min_len(MIN_PARTICLES_PER_TASK / 4)
+        .with_min_len(MIN_PARTICLES_PER_TASK)
         .zip(slot_of_grain.par_iter())
         .for_each(|(sample, &slot)| {
             *sample = LocalFluid::default();

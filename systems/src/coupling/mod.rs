@@ -117,7 +117,7 @@ pub fn transfer_fluid_forces(
     let p = &*particles;
     dem.external_force
         .par_iter_mut()
-        .with_min_len(MIN_PARTICLES_PER_TASK / 4)
+        .with_min_len(MIN_PARTICLES_PER_TASK)
         .zip(samples.0.par_iter())
         .zip(dem.slot_of_grain.par_iter())
         .for_each(|((force, sample), &slot)| {

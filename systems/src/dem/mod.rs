@@ -339,7 +339,7 @@ pub fn contact_forces(
         .zip(force.par_iter_mut())
         .zip(torque.par_iter_mut())
         .zip(max_overlap.par_iter_mut())
-        .with_min_len(MIN_PARTICLES_PER_TASK / 4)
+        .with_min_len(MIN_PARTICLES_PER_TASK)
         .enumerate()
         .for_each(|(grain, (((next, f), tau), overlap_max))| {
             *next = ContactHistory::default();
