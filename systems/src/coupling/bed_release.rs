@@ -12,10 +12,12 @@
 //! ([`super::redeposition`]) re-binds the grain.
 
 use bevy_ecs::prelude::*;
+use rayon::prelude::*;
 
 use crate::components::Phase;
 use crate::dem::{DemState, NO_SLOT, wall_contact};
 use crate::neighbors::{CellGrid, NeighborGrid, refresh_neighbor_grid};
+use crate::parallel::MIN_PARTICLES_PER_TASK;
 use crate::particles::ParticleBuffers;
 use crate::real::{Real, Vector};
 
@@ -103,9 +105,12 @@ pub fn release_detached_grains(
 ) -> u64 {
     let d = dem.properties.diameter;
     let reach = TOUCH_TOLERANCE * d;
+    // In parallel (a neighbour query per bed grain, every step); the collected order
+    // is the grains' order whatever the thread count.
     let detached: Vec<usize> = dem
         .slot_of_grain
-        .iter()
+        .par_iter()
+        .with_min_len(MIN_PARTICLES_PER_TASK)
         .filter(|&&slot| slot != NO_SLOT && particles.bed_bound[slot as usize])
         .map(|&slot| slot as usize)
         .filter(|&i| bed_contacts(grid, dem, particles, i, reach) == 0)
