@@ -315,22 +315,26 @@ impl ParticleBuffers {
     /// entities' slots.
     pub fn permute(&mut self, order: &[u32]) {
         assert_eq!(order.len(), self.len(), "permutation of the wrong length");
-        let mut done = vec![false; order.len()];
-        permute_in_place(&mut self.entity, order, &mut done);
-        permute_in_place(&mut self.id, order, &mut done);
-        permute_in_place(&mut self.phase, order, &mut done);
-        permute_in_place(&mut self.role, order, &mut done);
-        permute_in_place(&mut self.density_scale, order, &mut done);
-        permute_in_place(&mut self.wall_presence, order, &mut done);
-        permute_in_place(&mut self.bed_bound, order, &mut done);
-        permute_in_place(&mut self.position, order, &mut done);
-        permute_in_place(&mut self.velocity, order, &mut done);
-        permute_in_place(&mut self.angular_velocity, order, &mut done);
-        permute_in_place(&mut self.acceleration, order, &mut done);
-        permute_in_place(&mut self.number_density, order, &mut done);
-        permute_in_place(&mut self.pressure, order, &mut done);
-        permute_in_place(&mut self.pressure_acceleration, order, &mut done);
-        permute_in_place(&mut self.nearest_neighbor, order, &mut done);
+        let cycles = Cycles::of(order);
+        // Fifteen columns, one permutation: the columns in parallel, each in place.
+        rayon::scope(|scope| {
+            let cycles = &cycles;
+            scope.spawn(|_| cycles.apply(&mut self.entity));
+            scope.spawn(|_| cycles.apply(&mut self.id));
+            scope.spawn(|_| cycles.apply(&mut self.phase));
+            scope.spawn(|_| cycles.apply(&mut self.role));
+            scope.spawn(|_| cycles.apply(&mut self.density_scale));
+            scope.spawn(|_| cycles.apply(&mut self.wall_presence));
+            scope.spawn(|_| cycles.apply(&mut self.bed_bound));
+            scope.spawn(|_| cycles.apply(&mut self.position));
+            scope.spawn(|_| cycles.apply(&mut self.velocity));
+            scope.spawn(|_| cycles.apply(&mut self.angular_velocity));
+            scope.spawn(|_| cycles.apply(&mut self.acceleration));
+            scope.spawn(|_| cycles.apply(&mut self.number_density));
+            scope.spawn(|_| cycles.apply(&mut self.pressure));
+            scope.spawn(|_| cycles.apply(&mut self.pressure_acceleration));
+            scope.spawn(|_| cycles.apply(&mut self.nearest_neighbor));
+        });
         let remap = self
             .slot_remap
             .get_or_insert_with(|| (0..order.len() as u32).collect());
@@ -350,26 +354,48 @@ impl ParticleBuffers {
     }
 }
 
-/// Gathers `column[order[k]]` into slot `k`, in place, cycle by cycle: a copy of the
-/// column would be the step's heap peak. `done` (one flag per slot, any content) is
-/// scratch.
-fn permute_in_place<T: Copy>(column: &mut [T], order: &[u32], done: &mut [bool]) {
-    done.fill(false);
-    for start in 0..column.len() {
-        if done[start] {
-            continue;
-        }
-        let first = column[start];
-        let mut k = start;
-        loop {
-            done[k] = true;
-            let source = order[k] as usize;
-            if source == start {
-                column[k] = first;
-                break;
+/// The cycles of a permutation `order` (new slot `k` holds old slot `order[k]`),
+/// found once and applied to every column: slot `slots[b]` takes the value of slot
+/// `slots[b + 1]`, and so on along each cycle, whose last slot takes the first's old
+/// value. Fixed slots are left out. In place: a copy of a column would be the step's
+/// heap peak.
+struct Cycles {
+    /// The slots of every cycle of length two or more, one cycle after the other.
+    slots: Vec<u32>,
+    /// End (in `slots`) of each cycle.
+    ends: Vec<u32>,
+}
+
+impl Cycles {
+    fn of(order: &[u32]) -> Self {
+        let mut done = vec![false; order.len()];
+        let (mut slots, mut ends) = (Vec::new(), Vec::new());
+        for start in 0..order.len() {
+            if done[start] || order[start] as usize == start {
+                continue;
             }
-            column[k] = column[source];
-            k = source;
+            let mut k = start;
+            while !done[k] {
+                done[k] = true;
+                slots.push(k as u32);
+                k = order[k] as usize;
+            }
+            ends.push(slots.len() as u32);
+        }
+        Self { slots, ends }
+    }
+
+    /// Gathers `column[order[k]]` into slot `k`, for every `k`.
+    fn apply<T: Copy>(&self, column: &mut [T]) {
+        let mut begin = 0;
+        for &end in &self.ends {
+            let cycle = &self.slots[begin..end as usize];
+            let first = column[cycle[0] as usize];
+            for pair in cycle.windows(2) {
+                column[pair[0] as usize] = column[pair[1] as usize];
+            }
+            column[cycle[cycle.len() - 1] as usize] = first;
+            begin = end as usize;
         }
     }
 }
@@ -386,12 +412,17 @@ mod tests {
         let column: Vec<f64> = (0..n).map(|k| k as f64 * 0.5).collect();
         let expected: Vec<f64> = order.iter().map(|&k| column[k as usize]).collect();
         let mut permuted = column.clone();
-        let mut done = vec![true; n];
-        permute_in_place(&mut permuted, &order, &mut done);
+        Cycles::of(&order).apply(&mut permuted);
         assert_eq!(permuted, expected);
         let identity: Vec<u32> = (0..n as u32).collect();
-        permute_in_place(&mut permuted, &identity, &mut done);
+        let none = Cycles::of(&identity);
+        assert!(none.ends.is_empty());
+        none.apply(&mut permuted);
         assert_eq!(permuted, expected);
+        // A swap and a fixed slot.
+        let mut three = vec![10, 20, 30];
+        Cycles::of(&[1, 0, 2]).apply(&mut three);
+        assert_eq!(three, [20, 10, 30]);
     }
 
     #[test]
