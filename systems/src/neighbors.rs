@@ -210,30 +210,51 @@ impl ListBlock {
             starts.clear();
             starts.push(0);
         }
-        self.full.clear();
-        self.inner.clear();
     }
 
+    /// Slots in use: the lists' ends (what lies beyond is scratch of the build).
+    fn used(&self) -> (usize, usize) {
+        let end = |starts: &[u32]| *starts.last().unwrap_or(&0) as usize;
+        (end(&self.full_start), end(&self.inner_start))
+    }
+
+    /// Appends one particle's lists: `classify(j)` says whether candidate slot `j`
+    /// goes in the full and in the inner list. Every candidate is stored at each
+    /// list's end and counted only where kept, so that the build does not branch on
+    /// the distance: in a flow, which candidates are kept is random, and a branch
+    /// mispredicts on many of them.
     #[inline(always)]
-    fn push(&mut self, j: u32, inner: bool) {
-        self.full.push(j);
-        if inner {
-            self.inner.push(j);
+    fn append(&mut self, candidates: &[(u32, u32)], classify: impl Fn(usize) -> (bool, bool)) {
+        let count: usize = candidates.iter().map(|&(s, e)| (e - s) as usize).sum();
+        let (mut full_end, mut inner_end) = self.used();
+        for (slots, used) in [(&mut self.full, full_end), (&mut self.inner, inner_end)] {
+            if slots.len() < used + count {
+                slots.resize(used + count, 0);
+            }
         }
+        let (full, inner) = (&mut self.full[..], &mut self.inner[..]);
+        for &(start, end) in candidates {
+            for j in start as usize..end as usize {
+                let (in_full, in_inner) = classify(j);
+                full[full_end] = j as u32;
+                full_end += usize::from(in_full);
+                inner[inner_end] = j as u32;
+                inner_end += usize::from(in_inner);
+            }
+        }
+        self.full_start.push(full_end as u32);
+        self.inner_start.push(inner_end as u32);
     }
 
-    /// Ends the current particle's lists.
-    fn close(&mut self) {
-        self.full_start.push(self.full.len() as u32);
-        self.inner_start.push(self.inner.len() as u32);
-    }
-
-    /// Trims the doubling slack of a block that grew (the lists are a third of the
-    /// memory per particle), to a few per cent of headroom for the next builds.
+    /// Trims the slack of a block that grew (the lists are a third of the memory per
+    /// particle) to a few per cent of headroom for the next builds. The slots beyond
+    /// the lists' ends stay as scratch, so that a build that fits writes no zeros.
     fn trim(&mut self) {
-        for slots in [&mut self.full, &mut self.inner] {
-            if slots.capacity() > slots.len() + slots.len() / 16 {
-                slots.shrink_to(slots.len() + slots.len() / 32);
+        let (full, inner) = self.used();
+        for (slots, used) in [(&mut self.full, full), (&mut self.inner, inner)] {
+            if slots.capacity() > used + used / 16 {
+                slots.truncate(used + used / 32);
+                slots.shrink_to_fit();
             }
         }
     }
@@ -393,6 +414,7 @@ impl CellGrid {
         let radius = self.max_radius + self.skin;
         let inner = self.inner_radius + self.skin;
         let has_inner = self.inner_radius > 0.0;
+        let (radius_squared, inner_squared) = (radius * radius, inner * inner);
         let mut lists = std::mem::take(&mut self.lists);
         lists
             .blocks
@@ -407,13 +429,12 @@ impl CellGrid {
                     let xi = positions[i];
                     // The cells were sorted from these very positions: no
                     // displacement margin.
-                    self.scan_disc(xi, radius - 0.5 * self.skin, |j| {
-                        let offset = positions[j] - xi;
-                        if j != i && is_within(offset, radius) && keeps(i, j) {
-                            block.push(j as u32, has_inner && is_within(offset, inner));
-                        }
+                    let (runs, rows) = self.disc_runs(xi, radius - 0.5 * self.skin);
+                    block.append(&runs[..rows], |j| {
+                        let distance_squared = (positions[j] - xi).length_squared();
+                        let kept = (j != i) & (distance_squared < radius_squared) & keeps(i, j);
+                        (kept, has_inner & kept & (distance_squared < inner_squared))
                     });
-                    block.close();
                 }
                 block.trim();
             });
@@ -493,6 +514,17 @@ impl CellGrid {
     /// dropped (a NaN point scans the first cell and finds nothing).
     #[inline(always)]
     fn scan_disc(&self, point: Vector, radius: Real, mut visit: impl FnMut(usize)) {
+        let (runs, rows) = self.disc_runs(point, radius);
+        for &(start, end) in &runs[..rows] {
+            for j in start as usize..end as usize {
+                visit(j);
+            }
+        }
+    }
+
+    /// The slot ranges of [`Self::scan_disc`], one per row: the first `rows` of them.
+    #[inline(always)]
+    fn disc_runs(&self, point: Vector, radius: Real) -> ([(u32, u32); MAX_ROWS], usize) {
         let reach = radius + 0.5 * self.skin;
         let rel = (point - self.origin) / self.cell_size;
         let reach_cells = reach / self.cell_size;
@@ -529,11 +561,7 @@ impl CellGrid {
                 self.cell_start[base + column(rel.x + half_width) + 1],
             );
         }
-        for &(start, end) in &runs[..rows] {
-            for j in start as usize..end as usize {
-                visit(j);
-            }
-        }
+        (runs, rows)
     }
 }
 
