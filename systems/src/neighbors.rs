@@ -127,6 +127,9 @@ pub const CELLS_PER_REACH: usize = 2;
 /// `CELLS_PER_REACH` cells, one more for its rounding.
 const MAX_ROWS: usize = 2 * CELLS_PER_REACH + 2;
 
+/// List entries per chunk of a query's two passes ([`CellGrid::for_each_neighbor_among`]).
+const VISIT_CHUNK: usize = 64;
+
 /// Uniform cell grid over a rectangular domain, rebuilt by counting sort.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct CellGrid {
@@ -476,15 +479,31 @@ impl CellGrid {
         // Every path visits the same slots in the same (ascending) order.
         let inner = radius <= self.inner_radius;
         if let Some(list) = self.lists.of(positions.len(), i, inner) {
-            for &j in list {
-                if among(j as usize) {
-                    visit_if_within(positions, i, xi, radius, j as usize, &mut visit);
+            // Two passes per chunk of the list: the distances, which store every
+            // entry and count the kept ones (no branch), then the visits of the kept
+            // ones. In a flow, which entries lie within `radius` is random, and a
+            // branch per entry mispredicted on many of them: in weir Case 2 the
+            // density and gradient passes took 20 % less this way. On a lattice
+            // the branch is predicted and this costs a quarter more.
+            let radius_squared = radius * radius;
+            let mut kept = [0u32; VISIT_CHUNK];
+            for chunk in list.chunks(VISIT_CHUNK) {
+                let mut count = 0;
+                for &j in chunk {
+                    let distance_squared = (positions[j as usize] - xi).length_squared();
+                    kept[count] = j;
+                    count += usize::from((distance_squared < radius_squared) & among(j as usize));
+                }
+                for &j in &kept[..count] {
+                    let offset = positions[j as usize] - xi;
+                    visit(j as usize, offset, offset.length());
                 }
             }
         } else {
             self.scan_disc(xi, radius, |j| {
-                if among(j) {
-                    visit_if_within(positions, i, xi, radius, j, &mut visit);
+                let offset = positions[j] - xi;
+                if j != i && among(j) && is_within(offset, radius) {
+                    visit(j, offset, offset.length());
                 }
             });
         }
@@ -562,24 +581,6 @@ impl CellGrid {
             );
         }
         (runs, rows)
-    }
-}
-
-/// Calls `visit(j, x_j − x_i, |x_j − x_i|)` if slot `j` is not `i` and lies within
-/// `radius` of `xi` (a function rather than a closure, so that both query paths
-/// inline it).
-#[inline(always)]
-fn visit_if_within(
-    positions: &[Vector],
-    i: usize,
-    xi: Vector,
-    radius: Real,
-    j: usize,
-    visit: &mut impl FnMut(usize, Vector, Real),
-) {
-    let offset = positions[j] - xi;
-    if j != i && is_within(offset, radius) {
-        visit(j, offset, offset.length());
     }
 }
 
@@ -722,6 +723,10 @@ mod tests {
                     .sum::<usize>()
                     / 2,
             "the inner lists are the shorter"
+        );
+        assert!(
+            (0..n).any(|i| grid.lists.of(n, i, false).unwrap().len() > VISIT_CHUNK),
+            "some lists span several chunks of a query's passes"
         );
         // Within half the skin of the build: at the full radius (full lists), between
         // the radii (full lists), at and below the inner radius (inner lists).
