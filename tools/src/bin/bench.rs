@@ -70,6 +70,12 @@ struct Args {
     /// Dam break with the Verlet lists (`numerics.neighbor_lists`) on, off, or both.
     #[arg(long, value_delimiter = ',', default_value = "true")]
     neighbor_lists: Vec<bool>,
+    /// Simulated time (s) that the dam break runs before the timed steps (at least ten
+    /// steps). From the initial lattice, which neighbours lie within a radius repeats
+    /// from particle to particle and the pair loops' branches are predicted; after the
+    /// collapse (0.1 s) the water is disordered, as in a real run.
+    #[arg(long, default_value_t = 0.0)]
+    warm_up_s: f64,
 }
 
 const COLUMN_WIDTH_M: f64 = 0.146;
@@ -241,9 +247,9 @@ fn neighbor_builds(simulation: &Simulation) -> u64 {
 
 fn dam_break(args: &Args) -> anyhow::Result<()> {
     println!(
-        "| fluid particles | all particles | lists | threads | steps | ms/step | particle-steps/s (all) | fluid particle-steps/s | peak bytes/particle | live bytes/particle | neighbour builds in the steps | ms/build | stages (share of the step) |"
+        "| fluid particles | all particles | lists | threads | steps | ms/step | particle-steps/s (all) | fluid particle-steps/s | peak bytes/particle | live bytes/particle | neighbour builds in the steps | ms/build | stages (share of the step) | timed from t (s) |"
     );
-    println!("|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|");
+    println!("|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|");
     for &target in &args.sizes {
         // The column holds (L/l0) × (2L/l0) particles.
         let per_width = (target as f64 / 2.0).sqrt().round();
@@ -266,11 +272,13 @@ fn dam_break(args: &Args) -> anyhow::Result<()> {
                 overrides,
                 |_| {},
                 |simulation| {
-                    for _ in 0..10 {
+                    let warm_up_steps = ((args.warm_up_s / dt).ceil() as u64).max(10);
+                    for _ in 0..warm_up_steps {
                         simulation.step();
                     }
                     simulation.enable_profiling();
                     let builds = neighbor_builds(simulation);
+                    let from_s = simulation.time_s();
                     let started = Instant::now();
                     for _ in 0..steps {
                         simulation.step();
@@ -282,13 +290,14 @@ fn dam_break(args: &Args) -> anyhow::Result<()> {
                         neighbor_builds(simulation) - builds,
                         stage_shares(simulation),
                         timed_neighbor_build(simulation),
+                        from_s,
                     )
                 },
             )?;
-            let (seconds, all, fluid, builds, stages, build_seconds) = measurement;
+            let (seconds, all, fluid, builds, stages, build_seconds, from_s) = measurement;
             let lists = if lists { "on" } else { "off" };
             println!(
-                "| {fluid} | {all} | {} | {threads} | {steps} | {:.3} | {:.3e} | {:.3e} | {:.0} | {:.0} | {builds} | {:.3} | {stages} |",
+                "| {fluid} | {all} | {} | {threads} | {steps} | {:.3} | {:.3e} | {:.3e} | {:.0} | {:.0} | {builds} | {:.3} | {stages} | {from_s:.3} |",
                 lists,
                 seconds * 1e3 / steps as f64,
                 all as f64 * steps as f64 / seconds,
