@@ -2,7 +2,15 @@
 # Peer comparison: scour's dam break against PySPH 1.0b2's (WCSPH, OpenMP), at matched
 # fluid particle counts, on the same machine in the same run.
 #
-#   tools/peer/compare_pysph.sh [FLUID_PARTICLES] [STEPS] [THREADS]    (25000 200 2)
+#   tools/peer/compare_pysph.sh [FLUID_PARTICLES] [STEPS] [THREADS] [T_STAR]
+#                                                              (25000 200 2 0)
+#
+# T_STAR > 0 times the steps after both columns have collapsed for the same
+# dimensionless time t sqrt(g/H) (H: the column's height, 2 m in PySPH's example,
+# 0.292 m in scour's bench): from the initial lattice, which neighbours lie within a
+# radius repeats from particle to particle and the pair loops' branches are
+# predicted, which no real run sees. PySPH runs twice (the warm-up alone, then with
+# the timed steps) and the difference of its loop times is the timed steps'.
 #
 # The first call installs PySPH 1.0b2 from PyPI into target/peer/pysph-venv (a few
 # minutes: it compiles its Cython extensions) and PySPH compiles the dam break's
@@ -13,6 +21,7 @@ root=$(cd "$(dirname "$0")/../.." && pwd)
 fluid=${1:-25000}
 steps=${2:-200}
 threads=${3:-2}
+tstar=${4:-0}
 venv="$root/target/peer/pysph-venv"
 work="$root/target/peer/pysph-run"
 
@@ -32,18 +41,30 @@ pysph() {
 }
 echo "PySPH: compiling the dam break at dx = $dx ..."
 pysph 1 >/dev/null
-log=$(pysph "$steps")
+# PySPH's first step: dt = 0.125 h / c0, h = 1.3 dx, c0 = 10 sqrt(2 g H), H = 2 m.
+warm_up=$(python3 -c "
+import math
+dt = 0.125 * 1.3 * $dx / (10 * math.sqrt(2 * 9.81 * 2.0))
+print(math.ceil($tstar * math.sqrt(2.0 / 9.81) / dt))")
+loop_seconds() { echo "$1" | sed -n 's/^Run took: \([0-9.e+-]*\) secs.*/\1/p'; }
+log=$(pysph $((warm_up + steps)))
 pysph_fluid=$(echo "$log" | sed -n 's/.*fluid = \([0-9]*\),.*/\1/p')
-pysph_seconds=$(echo "$log" | sed -n 's/^Run took: \([0-9.e+-]*\) secs.*/\1/p')
+pysph_seconds=$(loop_seconds "$log")
+if [ "$warm_up" -gt 0 ]; then
+    echo "PySPH: $warm_up warm-up steps, then $steps timed ..."
+    warm_seconds=$(loop_seconds "$(pysph "$warm_up")")
+    pysph_seconds=$(python3 -c "print($pysph_seconds - $warm_seconds)")
+fi
 
 echo "scour: building the bench ..."
 cargo build --quiet --release -p scour-tools --bin bench --manifest-path "$root/Cargo.toml"
+scour_warm_up_s=$(python3 -c "import math; print($tstar * math.sqrt(2 * 0.146 / 9.81))")
 row=$("$root/target/release/bench" --case dam_break --sizes "$fluid" --threads "$threads" \
-    --steps "$steps" | tail -n 1)
+    --steps "$steps" --warm-up-s "$scour_warm_up_s" | tail -n 1)
 scour_fluid=$(echo "$row" | awk -F'|' '{gsub(/ /, "", $2); print $2}')
 scour_rate=$(echo "$row" | awk -F'|' '{gsub(/ /, "", $8); print $8}')
 
-python3 - "$pysph_fluid" "$pysph_seconds" "$steps" "$scour_fluid" "$scour_rate" "$threads" <<'PY'
+python3 - "$pysph_fluid" "$pysph_seconds" "$steps" "$scour_fluid" "$scour_rate" "$threads" "$tstar" <<'PY'
 import sys
 pysph_fluid, pysph_seconds, steps = int(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
 scour_fluid, scour_rate, threads = int(sys.argv[4]), float(sys.argv[5]), int(sys.argv[6])
@@ -52,5 +73,5 @@ print(f"\n| code | fluid particles | threads | steps | fluid particle-steps/s |"
 print("|---|---:|---:|---:|---:|")
 print(f"| PySPH 1.0b2 (WCSPH, OpenMP) | {pysph_fluid} | {threads} | {steps} | {pysph_rate:.3e} |")
 print(f"| scour (E-MPS) | {scour_fluid} | {threads} | {steps} | {scour_rate:.3e} |")
-print(f"\nscour / PySPH: {scour_rate / pysph_rate:.2f}x")
+print(f"\nscour / PySPH: {scour_rate / pysph_rate:.2f}x (timed from t sqrt(g/H) = {sys.argv[7]})")
 PY
