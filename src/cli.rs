@@ -231,7 +231,7 @@ fn run_and_report(
         options.out_dir.display()
     );
     if let Some(profile) = &summary.profile {
-        let steps = summary.steps.max(1) as f64;
+        let steps = summary.profiled_steps.unwrap_or(summary.steps).max(1) as f64;
         eprintln!("profile (wall time per stage):");
         for line in profile {
             eprintln!(

@@ -103,6 +103,10 @@ pub struct Summary {
     pub effects: Vec<String>,
     /// The sand's settling before the run, if the scene asked for it.
     pub settling: Option<SettlingReport>,
+    /// Steps that the profile covers: those of this invocation (a resumed run's
+    /// profile starts at the resume).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub profiled_steps: Option<u64>,
     /// Wall time per stage (`--profile`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub profile: Option<Vec<crate::profile::StageProfile>>,
@@ -378,6 +382,9 @@ fn run_loop(
         diagnosis,
         effects: scene.effects.clone(),
         settling,
+        profiled_steps: options
+            .profile
+            .then_some(simulation.steps() - session_first_step),
         profile: simulation.profile(),
         system_profile: simulation.system_profile(),
     };

@@ -535,9 +535,32 @@ fn profile_times_every_stage_and_changes_no_result() {
         "systems {by_system} s against stages {by_stage} s"
     );
     assert!(terminal.contains("profile (wall time per system):"));
+    assert_eq!(summary["profiled_steps"], summary["steps"]);
     assert_eq!(
         std::fs::read(plain.join("metrics.csv")).unwrap(),
         std::fs::read(profiled.join("metrics.csv")).unwrap(),
         "profiling changed the results"
+    );
+    // A resumed run's profile covers the steps since the resume, not since the start.
+    let (resumed, _) = run("resumed", &["--set", "output.checkpoint_interval_s=0.01"]);
+    let summary_of = |dir: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+    };
+    let steps_before = summary_of(&resumed)["steps"].as_u64().unwrap();
+    let output = scour(&[
+        "resume",
+        "--quiet",
+        "--profile",
+        "--until",
+        "0.03",
+        resumed.to_str().unwrap(),
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let after = summary_of(&resumed);
+    let steps_after = after["steps"].as_u64().unwrap();
+    assert!(steps_after > steps_before);
+    assert_eq!(
+        after["profiled_steps"].as_u64(),
+        Some(steps_after - steps_before)
     );
 }
