@@ -23,6 +23,8 @@
 //! has an inner radius (the density and gradient radius), its inner list within that
 //! radius plus the skin. Particle queries read the shortest list that holds their
 //! radius instead of scanning the cells, which was most of the cost of a pair pass.
+//! Builds and queries do not branch on each candidate's distance: in a flow, which
+//! candidates lie within a radius is random, and such a branch mispredicts often.
 //! The lists of water and walls leave out the grains that the water ignores (every
 //! query centred on them skips those); otherwise lists and the cell scan visit the
 //! same neighbours in the same order, so results do not depend on which one answers.
@@ -460,11 +462,11 @@ impl CellGrid {
         self.for_each_neighbor_among(positions, i, radius, |_| true, visit);
     }
 
-    /// [`Self::for_each_neighbor`] over the slots `j` for which `among(j)` holds,
-    /// tested before the distance: a pass that wants one kind of particle (a grain's
-    /// contacts, the water around a grain) pays a flag's load for each other, not a
-    /// distance and a root. Where nearly every neighbour is kept, the test costs
-    /// more than it saves (the water's passes: 5–10 % on the dam break).
+    /// [`Self::for_each_neighbor`] over the slots `j` for which `among(j)` holds: a
+    /// pass that wants one kind of particle (a grain's contacts, the water around a
+    /// grain) pays a flag's load for each other, not a root and a visit. Where nearly
+    /// every neighbour is kept, the test costs more than it saves (the water's
+    /// passes: 5–10 % on the dam break).
     #[inline]
     pub fn for_each_neighbor_among(
         &self,
