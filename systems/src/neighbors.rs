@@ -177,7 +177,8 @@ struct VerletLists {
 
 /// The lists of one block: particle `k` of the block lists `full[full_start[k]..
 /// full_start[k + 1]]` within the lists' radius and `inner[inner_start[k]..
-/// inner_start[k + 1]]` within the inner radius, ascending.
+/// inner_start[k + 1]]` within the inner radius, ascending. The vectors run on past
+/// the last particle's end: scratch of the branch-free build.
 #[derive(Clone, Debug, Default)]
 struct ListBlock {
     full_start: Vec<u32>,
@@ -711,21 +712,14 @@ mod tests {
         grid.build_lists(&pos, |_, _| true);
         let n = pos.len();
         assert!(grid.lists.particles == Some(n), "lists built");
-        assert!(
-            grid.lists
-                .blocks
-                .iter()
-                .map(|b| b.inner.len())
-                .sum::<usize>()
-                < grid
-                    .lists
-                    .blocks
-                    .iter()
-                    .map(|b| b.full.len())
-                    .sum::<usize>()
-                    / 2,
-            "the inner lists are the shorter"
-        );
+        // The lists' ends, not their vectors' lengths (which hold the build's scratch).
+        let (full, inner) = grid
+            .lists
+            .blocks
+            .iter()
+            .map(ListBlock::used)
+            .fold((0, 0), |(f, i), (bf, bi)| (f + bf, i + bi));
+        assert!(inner < full / 2, "the inner lists are the shorter");
         assert!(
             (0..n).any(|i| grid.lists.of(n, i, false).unwrap().len() > VISIT_CHUNK),
             "some lists span several chunks of a query's passes"
