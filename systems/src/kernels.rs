@@ -16,6 +16,13 @@ pub trait Weight: Copy + Send + Sync {
     fn radius(&self) -> Real;
     /// Weight at distance `r` (m), for `0 < r < re`; callers skip `r >= re`.
     fn weight(&self, r: Real) -> Real;
+    /// [`Self::weight`] from the squared distance `r²` (m²): the form of the pair
+    /// passes, which evaluate it in bulk
+    /// ([`crate::neighbors::CellGrid::for_each_weighted_neighbor`]).
+    #[inline(always)]
+    fn weight_of_squared(&self, distance_squared: Real) -> Real {
+        self.weight(distance_squared.sqrt())
+    }
 }
 
 /// Eq. 5 (Yamada et al. 2013): number density and viscosity.
@@ -61,6 +68,13 @@ impl GradientWeight {
     pub fn weight_over_r_squared(&self, r: Real) -> Real {
         let inverse = 1.0 / r;
         (self.re * inverse - r * (1.0 / self.re)) * inverse * inverse
+    }
+
+    /// [`Self::weight_over_r_squared`] from the squared distance `r²` (m²): the form
+    /// of the pair passes.
+    #[inline(always)]
+    pub fn weight_over_squared(&self, distance_squared: Real) -> Real {
+        self.weight_over_r_squared(distance_squared.sqrt())
     }
 }
 

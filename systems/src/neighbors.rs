@@ -29,8 +29,9 @@
 //! query centred on them skips those); otherwise lists and the cell scan visit the
 //! same neighbours in the same order, so results do not depend on which one answers.
 //!
-//! [`CellGrid::for_each_neighbor`] is the single neighbour-iteration primitive of the
-//! engine: every model's pair loop goes through it.
+//! [`CellGrid::for_each_weighted_neighbor`] is the single neighbour-iteration primitive
+//! of the engine: every model's pair loop goes through it, most by
+//! [`CellGrid::for_each_neighbor`], which hands each visit the distance.
 
 use bevy_ecs::prelude::*;
 
@@ -477,36 +478,61 @@ impl CellGrid {
         among: impl Fn(usize) -> bool,
         mut visit: impl FnMut(usize, Vector, Real),
     ) {
+        // The root of the squared distance is `|offset|` to the bit (`length` is that
+        // root), computed in bulk.
+        self.for_each_weighted_neighbor(positions, i, radius, among, Real::sqrt, &mut visit);
+    }
+
+    /// [`Self::for_each_neighbor_among`] that hands each visit, instead of the
+    /// distance, a pair's weight as a function of the squared distance:
+    /// `visit(j, x_j − x_i, kernel(|x_j − x_i|²))`. From the lists, the kernels of a
+    /// chunk's kept entries are computed in one loop that the compiler vectorises:
+    /// the root and the division of each pair, in one divider, bound the water's
+    /// passes where each followed the other pair by pair.
+    #[inline]
+    pub fn for_each_weighted_neighbor(
+        &self,
+        positions: &[Vector],
+        i: usize,
+        radius: Real,
+        among: impl Fn(usize) -> bool,
+        kernel: impl Fn(Real) -> Real,
+        mut visit: impl FnMut(usize, Vector, Real),
+    ) {
         debug_assert!(radius <= self.max_radius() * (1.0 + 1e-12));
         let xi = positions[i];
         // Every path visits the same slots in the same (ascending) order.
         let inner = radius <= self.inner_radius;
         if let Some(list) = self.lists.of(positions.len(), i, inner) {
-            // Two passes per chunk of the list: the distances, which store every
-            // entry and count the kept ones (no branch), then the visits of the kept
-            // ones. In a flow, which entries lie within `radius` is random, and a
-            // branch per entry mispredicted on many of them: in weir Case 2 the
-            // density and gradient passes took 20 % less this way. On a lattice
-            // the branch is predicted and this costs a quarter more.
+            // Three passes per chunk of the list: the squared distances, which store
+            // every entry and count the kept ones (no branch), then the kept ones'
+            // kernels, then their visits. In a flow, which entries lie within
+            // `radius` is random, and a branch per entry mispredicted on many of them:
+            // in weir Case 2 the density and gradient passes took 20 % less this way.
             let radius_squared = radius * radius;
             let mut kept = [0u32; VISIT_CHUNK];
+            let mut weight = [0.0; VISIT_CHUNK];
             for chunk in list.chunks(VISIT_CHUNK) {
                 let mut count = 0;
                 for &j in chunk {
                     let distance_squared = (positions[j as usize] - xi).length_squared();
-                    kept[count] = j;
+                    // `count` < VISIT_CHUNK: the mask only spares a bounds check.
+                    kept[count % VISIT_CHUNK] = j;
+                    weight[count % VISIT_CHUNK] = distance_squared;
                     count += usize::from((distance_squared < radius_squared) & among(j as usize));
                 }
-                for &j in &kept[..count] {
-                    let offset = positions[j as usize] - xi;
-                    visit(j as usize, offset, offset.length());
+                for w in &mut weight[..count] {
+                    *w = kernel(*w);
+                }
+                for (&j, &w) in kept[..count].iter().zip(&weight[..count]) {
+                    visit(j as usize, positions[j as usize] - xi, w);
                 }
             }
         } else {
             self.scan_disc(xi, radius, |j| {
                 let offset = positions[j] - xi;
                 if j != i && among(j) && is_within(offset, radius) {
-                    visit(j, offset, offset.length());
+                    visit(j, offset, kernel(offset.length_squared()));
                 }
             });
         }
@@ -762,6 +788,41 @@ mod tests {
                     let mut all = visited(grid, &pos, i, query);
                     all.retain(|v| kept(v.0));
                     assert_eq!(among, all);
+                }
+            }
+        }
+    }
+
+    /// A weighted query hands each visit its kernel of the squared distance, for the
+    /// same neighbours in the same order, from the lists (where the kernels are
+    /// evaluated in bulk) and by scan; and `r` as the root kernel is `|offset|` to the
+    /// bit.
+    #[test]
+    fn a_weighted_query_hands_each_visit_its_kernel() {
+        let (radius, skin) = (0.02, 0.004);
+        let (grid, pos) = sorted_cloud(radius, skin);
+        let mut listed = grid.clone().with_inner_radius(0.6 * radius);
+        listed.build_lists(&pos, |_, _| true);
+        let kernel = |r2: Real| radius / r2.sqrt() - 1.0;
+        for grid in [&grid, &listed] {
+            for query in [radius, 0.5 * radius] {
+                for i in 0..pos.len() {
+                    let mut weighted = Vec::new();
+                    grid.for_each_weighted_neighbor(
+                        &pos,
+                        i,
+                        query,
+                        |_| true,
+                        kernel,
+                        |j, o, w| weighted.push((j, o, w)),
+                    );
+                    let all = visited(grid, &pos, i, query);
+                    assert_eq!(weighted.len(), all.len());
+                    for (&(j, o, w), &(k, offset, r)) in weighted.iter().zip(&all) {
+                        assert_eq!((j, o), (k, offset));
+                        assert_eq!(r, offset.length());
+                        assert_eq!(w, kernel(offset.length_squared()));
+                    }
                 }
             }
         }

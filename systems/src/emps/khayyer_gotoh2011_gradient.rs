@@ -88,15 +88,22 @@ pub fn corrective_matrices(
                 return;
             }
             let (mut xx, mut xy, mut yy) = (0.0, 0.0, 0.0);
-            grid.for_each_neighbor(position, i, weight.re, |j, offset, r| {
-                if role[j].carries_pressure() {
-                    // wg e⊗e = (wg / r²) r⊗r
-                    let s = wall_presence[j] * weight.weight_over_r_squared(r);
-                    xx += s * offset.x * offset.x;
-                    xy += s * offset.x * offset.y;
-                    yy += s * offset.y * offset.y;
-                }
-            });
+            grid.for_each_weighted_neighbor(
+                position,
+                i,
+                weight.re,
+                |_| true,
+                |r2| weight.weight_over_squared(r2),
+                |j, offset, weight_over_r_squared| {
+                    if role[j].carries_pressure() {
+                        // wg e⊗e = (wg / r²) r⊗r
+                        let s = wall_presence[j] * weight_over_r_squared;
+                        xx += s * offset.x * offset.x;
+                        xy += s * offset.x * offset.y;
+                        yy += s * offset.y * offset.y;
+                    }
+                },
+            );
             let a = Matrix::from_cols(Vector::new(xx, xy), Vector::new(xy, yy)) * reference;
             if smaller_eigenvalue(a) >= min_eigenvalue {
                 *l = match form {

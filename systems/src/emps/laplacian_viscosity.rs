@@ -41,11 +41,18 @@ pub fn add_viscous_acceleration(
             }
             let ui = velocity[i];
             let mut laplacian = Vector::ZERO;
-            grid.for_each_neighbor(position, i, weight.re, |j, _, r| {
-                if role[j].counts_in_number_density() {
-                    laplacian += (velocity[j] - ui) * weight.weight(r);
-                }
-            });
+            grid.for_each_weighted_neighbor(
+                position,
+                i,
+                weight.re,
+                |_| true,
+                |r2| weight.weight_of_squared(r2),
+                |j, _, w| {
+                    if role[j].counts_in_number_density() {
+                        laplacian += (velocity[j] - ui) * w;
+                    }
+                },
+            );
             *a += laplacian * factor;
         });
 }

@@ -68,11 +68,11 @@ pub fn number_density(
     let skip = skip.filter(|dry| dry.gradient_radius <= weight.re);
     for_each_slot(number_density, nearest_neighbor, |i, n, nearest| {
         if role[i] == FluidRole::Fluid {
-            (*n, *nearest) = inputs.density_and_nearest(i, |j, r| {
+            (*n, *nearest) = inputs.density_and_nearest(i, |j, offset| {
                 // Read before writing: a wall is the neighbour of many fluid
                 // particles, and stores by both cores to one cache line contend.
                 if let Some(dry) = skip
-                    && r < dry.gradient_radius
+                    && offset.length_squared() < dry.gradient_radius * dry.gradient_radius
                     && role[j] == FluidRole::Wall
                     && !dry.flags[j].load(Ordering::Relaxed)
                 {
@@ -110,25 +110,33 @@ struct Inputs<'a> {
 
 impl Inputs<'_> {
     /// Eq. 8 at slot `i`, and its nearest neighbour seen by the water (fluid only);
-    /// `seen(j, r)` is called with every neighbour.
+    /// `seen(j, x_j − x_i)` is called with every neighbour.
     #[inline(always)]
-    fn density_and_nearest(&self, i: usize, mut seen: impl FnMut(usize, Real)) -> (Real, Real) {
+    fn density_and_nearest(&self, i: usize, mut seen: impl FnMut(usize, Vector)) -> (Real, Real) {
         let (role, weight) = (self.role, self.weight);
         let is_fluid = role[i] == FluidRole::Fluid;
-        let (mut n, mut nearest) = (0.0, weight.re);
-        self.grid
-            .for_each_neighbor(self.position, i, weight.re, |j, _, r| {
+        // The nearest by its squared distance, one root at the end: the root is
+        // monotonic, so the same distance.
+        let (mut n, mut nearest_squared) = (0.0, weight.re * weight.re);
+        self.grid.for_each_weighted_neighbor(
+            self.position,
+            i,
+            weight.re,
+            |_| true,
+            |r2| weight.weight_of_squared(r2),
+            |j, offset, w| {
                 if role[j].counts_in_number_density() {
-                    n += self.density_scale[j] * weight.weight(r);
+                    n += self.density_scale[j] * w;
                     // A re-deposited grain still growing into the bed is not yet a
                     // wall: the water it displaces is moving aside.
                     if is_fluid && self.wall_presence[j] == 1.0 {
-                        nearest = nearest.min(r);
+                        nearest_squared = nearest_squared.min(offset.length_squared());
                     }
                 }
-                seen(j, r);
-            });
-        (n, nearest)
+                seen(j, offset);
+            },
+        );
+        (n, nearest_squared.sqrt())
     }
 }
 

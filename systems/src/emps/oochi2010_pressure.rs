@@ -125,13 +125,20 @@ pub fn pressure_acceleration<N: GradientNormalisation>(
             }
             let pi = pressure[i];
             let mut sum = N::Sum::default();
-            grid.for_each_neighbor(position, i, weight.re, |j, offset, r| {
-                if role[j].carries_pressure() {
-                    let term = offset
-                        * (wall_presence[j] * (pressure[j] + pi) * weight.weight_over_r_squared(r));
-                    normalisation.add(&mut sum, j, term);
-                }
-            });
+            grid.for_each_weighted_neighbor(
+                position,
+                i,
+                weight.re,
+                |_| true,
+                |r2| weight.weight_over_squared(r2),
+                |j, offset, weight_over_r_squared| {
+                    if role[j].carries_pressure() {
+                        let term = offset
+                            * (wall_presence[j] * (pressure[j] + pi) * weight_over_r_squared);
+                        normalisation.add(&mut sum, j, term);
+                    }
+                },
+            );
             *a = normalisation.acceleration(i, sum);
         });
 }
