@@ -467,8 +467,9 @@ impl CellGrid {
     /// [`Self::for_each_neighbor`] over the slots `j` for which `among(j)` holds: a
     /// pass that wants one kind of particle (a grain's contacts, the water around a
     /// grain) pays a flag's load for each other, not a root and a visit. Where nearly
-    /// every neighbour is kept, the test costs more than it saves (the water's
-    /// passes: 5–10 % on the dam break).
+    /// every neighbour is kept, whether the filter pays depends on the pass, against
+    /// the same test in its visits: 1.6 % of the dam break's step for the viscosity's
+    /// (the released grains), 2 % more for the gradient's (the dummies).
     #[inline]
     pub fn for_each_neighbor_among(
         &self,

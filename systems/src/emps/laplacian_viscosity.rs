@@ -45,13 +45,11 @@ pub fn add_viscous_acceleration(
                 position,
                 i,
                 weight.re,
-                |_| true,
+                // The released grains, in the lists until their next build, are
+                // filtered with the distances: cheaper than a test in each visit.
+                |j| role[j].counts_in_number_density(),
                 |r2| weight.weight_of_squared(r2),
-                |j, _, w| {
-                    if role[j].counts_in_number_density() {
-                        laplacian += (velocity[j] - ui) * w;
-                    }
-                },
+                |j, _, w| laplacian += (velocity[j] - ui) * w,
             );
             *a += laplacian * factor;
         });
