@@ -112,4 +112,45 @@ mod tests {
         assert!((acc[c].x - 4.0).abs() < 1e-9, "{}", acc[c].x);
         assert!(acc[c].y.abs() < 1e-12);
     }
+
+    /// A released grain (`Ignored`) beside a fluid particle, still in its list, moves
+    /// the Laplacian no more than an empty slot: by list and by scan.
+    #[test]
+    fn released_grains_do_not_enter_the_laplacian() {
+        let l0 = 0.01;
+        let w = NumberDensityWeight { re: 3.1 * l0 };
+        let mut pos = Vec::new();
+        for i in 0..7 {
+            for j in 0..7 {
+                pos.push(Vector::new(i as Real, j as Real) * l0);
+            }
+        }
+        let mut grid = CellGrid::new(Vector::splat(-0.01), Vector::splat(0.08), w.re, 0.003);
+        let order = grid.build(&pos).to_vec();
+        let pos: Vec<Vector> = order.iter().map(|&k| pos[k as usize]).collect();
+        let at = |point: Vector| {
+            pos.iter()
+                .position(|x| (*x - point).length() < 1e-9)
+                .unwrap()
+        };
+        let (centre, grain) = (at(Vector::splat(0.03)), at(Vector::new(0.04, 0.03)));
+        let mut vel: Vec<Vector> = pos.iter().map(|x| Vector::new(x.y * x.y, 0.0)).collect();
+        vel[grain] = Vector::new(50.0, -50.0);
+        let mut role = vec![FluidRole::Fluid; pos.len()];
+        role[grain] = FluidRole::Ignored;
+        let laplacian = |grid: &CellGrid, role: &[FluidRole], vel: &[Vector]| {
+            let mut acc = vec![Vector::ZERO; pos.len()];
+            add_viscous_acceleration(grid, &pos, vel, role, w, 1.0, 1.0, 1.0, &mut acc);
+            acc[centre]
+        };
+        let mut listed = grid.clone();
+        listed.build_lists(&pos, |_, _| true);
+        // The reference: the same slot at the centre's own velocity adds nothing.
+        let mut still = vel.clone();
+        still[grain] = vel[centre];
+        let reference = laplacian(&grid, &vec![FluidRole::Fluid; pos.len()], &still);
+        for grid in [&grid, &listed] {
+            assert_eq!(laplacian(grid, &role, &vel), reference);
+        }
+    }
 }
