@@ -130,4 +130,19 @@ mod tests {
         let over_r2 = GradientWeight { re: 3.0 }.weight_over_r_squared(1.5);
         assert!((over_r2 - 1.5 / 2.25).abs() < 1e-15);
     }
+
+    /// The pair passes' forms from `r²` are the definitions to the bit: the root of a
+    /// correctly rounded square is the number squared.
+    #[test]
+    fn weights_of_the_squared_distance_are_the_weights_of_the_distance() {
+        let (w, wg) = (
+            NumberDensityWeight { re: 0.021 },
+            GradientWeight { re: 0.021 },
+        );
+        for k in 1..1000 {
+            let r = 0.021 * k as Real / 1000.0;
+            assert_eq!(w.weight_of_squared(r * r), w.weight(r));
+            assert_eq!(wg.weight_over_squared(r * r), wg.weight_over_r_squared(r));
+        }
+    }
 }
