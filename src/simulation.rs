@@ -104,7 +104,17 @@ impl Simulation {
                 .map_or("scene.ron".into(), |n| n.to_string_lossy().into_owned()),
             text: source.text.clone(),
         });
+        // A resource is an entity in bevy 0.20, and its component's sparse set is as
+        // long as the largest entity index it holds: each resource that the plugins
+        // insert after N particles held 4 N bytes (about 75 bytes per particle in
+        // all). Indices freed once the particles are spawned go to those resources.
+        let placeholders: Vec<Entity> = (0..RESOURCE_ENTITY_SLOTS)
+            .map(|_| world.spawn_empty().id())
+            .collect();
         spawn_particles(&mut world, &particles);
+        for entity in placeholders {
+            world.despawn(entity);
+        }
         let initial_counts = Phase::ALL.map(|p| particles.count(p));
         // The generated particles now live in the World: free them before the
         // buffers and the grid are built, which is when the heap peaks.
@@ -481,6 +491,11 @@ impl OutputClock {
         }
     }
 }
+
+/// Entity indices below the particles' kept free for the resources that the engine
+/// and the scene's effects insert after the particles are spawned: more than they
+/// insert.
+const RESOURCE_ENTITY_SLOTS: usize = 256;
 
 /// Spawns one entity per initial particle, ids in generation order; grains (generated
 /// last) also get an angular velocity. Exact-size batches: tables are allocated once.

@@ -108,3 +108,36 @@ fn without_emps_pressure_the_column_falls_freely() {
         speed.last()
     );
 }
+
+/// The engine's and the effects' resources take entity indices below the particles'
+/// (the simulation frees some before the effects build): a resource's component keeps
+/// a sparse set as long as the largest entity index it holds, and each one inserted
+/// above the particles cost 4 bytes per particle.
+#[test]
+fn resources_lie_below_the_particles() {
+    for name in ["scenes/dam_break.ron", "scenes/weir_case2_redeposition.ron"] {
+        let mut simulation = Simulation::new(scene(name), &Registry::default()).unwrap();
+        let world = simulation.world_mut();
+        let lowest_particle = world
+            .query_filtered::<Entity, With<scour_systems::components::ParticleId>>()
+            .iter(world)
+            .map(Entity::index_u32)
+            .min()
+            .unwrap();
+        let resources: Vec<u32> = world
+            .resource_entities()
+            .iter()
+            .map(|(_, entity)| entity.index_u32())
+            .collect();
+        assert!(
+            resources.len() > 10,
+            "{name}: {} resources",
+            resources.len()
+        );
+        let highest = resources.iter().max().unwrap();
+        assert!(
+            *highest < lowest_particle,
+            "{name}: a resource at entity index {highest}, the particles from {lowest_particle}"
+        );
+    }
+}
