@@ -35,7 +35,7 @@
 use rayon::prelude::*;
 
 use crate::emps::DIMENSIONS;
-use crate::emps::oochi2010_pressure::GradientNormalisation;
+use crate::emps::oochi2010_pressure::{GradientNormalisation, for_each_pressure_neighbor};
 use crate::kernels::GradientWeight;
 use crate::neighbors::CellGrid;
 use crate::parallel::MIN_PARTICLES_PER_TASK;
@@ -88,22 +88,13 @@ pub fn corrective_matrices(
                 return;
             }
             let (mut xx, mut xy, mut yy) = (0.0, 0.0, 0.0);
-            grid.for_each_weighted_neighbor(
-                position,
-                i,
-                weight.re,
-                |_| true,
-                |r2| weight.weight_over_squared(r2),
-                |j, offset, weight_over_r_squared| {
-                    if role[j].carries_pressure() {
-                        // wg e⊗e = (wg / r²) r⊗r
-                        let s = wall_presence[j] * weight_over_r_squared;
-                        xx += s * offset.x * offset.x;
-                        xy += s * offset.x * offset.y;
-                        yy += s * offset.y * offset.y;
-                    }
-                },
-            );
+            for_each_pressure_neighbor(grid, position, role, weight, i, |j, offset, w_over_r2| {
+                // wg e⊗e = (wg / r²) r⊗r
+                let s = wall_presence[j] * w_over_r2;
+                xx += s * offset.x * offset.x;
+                xy += s * offset.x * offset.y;
+                yy += s * offset.y * offset.y;
+            });
             let a = Matrix::from_cols(Vector::new(xx, xy), Vector::new(xy, yy)) * reference;
             if smaller_eigenvalue(a) >= min_eigenvalue {
                 *l = match form {

@@ -98,6 +98,34 @@ impl GradientNormalisation for ReferenceNormalisation {
     }
 }
 
+/// Calls `visit(j, x_j − x_i, wg(r)/r²)` (1/m²) for the neighbours `j` of slot `i`
+/// within the gradient radius that carry pressure: the terms of eq. 11 and of its
+/// corrective matrix.
+#[inline(always)]
+pub fn for_each_pressure_neighbor(
+    grid: &CellGrid,
+    position: &[Vector],
+    role: &[FluidRole],
+    weight: GradientWeight,
+    i: usize,
+    mut visit: impl FnMut(usize, Vector, Real),
+) {
+    grid.for_each_weighted_neighbor(
+        position,
+        i,
+        weight.re,
+        |_| true,
+        |r2| weight.weight_over_squared(r2),
+        |j, offset, weight_over_r_squared| {
+            // Tested here, not with the distances: there it was 2 % slower (the
+            // dummies are few but everywhere along the walls).
+            if role[j].carries_pressure() {
+                visit(j, offset, weight_over_r_squared);
+            }
+        },
+    );
+}
+
 /// Writes `−⟨∇P⟩_i / ρ0` (m/s², eq. 11 under `normalisation`) of every fluid particle
 /// into `acceleration`; other slots get zero.
 #[allow(
@@ -125,20 +153,10 @@ pub fn pressure_acceleration<N: GradientNormalisation>(
             }
             let pi = pressure[i];
             let mut sum = N::Sum::default();
-            grid.for_each_weighted_neighbor(
-                position,
-                i,
-                weight.re,
-                |_| true,
-                |r2| weight.weight_over_squared(r2),
-                |j, offset, weight_over_r_squared| {
-                    if role[j].carries_pressure() {
-                        let term = offset
-                            * (wall_presence[j] * (pressure[j] + pi) * weight_over_r_squared);
-                        normalisation.add(&mut sum, j, term);
-                    }
-                },
-            );
+            for_each_pressure_neighbor(grid, position, role, weight, i, |j, offset, w_over_r2| {
+                let term = offset * (wall_presence[j] * (pressure[j] + pi) * w_over_r2);
+                normalisation.add(&mut sum, j, term);
+            });
             *a = normalisation.acceleration(i, sum);
         });
 }
