@@ -106,7 +106,7 @@ impl Simulation {
         });
         // A resource is an entity in bevy 0.20, and its component's sparse set is as
         // long as the largest entity index it holds: each resource that the plugins
-        // insert after N particles held 4 N bytes (about 75 bytes per particle in
+        // insert after N particles held 4 N bytes (68 bytes per particle in
         // all). Indices freed once the particles are spawned go to those resources.
         let placeholders: Vec<Entity> = (0..RESOURCE_ENTITY_SLOTS)
             .map(|_| world.spawn_empty().id())
