@@ -130,7 +130,9 @@ pub const CELLS_PER_REACH: usize = 2;
 /// `CELLS_PER_REACH` cells, one more for its rounding.
 const MAX_ROWS: usize = 2 * CELLS_PER_REACH + 2;
 
-/// List entries per chunk of a query's two passes ([`CellGrid::for_each_neighbor_among`]).
+/// List entries per chunk of a query's passes ([`CellGrid::for_each_weighted_neighbor`]):
+/// a power of two, so that the slot index's remainder is a mask (48 was a quarter
+/// slower; 32, 2 %).
 const VISIT_CHUNK: usize = 64;
 
 /// Uniform cell grid over a rectangular domain, rebuilt by counting sort.
@@ -510,6 +512,7 @@ impl CellGrid {
             // kernels, then their visits. In a flow, which entries lie within
             // `radius` is random, and a branch per entry mispredicted on many of them:
             // in weir Case 2 the density and gradient passes took 20 % less this way.
+            // On a lattice the branch is predicted, and this costs a quarter more.
             let radius_squared = radius * radius;
             let mut kept = [0u32; VISIT_CHUNK];
             let mut weight = [0.0; VISIT_CHUNK];
