@@ -19,9 +19,9 @@
 //! find their neighbours (clamping never separates two cells by more than one).
 //!
 //! After each build and re-sort, [`CellGrid::build_lists`] records for every particle
-//! its Verlet list: the slots within `re_max + skin`, ascending, and, where the grid
-//! has an inner radius (the density and gradient radius), its inner list within that
-//! radius plus the skin. Particle queries read the shortest list that holds their
+//! its Verlet list: the slots within `re_max + skin`, ascending, as 16-bit offsets
+//! from its own, and, where the grid has an inner radius (the density and gradient
+//! radius), its inner list within that radius plus the skin. Particle queries read the shortest list that holds their
 //! radius instead of scanning the cells, which was most of the cost of a pair pass.
 //! Builds and queries do not branch on each candidate's distance: in a flow, which
 //! candidates lie within a radius is random, and such a branch mispredicts often.
@@ -178,27 +178,39 @@ struct VerletLists {
     blocks: Vec<ListBlock>,
 }
 
-/// The lists of one block: particle `k` of the block lists `full[full_start[k]..
-/// full_start[k + 1]]` within the lists' radius and `inner[inner_start[k]..
-/// inner_start[k + 1]]` within the inner radius, ascending. The vectors run on past
-/// the last particle's end: scratch of the branch-free build.
+/// The lists of one block: particle `k` of the block, in slot `i`, lists the slots
+/// `i + offset` for the offsets in `full[full_start[k]..full_start[k + 1]]`, within
+/// the lists' radius, and in `inner[inner_start[k]..inner_start[k + 1]]`, within the
+/// inner radius, ascending. The vectors run on past the last particle's end: scratch
+/// of the branch-free build.
+///
+/// An offset takes 2 bytes where a slot took 4: 108 bytes per particle less at 40 k,
+/// for no measurable time (decoding is one add per entry). Where some offset does not
+/// fit in 16 bits (neighbours more than 32 767 slots apart, in rows of cells that
+/// hold more than about 16 000 particles), the block keeps no lists, and its
+/// particles' queries scan the cells, with the same results.
 #[derive(Clone, Debug, Default)]
 struct ListBlock {
     full_start: Vec<u32>,
-    full: Vec<u32>,
+    full: Vec<i16>,
     inner_start: Vec<u32>,
-    inner: Vec<u32>,
+    inner: Vec<i16>,
+    offsets_fit: bool,
 }
 
 impl VerletLists {
-    /// The full (or, with `inner`, the inner) list of particle `i` of `n`, if the
-    /// lists hold it. Inner lists exist whenever the grid has an inner radius.
+    /// The offsets of the full (or, with `inner`, the inner) list of particle `i` of
+    /// `n`, if the lists hold it. Inner lists exist whenever the grid has an inner
+    /// radius.
     #[inline(always)]
-    fn of(&self, n: usize, i: usize, inner: bool) -> Option<&[u32]> {
+    fn of(&self, n: usize, i: usize, inner: bool) -> Option<&[i16]> {
         if self.particles != Some(n) {
             return None;
         }
         let block = &self.blocks[i / LIST_BLOCK];
+        if !block.offsets_fit {
+            return None;
+        }
         let k = i % LIST_BLOCK;
         let (start, slot) = if inner {
             (&block.inner_start, &block.inner)
@@ -219,6 +231,7 @@ impl ListBlock {
             starts.clear();
             starts.push(0);
         }
+        self.offsets_fit = true;
     }
 
     /// Slots in use: the lists' ends (what lies beyond is scratch of the build).
@@ -227,13 +240,18 @@ impl ListBlock {
         (end(&self.full_start), end(&self.inner_start))
     }
 
-    /// Appends one particle's lists: `classify(j)` says whether candidate slot `j`
-    /// goes in the full and in the inner list. Every candidate is stored at each
-    /// list's end and counted only where kept, so that the build does not branch on
-    /// the distance: in a flow, which candidates are kept is random, and a branch
-    /// mispredicts on many of them.
+    /// Appends the lists of the particle in slot `i`: `classify(j)` says whether
+    /// candidate slot `j` goes in the full and in the inner list. Every candidate is
+    /// stored at each list's end and counted only where kept, so that the build does
+    /// not branch on the distance: in a flow, which candidates are kept is random, and
+    /// a branch mispredicts on many of them.
     #[inline(always)]
-    fn append(&mut self, candidates: &[(u32, u32)], classify: impl Fn(usize) -> (bool, bool)) {
+    fn append(
+        &mut self,
+        i: usize,
+        candidates: &[(u32, u32)],
+        classify: impl Fn(usize) -> (bool, bool),
+    ) {
         let count: usize = candidates.iter().map(|&(s, e)| (e - s) as usize).sum();
         let (mut full_end, mut inner_end) = self.used();
         for (slots, used) in [(&mut self.full, full_end), (&mut self.inner, inner_end)] {
@@ -242,15 +260,20 @@ impl ListBlock {
             }
         }
         let (full, inner) = (&mut self.full[..], &mut self.inner[..]);
+        let mut too_far = false;
         for &(start, end) in candidates {
             for j in start as usize..end as usize {
                 let (in_full, in_inner) = classify(j);
-                full[full_end] = j as u32;
+                let offset = j as isize - i as isize;
+                // The inner list is part of the full one: one test covers both.
+                too_far |= in_full & (offset != isize::from(offset as i16));
+                full[full_end] = offset as i16;
                 full_end += usize::from(in_full);
-                inner[inner_end] = j as u32;
+                inner[inner_end] = offset as i16;
                 inner_end += usize::from(in_inner);
             }
         }
+        self.offsets_fit &= !too_far;
         self.full_start.push(full_end as u32);
         self.inner_start.push(inner_end as u32);
     }
@@ -301,7 +324,9 @@ impl CellGrid {
     /// queries up to `radius` read instead of the full lists: at the density and
     /// gradient radius of 2.1 l0 (skin 0.3 l0) they hold half the entries of the
     /// Laplacian's 3.4 l0, and every entry of a list costs a load and a distance,
-    /// whether it is kept or not. They cost 4 bytes per entry.
+    /// whether it is kept or not. They cost 2 bytes per entry. (A bit per entry of
+    /// the full lists, marking the inner ones, cost 40 bytes per particle less but
+    /// 5–7 % more time per step: finding the marked entries.)
     pub fn with_inner_radius(mut self, radius: Real) -> Self {
         self.inner_radius = if radius < self.max_radius {
             radius
@@ -405,9 +430,9 @@ impl CellGrid {
     /// read a particle's list instead of scanning its cells: the scan, not the models'
     /// arithmetic, was most of a pair pass (a density pass on a 40 k lattice: 100 ns
     /// per particle scanning, 37 from a list). With an inner radius, the same scan
-    /// also fills each particle's inner list. The lists cost 4 bytes per entry:
-    /// about 36 entries per particle at the Laplacian radius, 18 at the density
-    /// radius.
+    /// also fills each particle's inner list. The lists cost 2 bytes per entry
+    /// ([`ListBlock`]): about 36 entries per particle at the Laplacian radius, 18 at
+    /// the density radius.
     ///
     /// Particle `i`'s lists hold only the slots `j` for which `keeps(i, j)`: the
     /// caller may leave out what every query centred on `i` skips (and must rebuild
@@ -439,7 +464,7 @@ impl CellGrid {
                     // The cells were sorted from these very positions: no
                     // displacement margin.
                     let (runs, rows) = self.disc_runs(xi, radius - 0.5 * self.skin);
-                    block.append(&runs[..rows], |j| {
+                    block.append(i, &runs[..rows], |j| {
                         let distance_squared = (positions[j] - xi).length_squared();
                         let kept = (j != i) & (distance_squared < radius_squared) & keeps(i, j);
                         (kept, has_inner & kept & (distance_squared < inner_squared))
@@ -518,12 +543,13 @@ impl CellGrid {
             let mut weight = [0.0; VISIT_CHUNK];
             for chunk in list.chunks(VISIT_CHUNK) {
                 let mut count = 0;
-                for &j in chunk {
-                    let distance_squared = (positions[j as usize] - xi).length_squared();
+                for &offset in chunk {
+                    let j = i.wrapping_add_signed(isize::from(offset));
+                    let distance_squared = (positions[j] - xi).length_squared();
                     // `count` < VISIT_CHUNK: the mask only spares a bounds check.
-                    kept[count % VISIT_CHUNK] = j;
+                    kept[count % VISIT_CHUNK] = j as u32;
                     weight[count % VISIT_CHUNK] = distance_squared;
-                    count += usize::from((distance_squared < radius_squared) & among(j as usize));
+                    count += usize::from((distance_squared < radius_squared) & among(j));
                 }
                 for w in &mut weight[..count] {
                     *w = kernel(*w);
@@ -848,6 +874,42 @@ mod tests {
             assert_eq!(
                 grid_neighbors(&grid, &pos, i, radius),
                 naive_neighbors(&pos, i, radius)
+            );
+        }
+    }
+
+    #[test]
+    fn a_block_whose_offsets_do_not_fit_scans_the_cells() {
+        let radius = 0.01;
+        // A and B are neighbours a row of cells apart, with 33 000 particles between
+        // them in slot order: on the first row (clamped into it from below), a metre
+        // apart from each other and from A and B.
+        let mut pos = vec![Vector::new(1e-4, 1e-4), Vector::new(1e-4, 0.006)];
+        pos.extend((1..=33_000).map(|k| Vector::new(0.5 + k as Real * 1.5e-5, -(k as Real))));
+        let mut grid = CellGrid::new(Vector::ZERO, Vector::splat(1.0), radius, 0.001)
+            .with_inner_radius(0.6 * radius);
+        let pos = sorted(&mut grid, &pos);
+        grid.build_lists(&pos, |_, _| true);
+        let n = pos.len();
+        let (a, b) = (0, n - 1);
+        assert_eq!(
+            (pos[a], pos[b]),
+            (Vector::new(1e-4, 1e-4), Vector::new(1e-4, 0.006))
+        );
+        for inner in [false, true] {
+            assert!(grid.lists.of(n, a, inner).is_none() && grid.lists.of(n, b, inner).is_none());
+            assert!(
+                grid.lists.of(n, n / 2, inner).is_some(),
+                "the other blocks keep theirs"
+            );
+        }
+        // Through the full and the inner lists' radii (A and B lie 5.9 mm apart).
+        for query in [radius, 0.6 * radius] {
+            assert_eq!(grid_neighbors(&grid, &pos, a, query), vec![b]);
+            assert_eq!(grid_neighbors(&grid, &pos, b, query), vec![a]);
+            assert_eq!(
+                grid_neighbors(&grid, &pos, n / 2, query),
+                Vec::<usize>::new()
             );
         }
     }
