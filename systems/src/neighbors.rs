@@ -21,8 +21,9 @@
 //! After each build and re-sort, [`CellGrid::build_lists`] records for every particle
 //! its Verlet list: the slots within `re_max + skin`, ascending, as 16-bit offsets
 //! from its own, and, where the grid has an inner radius (the density and gradient
-//! radius), its inner list within that radius plus the skin. Particle queries read the shortest list that holds their
-//! radius instead of scanning the cells, which was most of the cost of a pair pass.
+//! radius), its inner list within that radius plus the skin. Particle queries read
+//! the shortest list that holds their radius instead of scanning the cells, which
+//! was most of the cost of a pair pass.
 //! Builds and queries do not branch on each candidate's distance: in a flow, which
 //! candidates lie within a radius is random, and such a branch mispredicts often.
 //! The lists of water and walls leave out the grains that the water ignores (every
@@ -325,8 +326,8 @@ impl CellGrid {
     /// gradient radius of 2.1 l0 (skin 0.3 l0) they hold half the entries of the
     /// Laplacian's 3.4 l0, and every entry of a list costs a load and a distance,
     /// whether it is kept or not. They cost 2 bytes per entry. (A bit per entry of
-    /// the full lists, marking the inner ones, cost 40 bytes per particle less but
-    /// 5–7 % more time per step: finding the marked entries.)
+    /// the full lists that marks the inner ones instead saved 42 bytes per particle
+    /// but cost 5–7 % more time per step, in finding the marked entries.)
     pub fn with_inner_radius(mut self, radius: Real) -> Self {
         self.inner_radius = if radius < self.max_radius {
             radius
