@@ -34,6 +34,8 @@
 //! of the engine: every model's pair loop goes through it, most by
 //! [`CellGrid::for_each_neighbor`], which hands each visit the distance.
 
+use std::mem::MaybeUninit;
+
 use bevy_ecs::prelude::*;
 
 use rayon::prelude::*;
@@ -540,8 +542,10 @@ impl CellGrid {
             // in weir Case 2 the density and gradient passes took 20 % less this way.
             // On a lattice the branch is predicted, and this costs a quarter more.
             let radius_squared = radius * radius;
-            let mut kept = [0u32; VISIT_CHUNK];
-            let mut weight = [0.0; VISIT_CHUNK];
+            // Uninitialised: zeroing 768 bytes at every query cost 3 % of the dam
+            // break's step, and only the first `count` entries are ever read.
+            let mut kept = [MaybeUninit::<u32>::uninit(); VISIT_CHUNK];
+            let mut weight = [MaybeUninit::<Real>::uninit(); VISIT_CHUNK];
             for chunk in list.chunks(VISIT_CHUNK) {
                 let mut count = 0;
                 for &offset in chunk {
@@ -550,14 +554,22 @@ impl CellGrid {
                     let j = (i as u32).wrapping_add(offset as i32 as u32) as usize;
                     let distance_squared = (positions[j] - xi).length_squared();
                     // `count` < VISIT_CHUNK: the mask only spares a bounds check.
-                    kept[count % VISIT_CHUNK] = j as u32;
-                    weight[count % VISIT_CHUNK] = distance_squared;
+                    kept[count % VISIT_CHUNK].write(j as u32);
+                    weight[count % VISIT_CHUNK].write(distance_squared);
                     count += usize::from((distance_squared < radius_squared) & among(j));
                 }
-                for w in &mut weight[..count] {
+                // SAFETY: entry `count` is written before `count` grows past it, so
+                // the first `count` entries of both arrays are initialised.
+                let (kept, weight) = unsafe {
+                    (
+                        kept[..count].assume_init_ref(),
+                        weight[..count].assume_init_mut(),
+                    )
+                };
+                for w in weight.iter_mut() {
                     *w = kernel(*w);
                 }
-                for (&j, &w) in kept[..count].iter().zip(&weight[..count]) {
+                for (&j, &w) in kept.iter().zip(weight.iter()) {
                     visit(j as usize, positions[j as usize] - xi, w);
                 }
             }
