@@ -411,7 +411,6 @@ mod tests {
             FluidRole::Ignored,
         ];
         let role: Vec<FluidRole> = (0..position.len()).map(|i| roles[i % 5]).collect();
-        let scale = vec![1.0; position.len()];
         let presence: Vec<Real> = (0..position.len())
             .map(|i| if i % 7 == 0 { 0.5 } else { 1.0 })
             .collect();
@@ -420,7 +419,8 @@ mod tests {
             &grid,
             &position,
             &role,
-            &scale,
+            &vec![Phase::Fluid; position.len()],
+            1.0,
             &presence,
             weight,
             None,

@@ -60,9 +60,6 @@ pub struct ParticleBuffers {
     pub phase: Vec<Phase>,
     /// Role in the fluid model, derived from phase and bed-bound flag at gather.
     pub role: Vec<FluidRole>,
-    /// Factor on the particle's contribution to number density (eq. 8): 1 for fluid and
-    /// wall particles, `n0/ns0` for bed-bound sand, 0 for the ignored.
-    pub density_scale: Vec<Real>,
     /// Share of its full influence that the particle exerts on the fluid, in the number
     /// density and the pressure gradient: 1, except while a re-deposited grain grows
     /// into the bed (0 → 1, [`crate::coupling::redeposition`]), so that a wall never
@@ -76,14 +73,15 @@ pub struct ParticleBuffers {
     pub velocity: Vec<Vector>,
     /// Angular velocity of grains (rad/s); zero for the other phases.
     pub angular_velocity: Vec<Real>,
-    /// Explicit acceleration of the step (m/s²): gravity, viscosity.
+    /// Acceleration of the step (m/s²): the explicit part (gravity, viscosity) up to
+    /// the predictor, then the pressure acceleration `−∇P/ρ0` (eq. 11) up to the
+    /// corrector. One buffer for both: each is dead when the other is written, and a
+    /// second cost 16 bytes per particle.
     pub acceleration: Vec<Vector>,
     /// Particle number density (eq. 6/8), dimensionless.
     pub number_density: Vec<Real>,
     /// Pressure (Pa).
     pub pressure: Vec<Real>,
-    /// Pressure acceleration `−∇P/ρ0` of the step (m/s², eq. 11).
-    pub pressure_acceleration: Vec<Vector>,
     /// Distance (m) from each fluid particle to its nearest neighbour seen by the
     /// water, up to the density radius, at the pressure evaluation of this step.
     pub nearest_neighbor: Vec<Real>,
@@ -104,21 +102,18 @@ pub struct ParticleBuffers {
     pub bed_is_wall: bool,
 }
 
-/// Role in the fluid model and number-density factor of a particle (eq. 8): bed-bound
-/// sand is a wall for the water, released sand is not seen by it.
+/// Role of a particle in the fluid model: bed-bound sand is a wall for the water
+/// (with the number-density factor of eq. 8,
+/// [`crate::emps::number_density::contribution_factors`]), released sand is not seen
+/// by it.
 #[inline]
-pub fn fluid_role(
-    phase: Phase,
-    bed_bound: bool,
-    bed_density_scale: Real,
-    bed_is_wall: bool,
-) -> (FluidRole, Real) {
+pub fn fluid_role(phase: Phase, bed_bound: bool, bed_is_wall: bool) -> FluidRole {
     match (phase, bed_bound && bed_is_wall) {
-        (Phase::Fluid, _) => (FluidRole::Fluid, 1.0),
-        (Phase::Wall, _) => (FluidRole::Wall, 1.0),
-        (Phase::DummyWall, _) => (FluidRole::Dummy, 1.0),
-        (Phase::Solid, true) => (FluidRole::Wall, bed_density_scale),
-        (Phase::Solid, false) => (FluidRole::Ignored, 0.0),
+        (Phase::Fluid, _) => FluidRole::Fluid,
+        (Phase::Wall, _) => FluidRole::Wall,
+        (Phase::DummyWall, _) => FluidRole::Dummy,
+        (Phase::Solid, true) => FluidRole::Wall,
+        (Phase::Solid, false) => FluidRole::Ignored,
     }
 }
 
@@ -181,7 +176,7 @@ pub fn gather_particles(
         neighbors.force_rebuild = true;
         return;
     }
-    let (scale, bed_is_wall) = (p.bed_density_scale, p.bed_is_wall);
+    let bed_is_wall = p.bed_is_wall;
     let mut seen_again = false;
     for (_, _, phases, beds, slots, positions, velocities) in
         query.contiguous_iter().expect(TABLE_COMPONENTS)
@@ -192,9 +187,9 @@ pub fn gather_particles(
             p.velocity[s] = velocities[k].0;
             p.phase[s] = phases[k];
             p.bed_bound[s] = beds[k].0;
-            let (role, density_scale) = fluid_role(phases[k], beds[k].0, scale, bed_is_wall);
+            let role = fluid_role(phases[k], beds[k].0, bed_is_wall);
             seen_again |= (p.role[s] == FluidRole::Ignored) & (role != FluidRole::Ignored);
-            (p.role[s], p.density_scale[s]) = (role, density_scale);
+            p.role[s] = role;
             p.wall_presence[s] = 1.0;
         }
     }
@@ -223,7 +218,7 @@ fn regather(p: &mut ParticleBuffers, query: &mut GatherQuery) {
     });
     p.resize(n);
     p.entity.truncate(n);
-    let (scale, bed_is_wall) = (p.bed_density_scale, p.bed_is_wall);
+    let bed_is_wall = p.bed_is_wall;
     for (new_slot, &(_, _, entity)) in all.iter().enumerate() {
         let (_, id, phase, bed, mut slot, position, velocity) =
             query.get_mut(entity).expect("entity was just listed");
@@ -232,8 +227,7 @@ fn regather(p: &mut ParticleBuffers, query: &mut GatherQuery) {
         p.id[new_slot] = id.0;
         p.phase[new_slot] = *phase;
         p.bed_bound[new_slot] = bed.0;
-        (p.role[new_slot], p.density_scale[new_slot]) =
-            fluid_role(*phase, bed.0, scale, bed_is_wall);
+        p.role[new_slot] = fluid_role(*phase, bed.0, bed_is_wall);
         p.wall_presence[new_slot] = 1.0;
         p.position[new_slot] = position.0;
         p.velocity[new_slot] = velocity.0;
@@ -297,7 +291,6 @@ impl ParticleBuffers {
         self.id.resize(n, 0);
         self.phase.resize(n, Phase::Fluid);
         self.role.resize(n, FluidRole::Fluid);
-        self.density_scale.resize(n, 1.0);
         self.wall_presence.resize(n, 1.0);
         self.bed_bound.resize(n, false);
         self.position.resize(n, Vector::ZERO);
@@ -306,7 +299,6 @@ impl ParticleBuffers {
         self.acceleration.resize(n, Vector::ZERO);
         self.number_density.resize(n, 0.0);
         self.pressure.resize(n, 0.0);
-        self.pressure_acceleration.resize(n, Vector::ZERO);
         self.nearest_neighbor.resize(n, 0.0);
     }
 
@@ -316,14 +308,13 @@ impl ParticleBuffers {
     pub fn permute(&mut self, order: &[u32]) {
         assert_eq!(order.len(), self.len(), "permutation of the wrong length");
         let cycles = Cycles::of(order);
-        // Fifteen columns, one permutation: the columns in parallel, each in place.
+        // Thirteen columns, one permutation: the columns in parallel, each in place.
         rayon::scope(|scope| {
             let cycles = &cycles;
             scope.spawn(|_| cycles.apply(&mut self.entity));
             scope.spawn(|_| cycles.apply(&mut self.id));
             scope.spawn(|_| cycles.apply(&mut self.phase));
             scope.spawn(|_| cycles.apply(&mut self.role));
-            scope.spawn(|_| cycles.apply(&mut self.density_scale));
             scope.spawn(|_| cycles.apply(&mut self.wall_presence));
             scope.spawn(|_| cycles.apply(&mut self.bed_bound));
             scope.spawn(|_| cycles.apply(&mut self.position));
@@ -332,7 +323,6 @@ impl ParticleBuffers {
             scope.spawn(|_| cycles.apply(&mut self.acceleration));
             scope.spawn(|_| cycles.apply(&mut self.number_density));
             scope.spawn(|_| cycles.apply(&mut self.pressure));
-            scope.spawn(|_| cycles.apply(&mut self.pressure_acceleration));
             scope.spawn(|_| cycles.apply(&mut self.nearest_neighbor));
         });
         let remap = self

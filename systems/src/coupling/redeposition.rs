@@ -10,7 +10,8 @@
 //! ```
 //!
 //! It then becomes bed-bound again: a wall for the water with the eq. 8 factor
-//! `n0/ns0` (applied at the next gather, [`crate::particles::fluid_role`]), and a
+//! `n0/ns0` (from the next gather, [`crate::particles::fluid_role`] and
+//! [`crate::emps::number_density::contribution_factors`]), and a
 //! candidate for release again.
 //!
 //! Released grains are not seen by the water, so water particles sit where the grain
@@ -245,6 +246,5 @@ pub fn grow_redeposited_grains(
         let i = slot as usize;
         let presence = wall_presence(growing, growth_time);
         particles.wall_presence[i] = presence;
-        particles.density_scale[i] *= presence;
     }
 }

@@ -122,7 +122,8 @@ pub fn solve_pressure(
         grid,
         &p.position,
         &p.role,
-        &p.density_scale,
+        &p.phase,
+        p.bed_density_scale,
         &p.wall_presence,
         emps.density_weight,
         Some(dry),
@@ -167,14 +168,15 @@ pub fn solve_pressure(
         }
     }
     oochi2010_time_step::correct(
-        &p.pressure_acceleration,
+        &p.acceleration,
         clock.dt_s,
         &mut p.velocity,
         &mut p.position,
     );
 }
 
-/// Eq. 11 under `normalisation` into the pressure acceleration of every particle.
+/// Eq. 11 under `normalisation` into the pressure acceleration of every particle, in
+/// the buffer of the explicit acceleration, which the predictor has consumed.
 fn pressure_gradient<N: oochi2010_pressure::GradientNormalisation>(
     p: &mut ParticleBuffers,
     grid: &crate::neighbors::CellGrid,
@@ -189,7 +191,7 @@ fn pressure_gradient<N: oochi2010_pressure::GradientNormalisation>(
         &p.pressure,
         emps.gradient_weight,
         normalisation,
-        &mut p.pressure_acceleration,
+        &mut p.acceleration,
     );
 }
 
@@ -211,7 +213,8 @@ pub fn elastic_energy(
         &neighbors.grid,
         &p.position,
         &p.role,
-        &p.density_scale,
+        &p.phase,
+        p.bed_density_scale,
         &p.wall_presence,
         emps.density_weight,
         None,
