@@ -21,7 +21,8 @@
 //! After each build and re-sort, [`CellGrid::build_lists`] records for every particle
 //! its Verlet list: the slots within `re_max + skin`, ascending, as 16-bit offsets
 //! from its own, and, where the grid has an inner radius (the density and gradient
-//! radius), its inner list within that radius plus the skin. Particle queries read
+//! radius), its inner list within that radius plus the skin, as 8-bit positions in
+//! the full list. Particle queries read
 //! the shortest list that holds their radius instead of scanning the cells, which
 //! was most of the cost of a pair pass.
 //! Builds and queries do not branch on each candidate's distance: in a flow, which
@@ -183,30 +184,40 @@ struct VerletLists {
 
 /// The lists of one block: particle `k` of the block, in slot `i`, lists the slots
 /// `i + offset` for the offsets in `full[full_start[k]..full_start[k + 1]]`, within
-/// the lists' radius, and in `inner[inner_start[k]..inner_start[k + 1]]`, within the
-/// inner radius, ascending. The vectors run on past the last particle's end: scratch
-/// of the branch-free build.
+/// the lists' radius, ascending; `inner[inner_start[k]..inner_start[k + 1]]` are the
+/// positions in that full list of the slots within the inner radius, ascending. The
+/// vectors run on past the last particle's end: scratch of the branch-free build.
 ///
 /// An offset takes 2 bytes where a slot took 4: 108 bytes per particle less at 40 k,
-/// for no measurable time (decoding is one add per entry). Where some offset does not
-/// fit in 16 bits (neighbours more than 32 767 slots apart, in rows of cells that
-/// hold more than about 16 000 particles), the block keeps no lists, and its
-/// particles' queries scan the cells, with the same results.
+/// for no measurable time (decoding is one add per entry). An inner entry takes 1
+/// byte where its own offset took 2: 19 bytes per particle less at 40 k, for 1–2 %
+/// more time per step (the offset is one more load, from the full list). Where some
+/// offset does not fit in 16 bits (neighbours more than 32 767 slots apart, in rows
+/// of cells that hold more than about 16 000 particles), or some full list is longer
+/// than the 256 positions that an inner entry can name, the block keeps no lists, and
+/// its particles' queries scan the cells, with the same results.
 #[derive(Clone, Debug, Default)]
 struct ListBlock {
     full_start: Vec<u32>,
     full: Vec<i16>,
     inner_start: Vec<u32>,
-    inner: Vec<i16>,
+    inner: Vec<u8>,
     offsets_fit: bool,
 }
 
+/// A particle's lists: its full list of offsets, and its inner list as positions in
+/// the full one.
+#[derive(Clone, Copy)]
+struct Listed<'a> {
+    full: &'a [i16],
+    inner: &'a [u8],
+}
+
 impl VerletLists {
-    /// The offsets of the full (or, with `inner`, the inner) list of particle `i` of
-    /// `n`, if the lists hold it. Inner lists exist whenever the grid has an inner
-    /// radius.
+    /// The lists of particle `i` of `n`, if the lists hold it (the inner one is empty
+    /// where the grid has no inner radius).
     #[inline(always)]
-    fn of(&self, n: usize, i: usize, inner: bool) -> Option<&[i16]> {
+    fn of(&self, n: usize, i: usize) -> Option<Listed<'_>> {
         if self.particles != Some(n) {
             return None;
         }
@@ -215,16 +226,77 @@ impl VerletLists {
             return None;
         }
         let k = i % LIST_BLOCK;
-        let (start, slot) = if inner {
-            (&block.inner_start, &block.inner)
-        } else {
-            (&block.full_start, &block.full)
-        };
-        Some(&slot[start[k] as usize..start[k + 1] as usize])
+        let (fs, is) = (&block.full_start, &block.inner_start);
+        Some(Listed {
+            full: &block.full[fs[k] as usize..fs[k + 1] as usize],
+            inner: &block.inner[is[k] as usize..is[k + 1] as usize],
+        })
     }
 
     fn clear(&mut self) {
         self.particles = None;
+    }
+}
+
+/// A query read from a particle's list.
+struct ListedQuery<'a> {
+    positions: &'a [Vector],
+    i: usize,
+    radius_squared: Real,
+}
+
+impl ListedQuery<'_> {
+    /// The visits of [`CellGrid::for_each_weighted_neighbor`] from `entries`, each
+    /// the offset `offset_of(entry)` of a slot from `i`.
+    ///
+    /// Three passes per chunk of the list: the squared distances, which store every
+    /// entry and count the kept ones (no branch), then the kept ones' kernels, then
+    /// their visits. In a flow, which entries lie within the radius is random, and a
+    /// branch per entry mispredicted on many of them: in weir Case 2 the density and
+    /// gradient passes took 20 % less this way. On a lattice the branch is predicted,
+    /// and this costs a quarter more.
+    #[inline(always)]
+    fn visit<E: Copy>(
+        &self,
+        entries: &[E],
+        offset_of: impl Fn(E) -> i16,
+        among: impl Fn(usize) -> bool,
+        kernel: impl Fn(Real) -> Real,
+        mut visit: impl FnMut(usize, Vector, Real),
+    ) {
+        let (positions, i) = (self.positions, self.i);
+        let xi = positions[i];
+        // Uninitialised: zeroing 768 bytes at every query cost 3 % of the dam
+        // break's step, and only the first `count` entries are ever read.
+        let mut kept = [MaybeUninit::<u32>::uninit(); VISIT_CHUNK];
+        let mut weight = [MaybeUninit::<Real>::uninit(); VISIT_CHUNK];
+        for chunk in entries.chunks(VISIT_CHUNK) {
+            let mut count = 0;
+            for &entry in chunk {
+                // In 32 bits (slots are): decoded in 64, the entry cost the flow
+                // 3–4 % (measured), its positions' loads no longer paired.
+                let j = (i as u32).wrapping_add(offset_of(entry) as i32 as u32) as usize;
+                let distance_squared = (positions[j] - xi).length_squared();
+                // `count` < VISIT_CHUNK: the mask only spares a bounds check.
+                kept[count % VISIT_CHUNK].write(j as u32);
+                weight[count % VISIT_CHUNK].write(distance_squared);
+                count += usize::from((distance_squared < self.radius_squared) & among(j));
+            }
+            // SAFETY: entry `count` is written before `count` grows past it, so
+            // the first `count` entries of both arrays are initialised.
+            let (kept, weight) = unsafe {
+                (
+                    kept[..count].assume_init_ref(),
+                    weight[..count].assume_init_mut(),
+                )
+            };
+            for w in weight.iter_mut() {
+                *w = kernel(*w);
+            }
+            for (&j, &w) in kept.iter().zip(weight.iter()) {
+                visit(j as usize, positions[j as usize] - xi, w);
+            }
+        }
     }
 }
 
@@ -257,22 +329,22 @@ impl ListBlock {
     ) {
         let count: usize = candidates.iter().map(|&(s, e)| (e - s) as usize).sum();
         let (mut full_end, mut inner_end) = self.used();
-        for (slots, used) in [(&mut self.full, full_end), (&mut self.inner, inner_end)] {
-            if slots.len() < used + count {
-                slots.resize(used + count, 0);
-            }
-        }
+        grow_to(&mut self.full, full_end + count);
+        grow_to(&mut self.inner, inner_end + count);
         let (full, inner) = (&mut self.full[..], &mut self.inner[..]);
+        let first = full_end;
         let mut too_far = false;
         for &(start, end) in candidates {
             for j in start as usize..end as usize {
                 let (in_full, in_inner) = classify(j);
                 let offset = j as isize - i as isize;
+                let position = full_end - first;
                 // The inner list is part of the full one: one test covers both.
-                too_far |= in_full & (offset != isize::from(offset as i16));
+                too_far |= in_full
+                    & ((offset != isize::from(offset as i16)) | (position > usize::from(u8::MAX)));
                 full[full_end] = offset as i16;
                 full_end += usize::from(in_full);
-                inner[inner_end] = offset as i16;
+                inner[inner_end] = position as u8;
                 inner_end += usize::from(in_inner);
             }
         }
@@ -286,12 +358,23 @@ impl ListBlock {
     /// the lists' ends stay as scratch, so that a build that fits writes no zeros.
     fn trim(&mut self) {
         let (full, inner) = self.used();
-        for (slots, used) in [(&mut self.full, full), (&mut self.inner, inner)] {
-            if slots.capacity() > used + used / 16 {
-                slots.truncate(used + used / 32);
-                slots.shrink_to_fit();
-            }
-        }
+        trim_to(&mut self.full, full);
+        trim_to(&mut self.inner, inner);
+    }
+}
+
+/// Lengthens `entries` to at least `len`.
+fn grow_to<T: Copy + Default>(entries: &mut Vec<T>, len: usize) {
+    if entries.len() < len {
+        entries.resize(len, T::default());
+    }
+}
+
+/// Trims the slack of `entries` beyond `used` to a few per cent, if it has more.
+fn trim_to<T>(entries: &mut Vec<T>, used: usize) {
+    if entries.capacity() > used + used / 16 {
+        entries.truncate(used + used / 32);
+        entries.shrink_to_fit();
     }
 }
 
@@ -327,9 +410,10 @@ impl CellGrid {
     /// queries up to `radius` read instead of the full lists: at the density and
     /// gradient radius of 2.1 l0 (skin 0.3 l0) they hold half the entries of the
     /// Laplacian's 3.4 l0, and every entry of a list costs a load and a distance,
-    /// whether it is kept or not. They cost 2 bytes per entry. (A bit per entry of
-    /// the full lists that marks the inner ones instead saved 42 bytes per particle
-    /// but cost 5–7 % more time per step, in finding the marked entries.)
+    /// whether it is kept or not. They cost 1 byte per entry, a position in the full
+    /// list. (A bit per entry of the full lists that marks the inner ones instead
+    /// saved 24 bytes per particle more but cost 5–7 % more time per step, in finding
+    /// the marked entries.)
     pub fn with_inner_radius(mut self, radius: Real) -> Self {
         self.inner_radius = if radius < self.max_radius {
             radius
@@ -433,9 +517,9 @@ impl CellGrid {
     /// read a particle's list instead of scanning its cells: the scan, not the models'
     /// arithmetic, was most of a pair pass (a density pass on a 40 k lattice: 100 ns
     /// per particle scanning, 37 from a list). With an inner radius, the same scan
-    /// also fills each particle's inner list. The lists cost 2 bytes per entry
-    /// ([`ListBlock`]): about 36 entries per particle at the Laplacian radius, 18 at
-    /// the density radius.
+    /// also fills each particle's inner list. The lists cost 2 bytes per entry of the
+    /// full list and 1 per entry of the inner one ([`ListBlock`]): about 36 entries
+    /// per particle at the Laplacian radius, 18 at the density radius.
     ///
     /// Particle `i`'s lists hold only the slots `j` for which `keeps(i, j)`: the
     /// caller may leave out what every query centred on `i` skips (and must rebuild
@@ -534,44 +618,17 @@ impl CellGrid {
         let xi = positions[i];
         // Every path visits the same slots in the same (ascending) order.
         let inner = radius <= self.inner_radius;
-        if let Some(list) = self.lists.of(positions.len(), i, inner) {
-            // Three passes per chunk of the list: the squared distances, which store
-            // every entry and count the kept ones (no branch), then the kept ones'
-            // kernels, then their visits. In a flow, which entries lie within
-            // `radius` is random, and a branch per entry mispredicted on many of them:
-            // in weir Case 2 the density and gradient passes took 20 % less this way.
-            // On a lattice the branch is predicted, and this costs a quarter more.
-            let radius_squared = radius * radius;
-            // Uninitialised: zeroing 768 bytes at every query cost 3 % of the dam
-            // break's step, and only the first `count` entries are ever read.
-            let mut kept = [MaybeUninit::<u32>::uninit(); VISIT_CHUNK];
-            let mut weight = [MaybeUninit::<Real>::uninit(); VISIT_CHUNK];
-            for chunk in list.chunks(VISIT_CHUNK) {
-                let mut count = 0;
-                for &offset in chunk {
-                    // In 32 bits (slots are): decoded in 64, the entry cost the flow
-                    // 3–4 % (measured), its positions' loads no longer paired.
-                    let j = (i as u32).wrapping_add(offset as i32 as u32) as usize;
-                    let distance_squared = (positions[j] - xi).length_squared();
-                    // `count` < VISIT_CHUNK: the mask only spares a bounds check.
-                    kept[count % VISIT_CHUNK].write(j as u32);
-                    weight[count % VISIT_CHUNK].write(distance_squared);
-                    count += usize::from((distance_squared < radius_squared) & among(j));
-                }
-                // SAFETY: entry `count` is written before `count` grows past it, so
-                // the first `count` entries of both arrays are initialised.
-                let (kept, weight) = unsafe {
-                    (
-                        kept[..count].assume_init_ref(),
-                        weight[..count].assume_init_mut(),
-                    )
-                };
-                for w in weight.iter_mut() {
-                    *w = kernel(*w);
-                }
-                for (&j, &w) in kept.iter().zip(weight.iter()) {
-                    visit(j as usize, positions[j as usize] - xi, w);
-                }
+        if let Some(listed) = self.lists.of(positions.len(), i) {
+            let entries = ListedQuery {
+                positions,
+                i,
+                radius_squared: radius * radius,
+            };
+            if inner {
+                let full = listed.full;
+                entries.visit(listed.inner, |k| full[usize::from(k)], among, kernel, visit);
+            } else {
+                entries.visit(listed.full, |offset| offset, among, kernel, visit);
             }
         } else {
             self.scan_disc(xi, radius, |j| {
@@ -792,7 +849,7 @@ mod tests {
             .fold((0, 0), |(f, i), (bf, bi)| (f + bf, i + bi));
         assert!(inner < full / 2, "the inner lists are the shorter");
         assert!(
-            (0..n).any(|i| grid.lists.of(n, i, false).unwrap().len() > VISIT_CHUNK),
+            (0..n).any(|i| grid.lists.of(n, i).unwrap().full.len() > VISIT_CHUNK),
             "some lists span several chunks of a query's passes"
         );
         // Within half the skin of the build: at the full radius (full lists), between
@@ -813,7 +870,7 @@ mod tests {
         }
         // A new sort voids the lists: queries scan again.
         grid.build(&pos);
-        assert!(grid.lists.of(n, 0, false).is_none());
+        assert!(grid.lists.of(n, 0).is_none());
     }
 
     #[test]
@@ -911,13 +968,11 @@ mod tests {
             (pos[a], pos[b]),
             (Vector::new(1e-4, 1e-4), Vector::new(1e-4, 0.006))
         );
-        for inner in [false, true] {
-            assert!(grid.lists.of(n, a, inner).is_none() && grid.lists.of(n, b, inner).is_none());
-            assert!(
-                grid.lists.of(n, n / 2, inner).is_some(),
-                "the other blocks keep theirs"
-            );
-        }
+        assert!(grid.lists.of(n, a).is_none() && grid.lists.of(n, b).is_none());
+        assert!(
+            grid.lists.of(n, n / 2).is_some(),
+            "the other blocks keep theirs"
+        );
         // Through the full and the inner lists' radii (A and B lie 5.9 mm apart).
         for query in [radius, 0.6 * radius] {
             assert_eq!(grid_neighbors(&grid, &pos, a, query), vec![b]);
@@ -926,6 +981,45 @@ mod tests {
                 grid_neighbors(&grid, &pos, n / 2, query),
                 Vec::<usize>::new()
             );
+        }
+    }
+
+    #[test]
+    fn a_block_with_a_full_list_too_long_for_the_inner_positions_scans_the_cells() {
+        // 300 particles within a radius of each other: full lists of 299 entries,
+        // past the 256 positions that an inner entry can name.
+        let radius = 0.01;
+        let mut pos: Vec<Vector> = (0..300)
+            .map(|k| Vector::new(0.5 + (k % 20) as Real * 2e-4, 0.5 + (k / 20) as Real * 2e-4))
+            .collect();
+        // And a sparse lattice in other blocks.
+        pos.extend((0..1200).map(|k| {
+            Vector::new(
+                0.02 + (k % 40) as Real * 0.004,
+                0.02 + (k / 40) as Real * 0.004,
+            )
+        }));
+        let mut grid = CellGrid::new(Vector::ZERO, Vector::splat(1.0), radius, 0.001)
+            .with_inner_radius(0.6 * radius);
+        let pos = sorted(&mut grid, &pos);
+        grid.build_lists(&pos, |_, _| true);
+        let n = pos.len();
+        let crowded = (0..n)
+            .find(|&i| (pos[i] - Vector::splat(0.5)).length() < 0.01)
+            .unwrap();
+        let sparse = (0..n).find(|&i| pos[i].x < 0.1).unwrap();
+        assert!(grid.lists.of(n, crowded).is_none());
+        assert!(
+            grid.lists.of(n, sparse).is_some(),
+            "the other blocks keep theirs"
+        );
+        for query in [radius, 0.6 * radius] {
+            for i in [crowded, sparse] {
+                assert_eq!(
+                    grid_neighbors(&grid, &pos, i, query),
+                    naive_neighbors(&pos, i, query)
+                );
+            }
         }
     }
 
