@@ -156,8 +156,6 @@ pub struct CellGrid {
     built_at: Vec<glam::Vec2>,
     /// Sort permutation of the last build: sorted slot `k` held old slot `order[k]`.
     order: Vec<u32>,
-    /// Scratch of the counting sort: each particle's cell.
-    key: Vec<u32>,
     /// Verlet lists ([`Self::build_lists`]). Void until built for the current order
     /// (and after a checkpoint is read back): queries then scan the cells.
     #[serde(skip)]
@@ -194,13 +192,15 @@ struct VerletLists {
 /// more time per step (the offset is one more load, from the full list). Where some
 /// offset does not fit in 16 bits (neighbours more than 32 767 slots apart, in rows
 /// of cells that hold more than about 16 000 particles), or some full list is longer
-/// than the 256 positions that an inner entry can name, the block keeps no lists, and
-/// its particles' queries scan the cells, with the same results.
+/// than the 256 positions that an inner entry can name, or the block's lists are
+/// longer than its 16-bit starts can name (128 entries per particle, against about 36
+/// in a flow), the block keeps no lists, and its particles' queries scan the cells,
+/// with the same results.
 #[derive(Clone, Debug, Default)]
 struct ListBlock {
-    full_start: Vec<u32>,
+    full_start: Vec<u16>,
     full: Vec<i16>,
-    inner_start: Vec<u32>,
+    inner_start: Vec<u16>,
     inner: Vec<u8>,
     offsets_fit: bool,
 }
@@ -311,7 +311,7 @@ impl ListBlock {
 
     /// Slots in use: the lists' ends (what lies beyond is scratch of the build).
     fn used(&self) -> (usize, usize) {
-        let end = |starts: &[u32]| *starts.last().unwrap_or(&0) as usize;
+        let end = |starts: &[u16]| usize::from(*starts.last().unwrap_or(&0));
         (end(&self.full_start), end(&self.inner_start))
     }
 
@@ -327,6 +327,10 @@ impl ListBlock {
         candidates: &[(u32, u32)],
         classify: impl Fn(usize) -> (bool, bool),
     ) {
+        if !self.offsets_fit {
+            // The block keeps no lists: its ends are no longer known.
+            return;
+        }
         let count: usize = candidates.iter().map(|&(s, e)| (e - s) as usize).sum();
         let (mut full_end, mut inner_end) = self.used();
         grow_to(&mut self.full, full_end + count);
@@ -348,9 +352,10 @@ impl ListBlock {
                 inner_end += usize::from(in_inner);
             }
         }
-        self.offsets_fit &= !too_far;
-        self.full_start.push(full_end as u32);
-        self.inner_start.push(inner_end as u32);
+        // The inner list is no longer than the full one.
+        self.offsets_fit &= !too_far & (full_end <= usize::from(u16::MAX));
+        self.full_start.push(full_end as u16);
+        self.inner_start.push(inner_end as u16);
     }
 
     /// Trims the slack of a block that grew (the lists are a third of the memory per
@@ -400,7 +405,6 @@ impl CellGrid {
             cell_start: vec![0; cells_x * cells_y + 1],
             built_at: Vec::new(),
             order: Vec::new(),
-            key: Vec::new(),
             lists: VerletLists::default(),
             inner_radius: 0.0,
         }
@@ -445,6 +449,13 @@ impl CellGrid {
         self.built_at.is_empty()
     }
 
+    /// Index of the cell that holds `p` (clamped to the grid).
+    #[inline]
+    fn cell_of(&self, p: Vector) -> usize {
+        let (cx, cy) = self.cell_coords(p);
+        cy * self.cells_x + cx
+    }
+
     #[inline]
     fn cell_coords(&self, p: Vector) -> (usize, usize) {
         let rel = (p - self.origin) / self.cell_size;
@@ -463,18 +474,15 @@ impl CellGrid {
         // The slots change: the lists of the previous order are void.
         self.lists.clear();
         let cells = self.cells_x * self.cells_y;
-        let mut key = std::mem::take(&mut self.key);
-        key.clear();
-        key.extend(positions.iter().map(|&p| {
-            let (cx, cy) = self.cell_coords(p);
-            (cy * self.cells_x + cx) as u32
-        }));
-        self.key = key;
-        self.cell_start.clear();
-        self.cell_start.resize(cells + 1, 0);
-        for &k in &self.key {
-            self.cell_start[k as usize + 1] += 1;
+        // Each particle's cell is computed in both passes rather than stored: 4 bytes
+        // per particle less, for a few multiplications per particle and build.
+        let mut cell_start = std::mem::take(&mut self.cell_start);
+        cell_start.clear();
+        cell_start.resize(cells + 1, 0);
+        for &p in positions {
+            cell_start[self.cell_of(p) + 1] += 1;
         }
+        self.cell_start = cell_start;
         for c in 0..cells {
             self.cell_start[c + 1] += self.cell_start[c];
         }
@@ -484,9 +492,10 @@ impl CellGrid {
         self.built_at.resize(n, glam::Vec2::ZERO);
         // `cell_start[k]` is cell k's fill cursor (no separate array: the grid has
         // several cells per particle), and ends at the start of cell k + 1 ...
-        for (old, &k) in self.key.iter().enumerate() {
-            let slot = self.cell_start[k as usize] as usize;
-            self.cell_start[k as usize] += 1;
+        for (old, &p) in positions.iter().enumerate() {
+            let k = self.cell_of(p);
+            let slot = self.cell_start[k] as usize;
+            self.cell_start[k] += 1;
             self.order[slot] = old as u32;
             self.built_at[slot] = positions[old].as_vec2();
         }
@@ -984,19 +993,22 @@ mod tests {
         }
     }
 
-    #[test]
-    fn a_block_with_a_full_list_too_long_for_the_inner_positions_scans_the_cells() {
-        // 300 particles within a radius of each other: full lists of 299 entries,
-        // past the 256 positions that an inner entry can name.
+    /// Clusters of `size` particles within a radius of each other at `centres`, and a
+    /// sparse lattice in other blocks: the clusters' block must keep no lists, the
+    /// lattice's must, and every query must find what the naive search finds.
+    fn crowded_block_scans_the_cells(size: usize, centres: &[Vector]) {
         let radius = 0.01;
-        let mut pos: Vec<Vector> = (0..300)
-            .map(|k| Vector::new(0.5 + (k % 20) as Real * 2e-4, 0.5 + (k / 20) as Real * 2e-4))
+        let mut pos: Vec<Vector> = centres
+            .iter()
+            .flat_map(|&c| {
+                (0..size).map(move |k| c + Vector::new((k % 20) as Real, (k / 20) as Real) * 2e-4)
+            })
             .collect();
-        // And a sparse lattice in other blocks.
-        pos.extend((0..1200).map(|k| {
+        // Two blocks of lattice, which sort before the clusters: these start a block.
+        pos.extend((0..2 * LIST_BLOCK).map(|k| {
             Vector::new(
-                0.02 + (k % 40) as Real * 0.004,
-                0.02 + (k / 40) as Real * 0.004,
+                0.02 + (k % 32) as Real * 0.004,
+                0.02 + (k / 32) as Real * 0.004,
             )
         }));
         let mut grid = CellGrid::new(Vector::ZERO, Vector::splat(1.0), radius, 0.001)
@@ -1004,11 +1016,13 @@ mod tests {
         let pos = sorted(&mut grid, &pos);
         grid.build_lists(&pos, |_, _| true);
         let n = pos.len();
-        let crowded = (0..n)
-            .find(|&i| (pos[i] - Vector::splat(0.5)).length() < 0.01)
-            .unwrap();
+        let crowded = (0..n).find(|&i| pos[i].y > 0.4).unwrap();
         let sparse = (0..n).find(|&i| pos[i].x < 0.1).unwrap();
-        assert!(grid.lists.of(n, crowded).is_none());
+        assert_eq!(
+            grid.lists.of(n, crowded).map(|l| l.full.len()),
+            None,
+            "the crowded block scans"
+        );
         assert!(
             grid.lists.of(n, sparse).is_some(),
             "the other blocks keep theirs"
@@ -1021,6 +1035,20 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn a_block_with_a_full_list_too_long_for_the_inner_positions_scans_the_cells() {
+        // Full lists of 299 entries, past the 256 positions that an inner entry names.
+        crowded_block_scans_the_cells(300, &[Vector::splat(0.5)]);
+    }
+
+    #[test]
+    fn a_block_with_lists_too_long_for_its_starts_scans_the_cells() {
+        // Three clusters in one row of cells, so in one block: lists of 169 entries,
+        // 86 000 in all, past the 65 535 that the block's 16-bit starts name.
+        let centres = [0.2, 0.5, 0.8].map(|x| Vector::new(x, 0.5));
+        crowded_block_scans_the_cells(170, &centres);
     }
 
     #[test]
