@@ -499,29 +499,83 @@ const RESOURCE_ENTITY_SLOTS: usize = 256;
 
 /// Spawns one entity per initial particle, ids in generation order; grains (generated
 /// last) also get an angular velocity. Exact-size batches: tables are allocated once.
+///
+/// Bevy's entity metadata (24 bytes an index) grows by doubling as indices are first
+/// used, which left up to 35 bytes per particle (at 40 k, 37 at 160 k). So the last
+/// particle is spawned first, at the top of the indices that the particles take:
+/// the metadata is then allocated once, exactly.
 fn spawn_particles(world: &mut World, particles: &InitialParticles) {
-    let bundle = |id: usize, p: &InitialParticle| {
-        let mut bundle = ParticleBundle::at_rest(id as u32, p.phase, p.position);
-        bundle.velocity = Velocity(p.velocity);
-        bundle.bed_bound = BedBound(p.bed_bound);
-        bundle
-    };
     let all = &particles.particles;
     let first_grain = all
         .iter()
         .position(|p| p.phase == Phase::Solid)
         .unwrap_or(all.len());
     debug_assert!(all[first_grain..].iter().all(|p| p.phase == Phase::Solid));
+    if all.is_empty() {
+        return;
+    }
+    let first = world.entity_allocator().alloc();
+    let top = top_entity(world, first, all.len());
+    spawn_at(world, first, all, 0);
+    let mut rest = 1..all.len();
+    if let Some(top) = top {
+        spawn_at(world, top, all, all.len() - 1);
+        rest.end -= 1;
+    }
     world.spawn_batch(
-        all[..first_grain]
-            .iter()
-            .enumerate()
-            .map(|(id, p)| bundle(id, p)),
+        (rest.start..rest.end.min(first_grain)).map(|id| particle_bundle(id, &all[id])),
     );
-    world.spawn_batch(all[first_grain..].iter().enumerate().map(|(k, p)| {
+    world.spawn_batch((rest.start.max(first_grain)..rest.end).map(|id| {
         (
-            bundle(first_grain + k, p),
-            AngularVelocity(p.angular_velocity),
+            particle_bundle(id, &all[id]),
+            AngularVelocity(all[id].angular_velocity),
         )
     }));
+    if let Some(top) = top {
+        // The allocator never handed the top index out: spend it, or it would.
+        let spent = world.entity_allocator().alloc();
+        assert_eq!(
+            spent.index(),
+            top.index(),
+            "the particles' indices are consecutive"
+        );
+    }
+}
+
+/// The entity at the top of the `count` indices from `first` on, if `first` is the
+/// allocator's next fresh index (every index below it spawned, none reused), so
+/// that the particles take exactly those indices; `None` otherwise, or for fewer
+/// than two particles.
+fn top_entity(world: &World, first: Entity, count: usize) -> Option<Entity> {
+    let fresh = first.generation() == bevy_ecs::entity::EntityGeneration::FIRST
+        && world.entities().count_spawned() == first.index_u32();
+    let top = first
+        .index_u32()
+        .checked_add(u32::try_from(count).ok()?.checked_sub(1)?)?;
+    (fresh && count > 1)
+        .then(|| bevy_ecs::entity::EntityIndex::from_raw_u32(top))
+        .flatten()
+        .map(Entity::from_index)
+}
+
+/// Spawns particle `id` of `all` at `entity` (allocated, not spawned).
+fn spawn_at(world: &mut World, entity: Entity, all: &[InitialParticle], id: usize) {
+    let p = &all[id];
+    let spawned = if p.phase == Phase::Solid {
+        world.spawn_at(
+            entity,
+            (particle_bundle(id, p), AngularVelocity(p.angular_velocity)),
+        )
+    } else {
+        world.spawn_at(entity, particle_bundle(id, p))
+    };
+    spawned.expect("an allocated entity can be spawned");
+}
+
+/// The components of particle `id`.
+fn particle_bundle(id: usize, p: &InitialParticle) -> ParticleBundle {
+    let mut bundle = ParticleBundle::at_rest(id as u32, p.phase, p.position);
+    bundle.velocity = Velocity(p.velocity);
+    bundle.bed_bound = BedBound(p.bed_bound);
+    bundle
 }

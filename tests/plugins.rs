@@ -141,3 +141,33 @@ fn resources_lie_below_the_particles() {
         );
     }
 }
+
+/// The particles take consecutive entity indices, and bevy's entity metadata ends at
+/// the highest: sized once, not grown by doubling (which left up to 35 bytes per
+/// particle where 24 are needed). The weir scene spawns grains too, in a table of
+/// their own.
+#[test]
+fn entity_metadata_ends_at_the_particles() {
+    for name in ["scenes/dam_break.ron", "scenes/weir_case2_redeposition.ron"] {
+        let mut simulation = Simulation::new(scene(name), &Registry::default()).unwrap();
+        let world = simulation.world_mut();
+        let mut indices: Vec<u32> = world
+            .query_filtered::<Entity, With<scour_systems::components::ParticleId>>()
+            .iter(world)
+            .map(Entity::index_u32)
+            .collect();
+        indices.sort_unstable();
+        let (lowest, highest) = (indices[0], *indices.last().unwrap());
+        assert_eq!(
+            highest - lowest + 1,
+            indices.len() as u32,
+            "{name}: consecutive indices"
+        );
+        assert_eq!(
+            world.entities().len(),
+            highest + 1,
+            "{name}: metadata for {} indices, the highest particle at {highest}",
+            world.entities().len()
+        );
+    }
+}
