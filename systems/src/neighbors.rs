@@ -283,11 +283,13 @@ impl ListedQuery<'_> {
                 count += usize::from((distance_squared < self.radius_squared) & among(j));
             }
             // SAFETY: entry `count` is written before `count` grows past it, so
-            // the first `count` entries of both arrays are initialised.
+            // the first `count` entries of both arrays are initialised, and
+            // `MaybeUninit<T>` has the layout of `T` (the casts are those of the
+            // slices' `assume_init_ref`/`_mut`, stable only from Rust 1.93).
             let (kept, weight) = unsafe {
                 (
-                    kept[..count].assume_init_ref(),
-                    weight[..count].assume_init_mut(),
+                    &*(&kept[..count] as *const [MaybeUninit<u32>] as *const [u32]),
+                    &mut *(&mut weight[..count] as *mut [MaybeUninit<Real>] as *mut [Real]),
                 )
             };
             for w in weight.iter_mut() {
