@@ -43,7 +43,8 @@ pub const FILE_NAME: &str = "checkpoint.bin";
 /// Format tag: a checkpoint of another format is refused, not misread. Postcard is
 /// not self-describing, so every change of a checkpointed resource's fields is a new
 /// format (2: the neighbour grid's inner radius, the scene's `neighbor_lists`; 3: the
-/// buffers without their own pressure acceleration and number-density factor).
+/// buffers without their own pressure acceleration and number-density factor, the
+/// grid without its sort keys).
 const FORMAT: &str = "scour-checkpoint/3";
 
 type SaveFn = fn(&World) -> Result<Vec<u8>, postcard::Error>;
