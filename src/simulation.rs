@@ -498,7 +498,7 @@ impl OutputClock {
 const RESOURCE_ENTITY_SLOTS: usize = 256;
 
 /// Spawns one entity per initial particle, ids in generation order; grains (generated
-/// last) also get an angular velocity. Exact-size batches: tables are allocated once.
+/// last) also get an angular velocity, in exact-size batches.
 ///
 /// Bevy's entity metadata (24 bytes an index) grows by doubling as indices are first
 /// used, which left up to 35 bytes per particle (at 40 k, 37 at 160 k). So the last

@@ -256,6 +256,57 @@ mod tests {
         );
     }
 
+    /// Eq. 8: a bed grain counts `n0/ns0` times the weight, scaled by its wall
+    /// presence while it grows into the bed; fluid and walls count the weight.
+    #[test]
+    fn a_bed_grain_counts_its_contribution_factor_times_its_presence() {
+        let l0 = 0.01;
+        let w = NumberDensityWeight { re: 2.1 * l0 };
+        let (bed_scale, presence) = (1.3, 0.25);
+        // A fluid particle with a grain, a wall and a fluid neighbour at 1, 1.5 and
+        // 2 l0, on a line.
+        let pos = vec![
+            Vector::ZERO,
+            Vector::new(l0, 0.0),
+            Vector::new(-1.5 * l0, 0.0),
+            Vector::new(0.0, 2.0 * l0),
+        ];
+        let role = [
+            FluidRole::Fluid,
+            FluidRole::Wall,
+            FluidRole::Wall,
+            FluidRole::Fluid,
+        ];
+        let phase = [Phase::Fluid, Phase::Solid, Phase::Wall, Phase::Fluid];
+        let wall_presence = [1.0, presence, 1.0, 1.0];
+        let mut grid = CellGrid::new(Vector::splat(-0.05), Vector::splat(0.05), w.re, 0.0);
+        let order = grid.build(&pos).to_vec();
+        let sorted = |k: usize| order[k] as usize;
+        let (mut n, mut nearest) = (vec![0.0; 4], vec![0.0; 4]);
+        number_density(
+            &grid,
+            &(0..4).map(|k| pos[sorted(k)]).collect::<Vec<_>>(),
+            &(0..4).map(|k| role[sorted(k)]).collect::<Vec<_>>(),
+            &(0..4).map(|k| phase[sorted(k)]).collect::<Vec<_>>(),
+            bed_scale,
+            &(0..4).map(|k| wall_presence[sorted(k)]).collect::<Vec<_>>(),
+            w,
+            None,
+            &mut n,
+            &mut nearest,
+        );
+        let centre = (0..4).position(|k| sorted(k) == 0).unwrap();
+        let (n, nearest) = (n[centre], nearest[centre]);
+        let expected =
+            bed_scale * presence * w.weight(l0) + w.weight(1.5 * l0) + w.weight(2.0 * l0);
+        assert!(
+            (n - expected).abs() < 1e-12 * expected,
+            "{n} against {expected}"
+        );
+        // The growing grain is not yet a wall for the clustering criterion.
+        assert_eq!(nearest, 1.5 * l0);
+    }
+
     #[test]
     fn interior_lattice_particle_has_the_reference_number_density() {
         let l0 = 0.01;
