@@ -22,9 +22,8 @@
 //! its Verlet list: the slots within `re_max + skin`, ascending, as 16-bit offsets
 //! from its own, and, where the grid has an inner radius (the density and gradient
 //! radius), its inner list within that radius plus the skin, as 8-bit positions in
-//! the full list. Particle queries read
-//! the shortest list that holds their radius instead of scanning the cells, which
-//! was most of the cost of a pair pass.
+//! the full list. Particle queries read the shortest list that holds their radius
+//! instead of scanning the cells, which was most of the cost of a pair pass.
 //! Builds and queries do not branch on each candidate's distance: in a flow, which
 //! candidates lie within a radius is random, and such a branch mispredicts often.
 //! The lists of water and walls leave out the grains that the water ignores (every
