@@ -2,8 +2,11 @@
 //!
 //! A stamp system runs between every two consecutive stages of the step and
 //! observation schedules and charges the time since the previous stamp to the stage
-//! that just ended. Stamps are only scheduled when profiling is on; they touch nothing
-//! but their own resource, so the simulation is the same with and without them.
+//! that just ended. Stamps are always scheduled and idle until profiling is turned
+//! on (they find no [`StageTimes`]): turning it on then rebuilds no schedule, which
+//! had briefly held the schedules' graphs twice next to every particle buffer, the
+//! peak of the heap of a small run. They touch nothing but their own resources, so
+//! the simulation is the same with and without them.
 //!
 //! Per system, every system that a plug-in adds to those schedules carries a run
 //! condition that always holds ([`stamp_system`]). The executor is single-threaded and
@@ -203,14 +206,21 @@ pub fn system_profile(times: &SystemTimes, names: [Vec<String>; 2]) -> Vec<Syste
 #[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash)]
 struct Boundary(usize);
 
+/// Whether `system` (its short name) is a stage stamp of [`add_stamps`].
+pub fn is_stage_stamp(system: &str) -> bool {
+    system.starts_with("add_stamps::")
+}
+
 /// Adds the stamps to the step and observation schedules.
 pub fn add_stamps(step: &mut Schedule, observe: &mut Schedule) {
     let boundaries = |stages: &[Stage], schedule: &mut Schedule, kind: ScheduleKind| {
         for k in 0..=stages.len() {
             let ended = k.checked_sub(1).map(|j| stages[j]);
             let starts = stages.get(k).copied();
-            let stamp = move |mut times: ResMut<StageTimes>, systems: Res<SystemTimes>| {
-                times.stamp(ended);
+            let stamp = move |times: Option<ResMut<StageTimes>>, systems: Res<SystemTimes>| {
+                if let Some(mut times) = times {
+                    times.stamp(ended);
+                }
                 systems.stage_boundary(kind, starts, k == 0);
             };
             schedule.add_systems(stamp.in_set(Boundary(k)));

@@ -145,6 +145,7 @@ impl Simulation {
                 plugin.build(&mut builder);
             }
         }
+        crate::profile::add_stamps(&mut step, &mut observe);
         for schedule in [
             &mut prepare,
             &mut step,
@@ -365,12 +366,6 @@ impl Simulation {
         self.world
             .resource::<crate::profile::SystemTimes>()
             .enable();
-        crate::profile::add_stamps(&mut self.step, &mut self.observe);
-        for schedule in [&mut self.step, &mut self.observe] {
-            schedule
-                .initialize(&mut self.world)
-                .expect("stamps order against the stages only");
-        }
     }
 
     /// Wall time per stage so far, when profiling is on.
@@ -389,7 +384,7 @@ impl Simulation {
                 .systems()
                 .expect("initialized in new()")
                 .map(|(_, system)| system.name().shortname().to_string())
-                .filter(|name| !name.contains("add_stamps") && !name.contains("apply_deferred"))
+                .filter(|name| !crate::profile::is_stage_stamp(name) && name != "apply_deferred")
                 .collect()
         };
         let names = [stamped(&self.step), stamped(&self.observe)];
@@ -399,7 +394,8 @@ impl Simulation {
         ))
     }
 
-    /// The systems that run, per schedule, in execution order.
+    /// The systems that run, per schedule, in execution order (the profiler's stage
+    /// stamps left out).
     pub fn system_names(&self) -> Vec<(ScheduleKind, Vec<String>)> {
         [
             (ScheduleKind::Prepare, &self.prepare),
@@ -414,6 +410,7 @@ impl Simulation {
                 .systems()
                 .expect("initialized in new()")
                 .map(|(_, system)| system.name().shortname().to_string())
+                .filter(|name| !crate::profile::is_stage_stamp(name))
                 .collect();
             (kind, names)
         })
