@@ -331,8 +331,9 @@ pub fn finish_recording(recorder: Res<Recorder>, outcome: Res<RunOutcome>) {
 /// The scene, for recorders and other outputs.
 #[derive(Resource, Clone, Debug)]
 pub struct SceneResource {
-    /// The scene, overrides applied.
-    pub scene: Scene,
+    /// The scene, overrides applied. Boxed: bevy keeps each resource in a column of
+    /// 64 slots of its size, and a scene is 680 bytes.
+    pub scene: Box<Scene>,
     /// Its file name.
     pub file_name: String,
     /// Its text.

@@ -97,7 +97,7 @@ impl Simulation {
         world.insert_resource(crate::outputs::TextOutputs::default());
         world.insert_resource(RunOutcome::default());
         world.insert_resource(SceneResource {
-            scene: source.scene.clone(),
+            scene: Box::new(source.scene.clone()),
             file_name: source
                 .path
                 .file_name()
