@@ -16,6 +16,7 @@ use serde::Serialize;
 
 use crate::clock::StepClock;
 use crate::components::Phase;
+use crate::emps::number_density::Nearest;
 use crate::geometry::{signed_distance_to_polyline, signed_distance_to_polyline_within};
 use crate::neighbors::{CellGrid, NeighborGrid, refresh_neighbor_grid};
 use crate::parallel::arg_max;
@@ -216,21 +217,13 @@ pub fn closest_fluid_pair(
     closest_pair(position.len(), radius, nearest)
 }
 
-/// [`closest_fluid_pair`] from the nearest-neighbour distances that the number-density
-/// pass recorded (`nearest[i]`, m).
-pub fn closest_measured_pair(
-    role: &[FluidRole],
-    nearest: &[Real],
-    radius: Real,
-) -> Option<(usize, Real)> {
-    let nearest = |i: usize| {
-        if role[i] == FluidRole::Fluid {
-            nearest[i].min(radius)
-        } else {
-            radius
-        }
-    };
-    closest_pair(role.len(), radius, nearest)
+/// [`closest_fluid_pair`] from the closest pair that the number-density pass found.
+pub fn closest_measured_pair(nearest: Option<Nearest>, radius: Real) -> Option<(usize, Real)> {
+    let nearest = nearest?;
+    // The arithmetic of `closest_pair`: the margin is the same to the bit, whichever
+    // measured it.
+    let closeness = radius - nearest.distance.min(radius);
+    (closeness > 0.0).then_some((nearest.slot, radius - closeness))
 }
 
 /// The slot whose `nearest(i)` (m, at most `radius`) is smallest, lowest slot on ties,
@@ -278,7 +271,7 @@ pub fn check_particle_placement(
     let cluster = if p.nearest_neighbor_is_current {
         // The number-density pass of this step measured every fluid particle's
         // nearest neighbour (at r*, where the singular weight acts): no scan needed.
-        closest_measured_pair(&p.role, &p.nearest_neighbor, radius)
+        closest_measured_pair(p.nearest_neighbor, radius)
     } else {
         closest_fluid_pair(
             &neighbors.grid,
@@ -414,8 +407,8 @@ mod tests {
         let presence: Vec<Real> = (0..position.len())
             .map(|i| if i % 7 == 0 { 0.5 } else { 1.0 })
             .collect();
-        let (mut n, mut nearest) = (vec![0.0; position.len()], vec![0.0; position.len()]);
-        number_density(
+        let mut n = vec![0.0; position.len()];
+        let nearest = number_density(
             &grid,
             &position,
             &role,
@@ -425,10 +418,9 @@ mod tests {
             weight,
             None,
             &mut n,
-            &mut nearest,
         );
         let scanned = closest_fluid_pair(&grid, &position, &role, &presence, radius);
-        let measured = closest_measured_pair(&role, &nearest, radius);
+        let measured = closest_measured_pair(nearest, radius);
         assert!(scanned.is_some());
         assert_eq!(measured, scanned);
     }

@@ -11,6 +11,7 @@ use std::sync::atomic::AtomicBool;
 use bevy_ecs::prelude::*;
 use rayon::prelude::*;
 
+use crate::emps::number_density::Nearest;
 use crate::components::{BedBound, BufferSlot, ParticleId, Phase, Position, Pressure, Velocity};
 use crate::neighbors::NeighborGrid;
 use crate::parallel::MIN_PARTICLES_PER_TASK;
@@ -82,9 +83,10 @@ pub struct ParticleBuffers {
     pub number_density: Vec<Real>,
     /// Pressure (Pa).
     pub pressure: Vec<Real>,
-    /// Distance (m) from each fluid particle to its nearest neighbour seen by the
-    /// water, up to the density radius, at the pressure evaluation of this step.
-    pub nearest_neighbor: Vec<Real>,
+    /// The fluid particle closest to its nearest neighbour seen by the water, up to
+    /// the density radius, at the pressure evaluation of this step (`None` without
+    /// fluid).
+    pub nearest_neighbor: Option<Nearest>,
     /// Whether [`Self::nearest_neighbor`] was computed in this step.
     pub nearest_neighbor_is_current: bool,
     /// Scratch of the number-density pass: walls within the gradient radius of the
@@ -156,6 +158,9 @@ pub fn gather_particles(
     mut query: GatherQuery,
 ) {
     let p = &mut *particles;
+    // Measured in the last step, and its slot may be void after a regather.
+    p.nearest_neighbor_is_current = false;
+    p.nearest_neighbor = None;
     let remap = p.slot_remap.take();
     let n = p.len();
     let mut seen = 0usize;
@@ -197,7 +202,6 @@ pub fn gather_particles(
     // (`refresh_neighbor_grid`): one that re-joined the bed must be listed again.
     neighbors.force_rebuild |= seen_again;
     p.acceleration.fill(Vector::ZERO);
-    p.nearest_neighbor_is_current = false;
 }
 
 /// Rebuilds every slot from the World: particles that had a slot keep their relative
@@ -299,7 +303,6 @@ impl ParticleBuffers {
         self.acceleration.resize(n, Vector::ZERO);
         self.number_density.resize(n, 0.0);
         self.pressure.resize(n, 0.0);
-        self.nearest_neighbor.resize(n, 0.0);
     }
 
     /// Reorders every column so that new slot `k` holds old slot `order[k]`, and
@@ -308,7 +311,7 @@ impl ParticleBuffers {
     pub fn permute(&mut self, order: &[u32]) {
         assert_eq!(order.len(), self.len(), "permutation of the wrong length");
         let cycles = Cycles::of(order);
-        // Thirteen columns, one permutation: the columns in parallel, each in place.
+        // Twelve columns, one permutation: the columns in parallel, each in place.
         rayon::scope(|scope| {
             let cycles = &cycles;
             scope.spawn(|_| cycles.apply(&mut self.entity));
@@ -323,18 +326,26 @@ impl ParticleBuffers {
             scope.spawn(|_| cycles.apply(&mut self.acceleration));
             scope.spawn(|_| cycles.apply(&mut self.number_density));
             scope.spawn(|_| cycles.apply(&mut self.pressure));
-            scope.spawn(|_| cycles.apply(&mut self.nearest_neighbor));
         });
-        let remap = self
-            .slot_remap
-            .get_or_insert_with(|| (0..order.len() as u32).collect());
-        // remap[g] was the slot of gather-slot g; it now lives at inverse(order)[remap[g]].
+        // Freed before the inverse is allocated: each is 4 bytes per particle, at the
+        // heap's peak.
+        drop(cycles);
         let mut inverse = vec![0u32; order.len()];
         for (new, &old) in order.iter().enumerate() {
             inverse[old as usize] = new as u32;
         }
-        for slot in remap.iter_mut() {
-            *slot = inverse[*slot as usize];
+        if let Some(nearest) = &mut self.nearest_neighbor {
+            nearest.slot = inverse[nearest.slot] as usize;
+        }
+        // remap[g] was the slot of gather-slot g; it now lives at inverse(order)[remap[g]]:
+        // the first re-sort since the gather is the inverse itself.
+        match &mut self.slot_remap {
+            None => self.slot_remap = Some(inverse),
+            Some(remap) => {
+                for slot in remap.iter_mut() {
+                    *slot = inverse[*slot as usize];
+                }
+            }
         }
     }
 

@@ -118,7 +118,7 @@ pub fn solve_pressure(
         gradient_radius: emps.gradient_weight.re,
         flags: &p.wet_wall,
     };
-    number_density::number_density(
+    p.nearest_neighbor = number_density::number_density(
         grid,
         &p.position,
         &p.role,
@@ -128,7 +128,6 @@ pub fn solve_pressure(
         emps.density_weight,
         Some(dry),
         &mut p.number_density,
-        &mut p.nearest_neighbor,
     );
     p.nearest_neighbor_is_current = true;
     oochi2010_pressure::pressure(
@@ -208,7 +207,6 @@ pub fn elastic_energy(
     refresh_neighbor_grid(particles, neighbors);
     let p = &*particles;
     let mut density = vec![0.0; p.len()];
-    let mut nearest = vec![0.0; p.len()];
     number_density::number_density(
         &neighbors.grid,
         &p.position,
@@ -219,7 +217,6 @@ pub fn elastic_energy(
         emps.density_weight,
         None,
         &mut density,
-        &mut nearest,
     );
     let stiffness = 2.0 * emps.rest_density * emps.sound_speed * emps.sound_speed;
     crate::parallel::deterministic_sum(p.len(), |i| {

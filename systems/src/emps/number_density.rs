@@ -10,9 +10,10 @@
 //! for the walls within the gradient radius of some water, the only ones whose
 //! pressure a gradient reads ([`DryWalls`]).
 //!
-//! The same pass records, for each fluid particle, the distance to its nearest
-//! neighbour seen by the water: the stability monitor's clustering criterion then costs
-//! no neighbour scan of its own.
+//! The same pass finds the closest pair of particles seen by the water, the fluid
+//! particle nearest to a neighbour ([`Nearest`]): the stability monitor's clustering
+//! criterion then costs no neighbour scan of its own. A reduction, not a distance per
+//! particle: 8 bytes per particle less.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -36,10 +37,30 @@ pub struct DryWalls<'a> {
     pub flags: &'a [AtomicBool],
 }
 
+/// The fluid particle closest to a neighbour seen by the water at full wall presence.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Nearest {
+    /// Its slot.
+    pub slot: usize,
+    /// The distance to that neighbour (m); `re` when none is closer.
+    pub distance: Real,
+}
+
+impl Nearest {
+    /// The closer of two, the lower slot on ties: a total order, so a reduction in any
+    /// order gives the same one.
+    fn closer(self, other: Self) -> Self {
+        let order = other
+            .distance
+            .total_cmp(&self.distance)
+            .then(other.slot.cmp(&self.slot));
+        if order.is_lt() { other } else { self }
+    }
+}
+
 /// Writes the number density (dimensionless) of every pressure-carrying particle into
-/// `number_density` (other slots get 0), and into `nearest_neighbor` the distance (m)
-/// from each fluid particle to its closest neighbour seen by the water at full wall
-/// presence, `re` when none is closer (other slots get `re`).
+/// `number_density` (other slots get 0), and returns the fluid particle closest to
+/// its nearest neighbour ([`Nearest`]; `None` without fluid).
 ///
 /// With `skip`, the walls that no gradient reads ([`DryWalls`]) get 0 and so no
 /// pressure: most of a bed and of a weir's walls. The fluid particles' pass marks the
@@ -60,8 +81,7 @@ pub fn number_density(
     weight: NumberDensityWeight,
     skip: Option<DryWalls>,
     number_density: &mut [Real],
-    nearest_neighbor: &mut [Real],
-) {
+) -> Option<Nearest> {
     let inputs = Inputs {
         grid,
         position,
@@ -72,9 +92,14 @@ pub fn number_density(
         weight,
     };
     let skip = skip.filter(|dry| dry.gradient_radius <= weight.re);
-    for_each_slot(number_density, nearest_neighbor, |i, n, nearest| {
-        if role[i] == FluidRole::Fluid {
-            (*n, *nearest) = inputs.density_and_nearest(i, |j, offset| {
+    let nearest = number_density
+        .par_iter_mut()
+        .with_min_len(MIN_PARTICLES_PER_TASK)
+        .enumerate()
+        .filter(|&(i, _)| role[i] == FluidRole::Fluid)
+        .map(|(i, n)| {
+            let distance;
+            (*n, distance) = inputs.density_and_nearest(i, |j, offset| {
                 // Read before writing: a wall is the neighbour of many fluid
                 // particles, and stores by both cores to one cache line contend.
                 if let Some(dry) = skip
@@ -85,9 +110,10 @@ pub fn number_density(
                     dry.flags[j].store(true, Ordering::Relaxed);
                 }
             });
-        }
-    });
-    for_each_slot(number_density, nearest_neighbor, |i, n, nearest| {
+            Nearest { slot: i, distance }
+        })
+        .reduce_with(Nearest::closer);
+    for_each_slot(number_density, |i, n| {
         // A load, and a store only where set: most walls are dry.
         let wet = |dry: DryWalls| {
             let wet = dry.flags[i].load(Ordering::Relaxed);
@@ -97,11 +123,12 @@ pub fn number_density(
             wet
         };
         if role[i] == FluidRole::Wall && skip.is_none_or(wet) {
-            (*n, *nearest) = inputs.density_and_nearest(i, |_, _| {});
+            *n = inputs.density_and_nearest(i, |_, _| {}).0;
         } else if role[i] != FluidRole::Fluid {
-            (*n, *nearest) = (0.0, weight.re);
+            *n = 0.0;
         }
     });
+    nearest
 }
 
 /// `s_j` of eq. 8 for each [`Phase`] (by its index): `n0/ns0` for sand, which the
@@ -160,18 +187,13 @@ impl Inputs<'_> {
     }
 }
 
-/// Calls `write(i, n_i, nearest_i)` for every slot, in parallel.
-fn for_each_slot(
-    number_density: &mut [Real],
-    nearest_neighbor: &mut [Real],
-    write: impl Fn(usize, &mut Real, &mut Real) + Sync,
-) {
+/// Calls `write(i, n_i)` for every slot, in parallel.
+fn for_each_slot(number_density: &mut [Real], write: impl Fn(usize, &mut Real) + Sync) {
     number_density
         .par_iter_mut()
-        .zip(nearest_neighbor.par_iter_mut())
         .with_min_len(MIN_PARTICLES_PER_TASK)
         .enumerate()
-        .for_each(|(i, (n, nearest))| write(i, n, nearest));
+        .for_each(|(i, n)| write(i, n));
 }
 
 #[cfg(test)]
@@ -207,8 +229,8 @@ mod tests {
         grid.build_lists(&pos, |_, _| true);
         let ones = vec![1.0; pos.len()];
         let pass = |skip: Option<DryWalls>| {
-            let (mut n, mut nearest) = (vec![9.0; pos.len()], vec![9.0; pos.len()]);
-            number_density(
+            let mut n = vec![9.0; pos.len()];
+            let nearest = number_density(
                 &grid,
                 &pos,
                 &role,
@@ -218,7 +240,6 @@ mod tests {
                 w,
                 skip,
                 &mut n,
-                &mut nearest,
             );
             (n, nearest)
         };
@@ -235,17 +256,15 @@ mod tests {
                     role[f] == FluidRole::Fluid && (pos[f] - pos[i]).length() < gradient_radius
                 });
             if role[i] == FluidRole::Fluid || wetted {
-                assert_eq!(
-                    (near[i], near_nearest[i]),
-                    (full[i], full_nearest[i]),
-                    "slot {i}"
-                );
+                assert_eq!(near[i], full[i], "slot {i}");
                 kept += (role[i] == FluidRole::Wall) as usize;
             } else {
-                assert_eq!((near[i], near_nearest[i]), (0.0, w.re), "slot {i}");
+                assert_eq!(near[i], 0.0, "slot {i}");
                 skipped += (role[i] == FluidRole::Wall) as usize;
             }
         }
+        assert_eq!(near_nearest, full_nearest);
+        assert!(full_nearest.is_some());
         assert!(
             kept >= 10 && skipped >= 15,
             "kept {kept}, skipped {skipped}"
@@ -282,8 +301,8 @@ mod tests {
         let mut grid = CellGrid::new(Vector::splat(-0.05), Vector::splat(0.05), w.re, 0.0);
         let order = grid.build(&pos).to_vec();
         let sorted = |k: usize| order[k] as usize;
-        let (mut n, mut nearest) = (vec![0.0; 4], vec![0.0; 4]);
-        number_density(
+        let mut n = vec![0.0; 4];
+        let nearest = number_density(
             &grid,
             &(0..4).map(|k| pos[sorted(k)]).collect::<Vec<_>>(),
             &(0..4).map(|k| role[sorted(k)]).collect::<Vec<_>>(),
@@ -293,18 +312,25 @@ mod tests {
             w,
             None,
             &mut n,
-            &mut nearest,
         );
         let centre = (0..4).position(|k| sorted(k) == 0).unwrap();
-        let (n, nearest) = (n[centre], nearest[centre]);
+        let n = n[centre];
         let expected =
             bed_scale * presence * w.weight(l0) + w.weight(1.5 * l0) + w.weight(2.0 * l0);
         assert!(
             (n - expected).abs() < 1e-12 * expected,
             "{n} against {expected}"
         );
-        // The growing grain is not yet a wall for the clustering criterion.
-        assert_eq!(nearest, 1.5 * l0);
+        // The growing grain is not yet a wall for the clustering criterion: the pair
+        // closest to the water is the centre and the wall (the other fluid particle's
+        // is at 2 l0).
+        assert_eq!(
+            nearest,
+            Some(Nearest {
+                slot: centre,
+                distance: 1.5 * l0
+            })
+        );
     }
 
     #[test]
@@ -323,8 +349,7 @@ mod tests {
         let role = vec![FluidRole::Fluid; pos.len()];
         let presence = vec![1.0; pos.len()];
         let mut n = vec![0.0; pos.len()];
-        let mut nearest = vec![0.0; pos.len()];
-        number_density(
+        let nearest = number_density(
             &grid,
             &pos,
             &role,
@@ -334,7 +359,6 @@ mod tests {
             w,
             None,
             &mut n,
-            &mut nearest,
         );
         let centre = pos
             .iter()
@@ -345,6 +369,26 @@ mod tests {
         // A corner particle sees a quarter of the lattice (plus the two half axes).
         let corner = pos.iter().position(|p| p.length() < 1e-9).unwrap();
         assert!(n[corner] < 0.5 * n0);
-        assert!(nearest.iter().all(|&r| (r - l0).abs() < 1e-12));
+        // No pair of the lattice is closer than l0 (to rounding).
+        assert!((nearest.unwrap().distance - l0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_closest_pair_is_the_same_in_any_reduction_order() {
+        let candidates = [(4, 0.02), (7, 0.01), (2, 0.03), (9, 0.01), (5, 0.01)]
+            .map(|(slot, distance)| Nearest { slot, distance });
+        let expected = Nearest {
+            slot: 5,
+            distance: 0.01,
+        };
+        // Every rotation, folded from either end: the nearest, lowest slot on ties.
+        for start in 0..candidates.len() {
+            let mut rotated = candidates;
+            rotated.rotate_left(start);
+            let forward = rotated.into_iter().reduce(Nearest::closer);
+            let backward = rotated.into_iter().rev().reduce(Nearest::closer);
+            assert_eq!(forward, Some(expected));
+            assert_eq!(backward, Some(expected));
+        }
     }
 }
