@@ -305,6 +305,9 @@ impl ListBlock {
     fn clear(&mut self) {
         for starts in [&mut self.full_start, &mut self.inner_start] {
             starts.clear();
+            // One start per slot and the end: grown by doubling, the 513 starts took
+            // 1024 slots, 4 bytes per particle.
+            starts.reserve_exact(LIST_BLOCK + 1);
             starts.push(0);
         }
         self.offsets_fit = true;
@@ -369,9 +372,12 @@ impl ListBlock {
     }
 }
 
-/// Lengthens `entries` to at least `len`.
+/// Lengthens `entries` to at least `len`, by an eighth at least: doubled, a block
+/// that the build is filling (one per thread) held twice its lists until trimmed,
+/// the heap's peak at 10 k particles.
 fn grow_to<T: Copy + Default>(entries: &mut Vec<T>, len: usize) {
     if entries.len() < len {
+        entries.reserve_exact((len - entries.len()).max(entries.len() / 8));
         entries.resize(len, T::default());
     }
 }
@@ -1066,6 +1072,28 @@ mod tests {
             .filter(|&j| is_within(pos[j] - point, radius))
             .collect();
         assert_eq!(found, naive);
+    }
+
+    #[test]
+    fn list_blocks_hold_their_starts_and_a_little_slack() {
+        // Two builds: the second reuses the blocks of the first.
+        let radius = 0.01;
+        let pos = cloud(3 * LIST_BLOCK, 0.2);
+        let mut grid = CellGrid::new(Vector::ZERO, Vector::splat(0.2), radius, 0.002)
+            .with_inner_radius(0.6 * radius);
+        let pos = sorted(&mut grid, &pos);
+        for _ in 0..2 {
+            grid.build_lists(&pos, |_, _| true);
+            for block in &grid.lists.blocks {
+                // One start per slot and the end, not the 1024 of doubling.
+                assert_eq!(block.full_start.capacity(), LIST_BLOCK + 1);
+                assert_eq!(block.inner_start.capacity(), LIST_BLOCK + 1);
+                let (full, inner) = block.used();
+                assert!(full > 0 && inner > 0);
+                assert!(block.full.capacity() <= full + full / 16, "{full}");
+                assert!(block.inner.capacity() <= inner + inner / 16, "{inner}");
+            }
+        }
     }
 
     #[test]
