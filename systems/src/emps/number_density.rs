@@ -92,25 +92,35 @@ pub fn number_density(
         weight,
     };
     let skip = skip.filter(|dry| dry.gradient_radius <= weight.re);
+    // In chunks of fixed slots, each reduced in slot order: as a filter and map of
+    // single slots, the pass took 7 % more instructions (callgrind, 10 k dam break).
     let nearest = number_density
-        .par_iter_mut()
-        .with_min_len(MIN_PARTICLES_PER_TASK)
+        .par_chunks_mut(MIN_PARTICLES_PER_TASK)
         .enumerate()
-        .filter(|&(i, _)| role[i] == FluidRole::Fluid)
-        .map(|(i, n)| {
-            let distance;
-            (*n, distance) = inputs.density_and_nearest(i, |j, offset| {
-                // Read before writing: a wall is the neighbour of many fluid
-                // particles, and stores by both cores to one cache line contend.
-                if let Some(dry) = skip
-                    && offset.length_squared() < dry.gradient_radius * dry.gradient_radius
-                    && role[j] == FluidRole::Wall
-                    && !dry.flags[j].load(Ordering::Relaxed)
-                {
-                    dry.flags[j].store(true, Ordering::Relaxed);
+        .filter_map(|(chunk, densities)| {
+            let first = chunk * MIN_PARTICLES_PER_TASK;
+            let mut nearest: Option<Nearest> = None;
+            for (k, n) in densities.iter_mut().enumerate() {
+                let i = first + k;
+                if role[i] != FluidRole::Fluid {
+                    continue;
                 }
-            });
-            Nearest { slot: i, distance }
+                let distance;
+                (*n, distance) = inputs.density_and_nearest(i, |j, offset| {
+                    // Read before writing: a wall is the neighbour of many fluid
+                    // particles, and stores by both cores to one cache line contend.
+                    if let Some(dry) = skip
+                        && offset.length_squared() < dry.gradient_radius * dry.gradient_radius
+                        && role[j] == FluidRole::Wall
+                        && !dry.flags[j].load(Ordering::Relaxed)
+                    {
+                        dry.flags[j].store(true, Ordering::Relaxed);
+                    }
+                });
+                let here = Nearest { slot: i, distance };
+                nearest = Some(nearest.map_or(here, |best| best.closer(here)));
+            }
+            nearest
         })
         .reduce_with(Nearest::closer);
     for_each_slot(number_density, |i, n| {
