@@ -11,8 +11,8 @@ use std::sync::atomic::AtomicBool;
 use bevy_ecs::prelude::*;
 use rayon::prelude::*;
 
-use crate::emps::number_density::Nearest;
 use crate::components::{BedBound, BufferSlot, ParticleId, Phase, Position, Pressure, Velocity};
+use crate::emps::number_density::Nearest;
 use crate::neighbors::NeighborGrid;
 use crate::parallel::MIN_PARTICLES_PER_TASK;
 use crate::real::{Real, Vector};
