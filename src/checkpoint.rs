@@ -44,7 +44,8 @@ pub const FILE_NAME: &str = "checkpoint.bin";
 /// not self-describing, so every change of a checkpointed resource's fields is a new
 /// format (2: the neighbour grid's inner radius, the scene's `neighbor_lists`; 3: the
 /// buffers without their own pressure acceleration and number-density factor, the
-/// grid without its sort keys).
+/// grid without its sort keys; 4: the closest pair instead of a distance per
+/// particle).
 const FORMAT: &str = "scour-checkpoint/4";
 
 type SaveFn = fn(&World) -> Result<Vec<u8>, postcard::Error>;

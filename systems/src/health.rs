@@ -218,8 +218,7 @@ pub fn closest_fluid_pair(
 }
 
 /// [`closest_fluid_pair`] from the closest pair that the number-density pass found.
-pub fn closest_measured_pair(nearest: Option<Nearest>, radius: Real) -> Option<(usize, Real)> {
-    let nearest = nearest?;
+pub fn closest_measured_pair(nearest: Nearest, radius: Real) -> Option<(usize, Real)> {
     // The arithmetic of `closest_pair`: the margin is the same to the bit, whichever
     // measured it.
     let closeness = radius - nearest.distance.min(radius);
@@ -268,11 +267,13 @@ pub fn check_particle_placement(
         .spacing
         .max(limits.min_pair_distance)
         .min(neighbors.grid.max_radius());
-    let cluster = if p.nearest_neighbor_is_current {
+    let cluster = if let Some(nearest) = p.nearest_neighbor {
         // The number-density pass of this step measured every fluid particle's
         // nearest neighbour (at r*, where the singular weight acts): no scan needed.
-        closest_measured_pair(p.nearest_neighbor, radius)
+        closest_measured_pair(nearest, radius)
     } else {
+        // No density pass this step (a scene without water pressure), or no water,
+        // where the scan finds no pair either.
         closest_fluid_pair(
             &neighbors.grid,
             &p.position,
@@ -420,7 +421,7 @@ mod tests {
             &mut n,
         );
         let scanned = closest_fluid_pair(&grid, &position, &role, &presence, radius);
-        let measured = closest_measured_pair(nearest, radius);
+        let measured = closest_measured_pair(nearest.expect("fluid in the cloud"), radius);
         assert!(scanned.is_some());
         assert_eq!(measured, scanned);
     }

@@ -84,11 +84,9 @@ pub struct ParticleBuffers {
     /// Pressure (Pa).
     pub pressure: Vec<Real>,
     /// The fluid particle closest to its nearest neighbour seen by the water, up to
-    /// the density radius, at the pressure evaluation of this step (`None` without
-    /// fluid).
+    /// the density radius, at the pressure evaluation of this step; `None` before it
+    /// or without fluid.
     pub nearest_neighbor: Option<Nearest>,
-    /// Whether [`Self::nearest_neighbor`] was computed in this step.
-    pub nearest_neighbor_is_current: bool,
     /// Scratch of the number-density pass: walls within the gradient radius of the
     /// water ([`crate::emps::number_density::DryWalls`]). All clear
     /// between passes, so never permuted nor saved; the pressure stage sizes it.
@@ -159,7 +157,6 @@ pub fn gather_particles(
 ) {
     let p = &mut *particles;
     // Measured in the last step, and its slot may be void after a regather.
-    p.nearest_neighbor_is_current = false;
     p.nearest_neighbor = None;
     let remap = p.slot_remap.take();
     let n = p.len();

@@ -129,7 +129,6 @@ pub fn solve_pressure(
         Some(dry),
         &mut p.number_density,
     );
-    p.nearest_neighbor_is_current = true;
     oochi2010_pressure::pressure(
         &p.role,
         &p.number_density,
