@@ -45,8 +45,8 @@ pub const FILE_NAME: &str = "checkpoint.bin";
 /// format (2: the neighbour grid's inner radius, the scene's `neighbor_lists`; 3: the
 /// buffers without their own pressure acceleration and number-density factor, the
 /// grid without its sort keys; 4: the closest pair instead of a distance per
-/// particle).
-const FORMAT: &str = "scour-checkpoint/4";
+/// particle; 5: the grid's contact radius).
+const FORMAT: &str = "scour-checkpoint/5";
 
 type SaveFn = fn(&World) -> Result<Vec<u8>, postcard::Error>;
 type LoadFn = fn(&mut World, &[u8]) -> Result<(), postcard::Error>;

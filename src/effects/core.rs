@@ -70,7 +70,9 @@ impl Plugin for Core {
             n.neighbor_skin_factor * l0,
         )
         // Density and gradient passes are two of the step's three pair passes.
-        .with_inner_radius(density_weight.re.max(gradient_weight.re));
+        .with_inner_radius(density_weight.re.max(gradient_weight.re))
+        // Grain contacts and the bed release's touch test.
+        .with_contact_radius(grain_reach);
         builder.world.insert_resource(EmpsParameters {
             rest_density: water.density_kg_m3,
             kinematic_viscosity: water.kinematic_viscosity_m2_s,

@@ -22,8 +22,10 @@
 //! its Verlet list: the slots within `re_max + skin`, ascending, as 16-bit offsets
 //! from its own, and, where the grid has an inner radius (the density and gradient
 //! radius), its inner list within that radius plus the skin, as 8-bit positions in
-//! the full list. Particle queries read the shortest list that holds their radius
-//! instead of scanning the cells, which was most of the cost of a pair pass.
+//! the full list, and, where it has a contact radius, the grains' contact lists within
+//! that radius plus the skin, positions in the full list too. Particle queries read
+//! the shortest list that holds their radius instead of scanning the cells, which was
+//! most of the cost of a pair pass.
 //! Builds and queries do not branch on each candidate's distance: in a flow, which
 //! candidates lie within a radius is random, and such a branch mispredicts often.
 //! The lists of water and walls leave out the grains that the water ignores (every
@@ -101,9 +103,12 @@ pub fn refresh_neighbor_grid(
         // ignores (off the bed): their lists leave them out (in weir Case 2 they
         // were 16 of a water particle's 41 neighbours within the Laplacian radius).
         // A grain that the water comes to see again forces a rebuild (the gather).
-        neighbors.grid.build_lists(&particles.position, |i, j| {
-            phase[i] == Phase::Solid || role[j] != FluidRole::Ignored
-        });
+        // Only grains search for contacts.
+        neighbors.grid.build_lists_with_contacts(
+            &particles.position,
+            |i, j| phase[i] == Phase::Solid || role[j] != FluidRole::Ignored,
+            |i| phase[i] == Phase::Solid,
+        );
     }
     neighbors.force_rebuild = false;
     neighbors.builds += 1;
@@ -161,6 +166,8 @@ pub struct CellGrid {
     lists: VerletLists,
     /// Radius (m) of the inner lists, 0 for none ([`Self::with_inner_radius`]).
     inner_radius: Real,
+    /// Radius (m) of the contact lists, 0 for none ([`Self::with_contact_radius`]).
+    contact_radius: Real,
 }
 
 /// Particles per block of the Verlet lists, each block a task of the build (a power of
@@ -195,12 +202,19 @@ struct VerletLists {
 /// longer than its 16-bit starts can name (128 entries per particle, against about 36
 /// in a flow), the block keeps no lists, and its particles' queries scan the cells,
 /// with the same results.
+///
+/// With a contact radius, `contact[contact_start[k]..contact_start[k + 1]]` are the
+/// positions in the full list of the slots within that radius plus the skin, for the
+/// particles that have contact lists (bit `k` of `has_contact`), empty for the others.
 #[derive(Clone, Debug, Default)]
 struct ListBlock {
     full_start: Vec<u16>,
     full: Vec<i16>,
     inner_start: Vec<u16>,
     inner: Vec<u8>,
+    contact_start: Vec<u16>,
+    contact: Vec<u8>,
+    has_contact: [u64; LIST_BLOCK / 64],
     offsets_fit: bool,
 }
 
@@ -213,23 +227,42 @@ struct Listed<'a> {
 }
 
 impl VerletLists {
-    /// The lists of particle `i` of `n`, if the lists hold it (the inner one is empty
-    /// where the grid has no inner radius).
+    /// The block of particle `i` of `n`, if the lists hold it.
     #[inline(always)]
-    fn of(&self, n: usize, i: usize) -> Option<Listed<'_>> {
+    fn block_of(&self, n: usize, i: usize) -> Option<&ListBlock> {
         if self.particles != Some(n) {
             return None;
         }
         let block = &self.blocks[i / LIST_BLOCK];
-        if !block.offsets_fit {
-            return None;
-        }
+        block.offsets_fit.then_some(block)
+    }
+
+    /// The lists of particle `i` of `n`, if the lists hold it (the inner one is empty
+    /// where the grid has no inner radius).
+    #[inline(always)]
+    fn of(&self, n: usize, i: usize) -> Option<Listed<'_>> {
+        let block = self.block_of(n, i)?;
         let k = i % LIST_BLOCK;
         let (fs, is) = (&block.full_start, &block.inner_start);
         Some(Listed {
             full: &block.full[fs[k] as usize..fs[k + 1] as usize],
             inner: &block.inner[is[k] as usize..is[k + 1] as usize],
         })
+    }
+
+    /// The full and the contact list of particle `i` of `n`, if it has one.
+    #[inline(always)]
+    fn contact_of(&self, n: usize, i: usize) -> Option<(&[i16], &[u8])> {
+        let block = self.block_of(n, i)?;
+        let k = i % LIST_BLOCK;
+        if block.has_contact[k / 64] & (1 << (k % 64)) == 0 {
+            return None;
+        }
+        let (fs, cs) = (&block.full_start, &block.contact_start);
+        Some((
+            &block.full[fs[k] as usize..fs[k + 1] as usize],
+            &block.contact[cs[k] as usize..cs[k + 1] as usize],
+        ))
     }
 
     fn clear(&mut self) {
@@ -302,73 +335,106 @@ impl ListedQuery<'_> {
 }
 
 impl ListBlock {
-    fn clear(&mut self) {
-        for starts in [&mut self.full_start, &mut self.inner_start] {
+    /// Empties the block for a build, with contact lists or without.
+    fn clear(&mut self, contact_lists: bool) {
+        let mut starts = vec![&mut self.full_start, &mut self.inner_start];
+        self.contact_start.clear();
+        if contact_lists {
+            starts.push(&mut self.contact_start);
+        } else {
+            self.contact_start.shrink_to_fit();
+        }
+        for starts in starts {
             starts.clear();
             // One start per slot and the end: grown by doubling, the 513 starts took
             // 1024 slots, 4 bytes per particle.
             starts.reserve_exact(LIST_BLOCK + 1);
             starts.push(0);
         }
+        self.has_contact = [0; LIST_BLOCK / 64];
         self.offsets_fit = true;
     }
 
-    /// Slots in use: the lists' ends (what lies beyond is scratch of the build).
-    fn used(&self) -> (usize, usize) {
+    /// Slots in use: the lists' ends (what lies beyond is scratch of the build), the
+    /// full, the inner and the contact lists'.
+    fn used(&self) -> (usize, usize, usize) {
         let end = |starts: &[u16]| usize::from(*starts.last().unwrap_or(&0));
-        (end(&self.full_start), end(&self.inner_start))
+        (
+            end(&self.full_start),
+            end(&self.inner_start),
+            end(&self.contact_start),
+        )
     }
 
     /// Appends the lists of the particle in slot `i`: `classify(j)` says whether
-    /// candidate slot `j` goes in the full and in the inner list. Every candidate is
-    /// stored at each list's end and counted only where kept, so that the build does
-    /// not branch on the distance: in a flow, which candidates are kept is random, and
-    /// a branch mispredicts on many of them.
+    /// candidate slot `j` goes in the full, the inner and (with `CONTACT`: the
+    /// particle has a contact list) the contact list. Every candidate is stored at
+    /// each list's end and counted only where kept, so that the build does not branch
+    /// on the distance: in a flow, which candidates are kept is random, and a branch
+    /// mispredicts on many of them.
     #[inline(always)]
-    fn append(
+    fn append<const CONTACT: bool>(
         &mut self,
         i: usize,
         candidates: &[(u32, u32)],
-        classify: impl Fn(usize) -> (bool, bool),
+        classify: impl Fn(usize) -> (bool, bool, bool),
     ) {
         if !self.offsets_fit {
             // The block keeps no lists: its ends are no longer known.
             return;
         }
         let count: usize = candidates.iter().map(|&(s, e)| (e - s) as usize).sum();
-        let (mut full_end, mut inner_end) = self.used();
+        let (mut full_end, mut inner_end, mut contact_end) = self.used();
         grow_to(&mut self.full, full_end + count);
         grow_to(&mut self.inner, inner_end + count);
-        let (full, inner) = (&mut self.full[..], &mut self.inner[..]);
+        if CONTACT {
+            grow_to(&mut self.contact, contact_end + count);
+            let k = i % LIST_BLOCK;
+            self.has_contact[k / 64] |= 1 << (k % 64);
+        }
+        let (full, inner, contact) = (
+            &mut self.full[..],
+            &mut self.inner[..],
+            &mut self.contact[..],
+        );
         let first = full_end;
         let mut too_far = false;
         for &(start, end) in candidates {
             for j in start as usize..end as usize {
-                let (in_full, in_inner) = classify(j);
+                let (in_full, in_inner, in_contact) = classify(j);
                 let offset = j as isize - i as isize;
                 let position = full_end - first;
-                // The inner list is part of the full one: one test covers both.
+                // The inner and contact lists are part of the full one: one test
+                // covers all three.
                 too_far |= in_full
                     & ((offset != isize::from(offset as i16)) | (position > usize::from(u8::MAX)));
                 full[full_end] = offset as i16;
                 full_end += usize::from(in_full);
                 inner[inner_end] = position as u8;
                 inner_end += usize::from(in_inner);
+                if CONTACT {
+                    contact[contact_end] = position as u8;
+                    contact_end += usize::from(in_contact);
+                }
             }
         }
-        // The inner list is no longer than the full one.
+        // The inner and contact lists are no longer than the full one.
         self.offsets_fit &= !too_far & (full_end <= usize::from(u16::MAX));
         self.full_start.push(full_end as u16);
         self.inner_start.push(inner_end as u16);
+        if !self.contact_start.is_empty() {
+            self.contact_start.push(contact_end as u16);
+        }
     }
 
     /// Trims the slack of a block that grew (the lists are a third of the memory per
     /// particle) to a few per cent of headroom for the next builds. The slots beyond
     /// the lists' ends stay as scratch, so that a build that fits writes no zeros.
     fn trim(&mut self) {
-        let (full, inner) = self.used();
+        let (full, inner, contact) = self.used();
         trim_to(&mut self.full, full);
         trim_to(&mut self.inner, inner);
+        trim_to(&mut self.contact, contact);
     }
 }
 
@@ -414,6 +480,7 @@ impl CellGrid {
             order: Vec::new(),
             lists: VerletLists::default(),
             inner_radius: 0.0,
+            contact_radius: 0.0,
         }
     }
 
@@ -432,6 +499,29 @@ impl CellGrid {
             0.0
         };
         // Lists built before have no inner tier.
+        self.lists.clear();
+        self
+    }
+
+    /// Also keeps contact lists at `radius` (m, below the inner radius, or the largest
+    /// where there is none) plus the skin, for the particles that a build names
+    /// ([`Self::build_lists`]): grains, whose contacts reach one diameter where their
+    /// inner lists reach 2.4 l0. A packed grain touches six of the twenty-odd grains
+    /// of its inner list, and every entry costs a load and a distance: the contact
+    /// search of a sand pile was two thirds list entries. They cost 1 byte per entry,
+    /// a position in the full list, and a 16-bit start per particle.
+    pub fn with_contact_radius(mut self, radius: Real) -> Self {
+        let below = if self.inner_radius > 0.0 {
+            self.inner_radius
+        } else {
+            self.max_radius
+        };
+        self.contact_radius = if radius > 0.0 && radius < below {
+            radius
+        } else {
+            0.0
+        };
+        // Lists built before have no contact tier.
         self.lists.clear();
         self
     }
@@ -546,12 +636,26 @@ impl CellGrid {
         positions: &[Vector],
         keeps: impl Fn(usize, usize) -> bool + Sync,
     ) {
+        self.build_lists_with_contacts(positions, keeps, |_| false);
+    }
+
+    /// [`Self::build_lists`], with contact lists ([`Self::with_contact_radius`]) for
+    /// the particles `i` for which `has_contact(i)`.
+    pub fn build_lists_with_contacts(
+        &mut self,
+        positions: &[Vector],
+        keeps: impl Fn(usize, usize) -> bool + Sync,
+        has_contact: impl Fn(usize) -> bool + Sync,
+    ) {
         let n = positions.len();
         debug_assert_eq!(n, self.built_at.len(), "lists follow a build");
         let radius = self.max_radius + self.skin;
         let inner = self.inner_radius + self.skin;
+        let contact = self.contact_radius + self.skin;
         let has_inner = self.inner_radius > 0.0;
-        let (radius_squared, inner_squared) = (radius * radius, inner * inner);
+        let contact_lists = self.contact_radius > 0.0;
+        let (radius_squared, inner_squared, contact_squared) =
+            (radius * radius, inner * inner, contact * contact);
         let mut lists = std::mem::take(&mut self.lists);
         lists
             .blocks
@@ -561,17 +665,26 @@ impl CellGrid {
             .par_iter_mut()
             .enumerate()
             .for_each(|(b, block)| {
-                block.clear();
+                block.clear(contact_lists);
                 for i in b * LIST_BLOCK..((b + 1) * LIST_BLOCK).min(n) {
                     let xi = positions[i];
                     // The cells were sorted from these very positions: no
                     // displacement margin.
                     let (runs, rows) = self.disc_runs(xi, radius - 0.5 * self.skin);
-                    block.append(i, &runs[..rows], |j| {
+                    let classify = |j: usize| {
                         let distance_squared = (positions[j] - xi).length_squared();
                         let kept = (j != i) & (distance_squared < radius_squared) & keeps(i, j);
-                        (kept, has_inner & kept & (distance_squared < inner_squared))
-                    });
+                        (
+                            kept,
+                            has_inner & kept & (distance_squared < inner_squared),
+                            kept & (distance_squared < contact_squared),
+                        )
+                    };
+                    if contact_lists && has_contact(i) {
+                        block.append::<true>(i, &runs[..rows], classify);
+                    } else {
+                        block.append::<false>(i, &runs[..rows], classify);
+                    }
                 }
                 block.trim();
             });
@@ -634,12 +747,17 @@ impl CellGrid {
         let xi = positions[i];
         // Every path visits the same slots in the same (ascending) order.
         let inner = radius <= self.inner_radius;
-        if let Some(listed) = self.lists.of(positions.len(), i) {
-            let entries = ListedQuery {
-                positions,
-                i,
-                radius_squared: radius * radius,
-            };
+        let n = positions.len();
+        let entries = ListedQuery {
+            positions,
+            i,
+            radius_squared: radius * radius,
+        };
+        if radius <= self.contact_radius
+            && let Some((full, contact)) = self.lists.contact_of(n, i)
+        {
+            entries.visit(contact, |k| full[usize::from(k)], among, kernel, visit);
+        } else if let Some(listed) = self.lists.of(n, i) {
             if inner {
                 let full = listed.full;
                 entries.visit(listed.inner, |k| full[usize::from(k)], among, kernel, visit);
@@ -862,7 +980,7 @@ mod tests {
             .blocks
             .iter()
             .map(ListBlock::used)
-            .fold((0, 0), |(f, i), (bf, bi)| (f + bf, i + bi));
+            .fold((0, 0), |(f, i), (bf, bi, _)| (f + bf, i + bi));
         assert!(inner < full / 2, "the inner lists are the shorter");
         assert!(
             (0..n).any(|i| grid.lists.of(n, i).unwrap().full.len() > VISIT_CHUNK),
@@ -887,6 +1005,56 @@ mod tests {
         // A new sort voids the lists: queries scan again.
         grid.build(&pos);
         assert!(grid.lists.of(n, 0).is_none());
+    }
+
+    /// The contact lists of the particles that have them answer the queries up to
+    /// the contact radius with the neighbours of the cell scan, in its order; the
+    /// others' queries, and the longer ones, read the inner and full lists.
+    #[test]
+    fn contact_lists_visit_what_the_cell_scan_visits_in_the_same_order() {
+        let (radius, skin) = (0.02, 0.004);
+        let (inner_radius, contact_radius) = (0.6 * radius, 0.3 * radius);
+        let (grid, mut pos) = sorted_cloud(radius, skin);
+        let scanned = grid.clone();
+        let mut grid = grid
+            .with_inner_radius(inner_radius)
+            .with_contact_radius(contact_radius);
+        let has_contact = |i: usize| i.is_multiple_of(3);
+        grid.build_lists_with_contacts(&pos, |_, _| true, has_contact);
+        let n = pos.len();
+        let listed = (0..n).filter(|&i| grid.lists.contact_of(n, i).is_some());
+        assert!(
+            listed.eq((0..n).filter(|&i| has_contact(i))),
+            "who has them"
+        );
+        let contact_entries: usize = (0..n)
+            .filter_map(|i| grid.lists.contact_of(n, i))
+            .map(|(_, contact)| contact.len())
+            .sum();
+        let inner_entries: usize = (0..n)
+            .filter(|&i| has_contact(i))
+            .map(|i| grid.lists.of(n, i).unwrap().inner.len())
+            .sum();
+        assert!(
+            0 < contact_entries && contact_entries < inner_entries / 2,
+            "the contact lists are the shortest: {contact_entries} against {inner_entries}"
+        );
+        displace_within_half_the_skin(&mut pos, skin);
+        assert!(!grid.is_stale(&pos));
+        for query in [radius, inner_radius, contact_radius, 0.5 * contact_radius] {
+            for i in 0..n {
+                let listed = visited(&grid, &pos, i, query);
+                assert_eq!(
+                    listed,
+                    visited(&scanned, &pos, i, query),
+                    "slot {i}, {query} m"
+                );
+            }
+        }
+        // Without the flag, no particle has one.
+        grid.build(&pos);
+        grid.build_lists(&pos, |_, _| true);
+        assert!((0..n).all(|i| grid.lists.contact_of(n, i).is_none()));
     }
 
     #[test]
@@ -1088,7 +1256,7 @@ mod tests {
                 // One start per slot and the end, not the 1024 of doubling.
                 assert_eq!(block.full_start.capacity(), LIST_BLOCK + 1);
                 assert_eq!(block.inner_start.capacity(), LIST_BLOCK + 1);
-                let (full, inner) = block.used();
+                let (full, inner, _) = block.used();
                 assert!(full > 0 && inner > 0);
                 assert!(block.full.capacity() <= full + full / 16, "{full}");
                 assert!(block.inner.capacity() <= inner + inner / 16, "{inner}");
