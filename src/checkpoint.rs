@@ -45,7 +45,7 @@ pub const FILE_NAME: &str = "checkpoint.bin";
 /// format (2: the neighbour grid's inner radius, the scene's `neighbor_lists`; 3: the
 /// buffers without their own pressure acceleration and number-density factor, the
 /// grid without its sort keys; 4: the closest pair instead of a distance per
-/// particle; 5: the grid's contact radius).
+/// particle; 5: the grid's contact radius, the cells of the grains' walls).
 const FORMAT: &str = "scour-checkpoint/5";
 
 type SaveFn = fn(&World) -> Result<Vec<u8>, postcard::Error>;

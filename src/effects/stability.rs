@@ -43,12 +43,7 @@ impl Plugin for StabilityMonitorEffect {
             .map(|w| w.points.iter().map(|&p| vector(p)).collect())
             .collect();
         let wall_thickness = (n.wall_layers + n.dummy_layers) as f64 * l0;
-        let band = WallBand::new(
-            &lines,
-            vector(scene.domain.min_m) - scour_systems::real::Vector::splat(wall_thickness),
-            vector(scene.domain.max_m) + scour_systems::real::Vector::splat(wall_thickness),
-            wall_thickness,
-        );
+        let band = WallBand::new(&lines, wall_thickness);
         builder.world.insert_resource(WallLines { lines, band });
         // Until the first check: nothing inside a wall, no pair within the search.
         builder.world.insert_resource(PlacementMargins {

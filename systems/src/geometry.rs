@@ -71,13 +71,25 @@ pub fn signed_distance_to_polyline(polyline: &[Vector], p: Vector) -> Real {
 /// far, are skipped on their bounding box alone, before the division and root of the
 /// exact distance.
 pub fn signed_distance_to_polyline_within(polyline: &[Vector], p: Vector, limit: Real) -> Real {
+    signed_distance_to_segments_within(polyline, 0..polyline.len().saturating_sub(1), p, limit)
+}
+
+/// [`signed_distance_to_polyline_within`] over the segments `segments` of `polyline`
+/// (segment `k` from vertex `k` to `k + 1`), ascending: the same where they hold
+/// every segment closer to `p` than `limit` (m).
+pub fn signed_distance_to_segments_within(
+    polyline: &[Vector],
+    segments: impl IntoIterator<Item = usize>,
+    p: Vector,
+    limit: Real,
+) -> Real {
     let left_normal = |a: Vector, b: Vector| {
         let ab = (b - a).normalize_or_zero();
         Vector::new(-ab.y, ab.x)
     };
     let mut best = (limit, 1.0);
-    for (k, seg) in polyline.windows(2).enumerate() {
-        let (a, b) = (seg[0], seg[1]);
+    for k in segments {
+        let (a, b) = (polyline[k], polyline[k + 1]);
         // The box's distance is a lower bound of the segment's; the margin keeps a
         // rounding of either from skipping a segment that the exact test keeps.
         let below = (a.x.min(b.x) - p.x).max(p.x - a.x.max(b.x)).max(0.0);
@@ -202,6 +214,102 @@ impl Lattice {
                 .map(move |i| origin + Vector::new((i as Real + 0.5) * l0, (j as Real + 0.5) * l0))
         })
     }
+}
+
+/// Uniform cells over a set of fixed segments, each with the segments that come within
+/// `reach` of some point of it: a point's nearby segments in one lookup, instead of a
+/// test of every segment. Cells cover the segments' bounding box grown by the reach;
+/// a point beyond it, or not finite, has no segment within reach.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SegmentCells {
+    origin: Vector,
+    /// `1 / cell side` (1/m): a multiplication per query, not two divisions. Its
+    /// rounding may put a point on a cell's edge into the cell beside it, which the
+    /// half diagonal in the reach covers.
+    inverse_cell: Real,
+    cells_x: usize,
+    cells_y: usize,
+    /// `segments[start[c]..start[c + 1]]` are cell `c`'s, ascending.
+    start: Vec<u32>,
+    segments: Vec<u32>,
+}
+
+impl SegmentCells {
+    /// Cells of side `cell` (m; larger where they would be more than about a million)
+    /// over `segments`, each with the indices of those within `reach` (m) of it, where
+    /// `keep(centre, distance_of)` accepts the cell (`distance_of(k)`: segment `k`'s
+    /// distance from the cell's centre, m); other cells hold none.
+    pub fn new(
+        segments: &[(Vector, Vector)],
+        reach: Real,
+        cell: Real,
+        keep: impl Fn(Vector, &dyn Fn(usize) -> Real) -> bool,
+    ) -> Self {
+        let points: Vec<Vector> = segments.iter().flat_map(|&(a, b)| [a, b]).collect();
+        if points.is_empty() {
+            return Self::default();
+        }
+        let (lo, hi) = bounding_box(&points);
+        let (min, max) = (lo - Vector::splat(reach), hi + Vector::splat(reach));
+        let extent = (max - min).max(Vector::splat(cell));
+        let cell = cell.max((extent.x * extent.y / 1.0e6).sqrt());
+        let cells_x = (extent.x / cell).ceil() as usize;
+        let cells_y = (extent.y / cell).ceil() as usize;
+        // With a margin, so that rounding never drops a segment that the exact tests of
+        // the callers keep.
+        let within = (reach + cell * std::f64::consts::FRAC_1_SQRT_2) * (1.0 + 1e-9);
+        let mut start = Vec::with_capacity(cells_x * cells_y + 1);
+        let mut near = Vec::new();
+        start.push(0);
+        for c in 0..cells_x * cells_y {
+            let centre =
+                min + Vector::new((c % cells_x) as Real + 0.5, (c / cells_x) as Real + 0.5) * cell;
+            let distance_of = |k: usize| distance_to_segment(centre, segments[k].0, segments[k].1);
+            if keep(centre, &distance_of) {
+                near.extend(
+                    (0..segments.len() as u32).filter(|&k| distance_of(k as usize) <= within),
+                );
+            }
+            start.push(near.len() as u32);
+        }
+        Self {
+            origin: min,
+            inverse_cell: 1.0 / cell,
+            cells_x,
+            cells_y,
+            start,
+            segments: near,
+        }
+    }
+
+    /// The segments that may lie within the reach of `p` (every one that does),
+    /// ascending.
+    #[inline]
+    pub fn near(&self, p: Vector) -> &[u32] {
+        let rel = (p - self.origin) * self.inverse_cell;
+        // `as usize` saturates negatives and NaN to 0: tested first.
+        if !(rel.x >= 0.0 && rel.y >= 0.0) {
+            return &[];
+        }
+        let (cx, cy) = (rel.x as usize, rel.y as usize);
+        if cx >= self.cells_x || cy >= self.cells_y {
+            return &[];
+        }
+        let c = cy * self.cells_x + cx;
+        &self.segments[self.start[c] as usize..self.start[c + 1] as usize]
+    }
+}
+
+/// Distance (m) from `p` to the segment from `a` to `b`.
+pub fn distance_to_segment(p: Vector, a: Vector, b: Vector) -> Real {
+    let ab = b - a;
+    let len2 = ab.length_squared();
+    let t = if len2 > 0.0 {
+        ((p - a).dot(ab) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (p - (a + ab * t)).length()
 }
 
 /// Bounding box of a set of points.

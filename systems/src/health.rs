@@ -17,7 +17,9 @@ use serde::Serialize;
 use crate::clock::StepClock;
 use crate::components::Phase;
 use crate::emps::number_density::Nearest;
-use crate::geometry::{signed_distance_to_polyline, signed_distance_to_polyline_within};
+use crate::geometry::{
+    SegmentCells, signed_distance_to_polyline_within, signed_distance_to_segments_within,
+};
 use crate::neighbors::{CellGrid, NeighborGrid, refresh_neighbor_grid};
 use crate::parallel::arg_max;
 use crate::particles::{FluidRole, ParticleBuffers};
@@ -99,60 +101,61 @@ pub struct WallLines {
     pub band: WallBand,
 }
 
-/// The cells of a coarse grid over the domain that lie within a band of some wall
-/// line: the penetration check measures the distance to the walls only for particles
-/// in those cells (or outside the grid), since only they can be behind a wall by no
-/// more than the band. Built once; walls do not move.
+/// The cells of a coarse grid over the walls that lie within a band of some wall line,
+/// each with the wall segments that come within twice the band of it: the
+/// penetration check measures the distance only for particles in those cells, since
+/// only they can be behind a wall by no more than the band, and only to those
+/// segments (in weir Case 2 the bed's grains lie along the floor, and the
+/// bounding-box tests of all eight segments cost more than the nearest one's
+/// distance). Built once; walls do not move.
 #[derive(Clone, Debug, Default)]
 pub struct WallBand {
-    origin: Vector,
-    /// `1 / cell side` (1/m): a multiplication per particle and step, not two
-    /// divisions. Its rounding may put a point on a cell's edge into the cell beside
-    /// it, which the half diagonal in the band's reach covers.
-    inverse_cell: Real,
-    cells_x: usize,
-    cells_y: usize,
-    near: Vec<bool>,
+    cells: SegmentCells,
+    /// (wall line, segment `k` from its vertex `k` to `k + 1`) of each segment of
+    /// `cells`, ascending.
+    segments: Vec<(u32, u32)>,
 }
 
 impl WallBand {
-    /// Marks the cells of side about `band` (m) over `[min, max]` whose centre lies
-    /// within `band` plus half a cell diagonal of a wall line.
-    pub fn new(walls: &[Vec<Vector>], min: Vector, max: Vector, band: Real) -> Self {
-        let extent = (max - min).max(Vector::splat(band));
-        // At most about a million cells, whatever the domain.
-        let cell = band.max((extent.x * extent.y / 1.0e6).sqrt());
-        let cells_x = (extent.x / cell).ceil() as usize;
-        let cells_y = (extent.y / cell).ceil() as usize;
-        let reach = band + cell * std::f64::consts::FRAC_1_SQRT_2;
-        let near = (0..cells_x * cells_y)
-            .map(|c| {
-                let centre = min
-                    + Vector::new((c % cells_x) as Real + 0.5, (c / cells_x) as Real + 0.5) * cell;
-                walls
-                    .iter()
-                    .any(|w| signed_distance_to_polyline(w, centre).abs() <= reach)
-            })
-            .collect();
-        Self {
-            origin: min,
-            inverse_cell: 1.0 / cell,
-            cells_x,
-            cells_y,
-            near,
+    /// Cells of side about `band` (m) whose centre lies within `band` plus half a cell
+    /// diagonal of a wall line, with the segments within `2 band` of them.
+    pub fn new(walls: &[Vec<Vector>], band: Real) -> Self {
+        let mut ends = Vec::new();
+        let mut segments = Vec::new();
+        for (w, line) in walls.iter().enumerate() {
+            for (k, pair) in line.windows(2).enumerate() {
+                ends.push((pair[0], pair[1]));
+                segments.push((w as u32, k as u32));
+            }
         }
+        let half_diagonal = band * std::f64::consts::FRAC_1_SQRT_2;
+        let cells = SegmentCells::new(&ends, 2.0 * band, band, |_, distance_of| {
+            // The distance to a line is its closest segment's.
+            (0..ends.len()).any(|k| distance_of(k) <= band + half_diagonal)
+        });
+        Self { cells, segments }
     }
 
-    /// Whether a particle at `p` may lie within the band of a wall line (always true
-    /// off the grid, or for a non-finite position).
+    /// The segments that come within twice the band of a particle at `p`, ascending,
+    /// as indices for [`Self::segment`]; none where `p` cannot lie within the band of
+    /// a wall line.
+    #[inline]
+    pub fn segments_near(&self, p: Vector) -> &[u32] {
+        self.cells.near(p)
+    }
+
+    /// (wall line, segment `k` from its vertex `k` to `k + 1`) of a segment of
+    /// [`Self::segments_near`].
+    #[inline]
+    pub fn segment(&self, index: u32) -> (usize, usize) {
+        let (line, k) = self.segments[index as usize];
+        (line as usize, k as usize)
+    }
+
+    /// Whether a particle at `p` may lie within the band of a wall line.
     #[inline]
     pub fn may_contain(&self, p: Vector) -> bool {
-        let rel = (p - self.origin) * self.inverse_cell;
-        if !(rel.x >= 0.0 && rel.y >= 0.0) {
-            return true;
-        }
-        let (cx, cy) = (rel.x as usize, rel.y as usize);
-        cx >= self.cells_x || cy >= self.cells_y || self.near[cy * self.cells_x + cx]
+        !self.cells.near(p).is_empty()
     }
 }
 
@@ -176,17 +179,33 @@ pub fn deepest_wall_penetration(
     band: Real,
     near_walls: Option<&WallBand>,
 ) -> Option<(usize, Real)> {
+    let depth_behind = |d: Real| if d <= band { d } else { 0.0 };
     let depth = |i: usize| {
-        if !matches!(phase[i], Phase::Fluid | Phase::Solid)
-            || near_walls.is_some_and(|b| !b.may_contain(position[i]))
-        {
+        if !matches!(phase[i], Phase::Fluid | Phase::Solid) {
             return 0.0;
         }
-        walls
-            .iter()
-            .map(|wall| -signed_distance_to_polyline_within(wall, position[i], 2.0 * band))
-            .filter(|&d| d <= band)
-            .fold(0.0, Real::max)
+        let p = position[i];
+        match near_walls {
+            // A wall line with no segment within the limit gives the limit, no depth.
+            Some(band_cells) => band_cells
+                .segments_near(p)
+                .chunk_by(|&a, &b| band_cells.segment(a).0 == band_cells.segment(b).0)
+                .map(|line| {
+                    let wall = &walls[band_cells.segment(line[0]).0];
+                    let segments = line.iter().map(|&k| band_cells.segment(k).1);
+                    depth_behind(-signed_distance_to_segments_within(
+                        wall,
+                        segments,
+                        p,
+                        2.0 * band,
+                    ))
+                })
+                .fold(0.0, Real::max),
+            None => walls
+                .iter()
+                .map(|wall| depth_behind(-signed_distance_to_polyline_within(wall, p, 2.0 * band)))
+                .fold(0.0, Real::max),
+        }
     };
     arg_max(position.len(), depth).filter(|&(_, d)| d > 0.0)
 }
@@ -378,6 +397,7 @@ pub fn check_speed_bounds(
 mod tests {
     use super::*;
     use crate::emps::number_density::number_density;
+    use crate::geometry::signed_distance_to_polyline;
     use crate::kernels::NumberDensityWeight;
 
     #[test]
@@ -437,8 +457,7 @@ mod tests {
             Vector::new(1.0, 0.04),
         ];
         let band = 0.02;
-        let (min, max) = (Vector::new(-0.05, -0.05), Vector::new(1.05, 0.3));
-        let mask = WallBand::new(std::slice::from_ref(&wall), min, max, band);
+        let mask = WallBand::new(std::slice::from_ref(&wall), band);
         let (mut inside, mut skipped) = (0, 0);
         for i in 0..400 {
             for j in 0..120 {
@@ -455,7 +474,57 @@ mod tests {
         assert!(inside > 1000, "the sample crosses the band");
         // The mask must also spare most of the open water, or it saves nothing.
         assert!(skipped > 20_000, "only {skipped} points skipped");
-        assert!(mask.may_contain(Vector::new(Real::NAN, 0.0)));
-        assert!(mask.may_contain(Vector::new(5.0, 5.0)));
+        // Nothing far from every wall, or not finite, can be behind one.
+        assert!(!mask.may_contain(Vector::new(Real::NAN, 0.0)));
+        assert!(!mask.may_contain(Vector::new(5.0, 5.0)));
+    }
+
+    /// With the band's segments, every particle's depth behind the walls is the one
+    /// from every segment of every line, to the bit; and the segments are few.
+    #[test]
+    fn wall_band_segments_give_the_depths_of_every_segment() {
+        let floor = vec![
+            Vector::new(0.0, 0.1),
+            Vector::new(0.3, 0.1),
+            Vector::new(0.3, 0.0),
+            Vector::new(0.5, 0.04),
+            Vector::new(0.7, 0.04),
+            Vector::new(0.71, 0.041),
+            Vector::new(1.0, 0.04),
+        ];
+        // A second line: a block standing on the floor.
+        let block = vec![
+            Vector::new(0.8, 0.04),
+            Vector::new(0.8, 0.08),
+            Vector::new(0.85, 0.08),
+            Vector::new(0.85, 0.04),
+        ];
+        let walls = vec![floor, block];
+        let band = 0.02;
+        let mask = WallBand::new(&walls, band);
+        let (mut behind, mut segments, mut near) = (0, 0, 0);
+        for i in 0..400 {
+            for j in 0..120 {
+                let p = [Vector::new(
+                    -0.1 + i as Real * 0.003,
+                    -0.1 + j as Real * 0.0035,
+                )];
+                let phase = [Phase::Fluid];
+                let indexed = deepest_wall_penetration(&p, &phase, &walls, band, Some(&mask));
+                let full = deepest_wall_penetration(&p, &phase, &walls, band, None);
+                assert_eq!(indexed, full, "{:?}", p[0]);
+                behind += usize::from(full.is_some());
+                let s = mask.segments_near(p[0]);
+                if !s.is_empty() {
+                    segments += s.len();
+                    near += 1;
+                }
+            }
+        }
+        assert!(behind > 1000, "points behind a wall: {behind}");
+        assert!(
+            segments < 3 * near,
+            "{segments} segments for {near} points near a wall, of 9"
+        );
     }
 }

@@ -80,11 +80,14 @@ pub fn bed_contacts(
     i: usize,
     reach: Real,
 ) -> usize {
+    debug_assert!(
+        reach <= 2.0 * dem.properties.diameter,
+        "beyond the walls' cells"
+    );
     let x = particles.position[i];
     let walls = dem
         .walls
-        .iter()
-        .enumerate()
+        .near(x)
         .filter(|(k, wall)| wall_contact(x, 0.5 * reach, *k, wall).is_some())
         .count();
     let mut grains = 0;

@@ -25,7 +25,7 @@ use rayon::prelude::*;
 
 use crate::clock::StepClock;
 use crate::components::{BufferSlot, Phase};
-use crate::geometry::cross;
+use crate::geometry::{SegmentCells, cross, distance_to_segment};
 use crate::gravity::Gravity;
 use crate::neighbors::{NeighborGrid, refresh_neighbor_grid};
 use crate::parallel::{MIN_PARTICLES_PER_TASK, deterministic_sum};
@@ -114,6 +114,41 @@ pub fn wall_segments(polylines: &[Vec<Vector>]) -> Vec<WallSegment> {
     segments
 }
 
+/// The wall segments of the grain contacts, with the cells that find those near a
+/// grain: a grain of weir Case 2 tested each of the flume's eight segments twice per
+/// step (its contacts and the bed release), where one or two lie near it.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct GrainWalls {
+    segments: Vec<WallSegment>,
+    cells: SegmentCells,
+}
+
+impl GrainWalls {
+    /// The walls `segments` of grains of `diameter` (m).
+    pub fn new(segments: Vec<WallSegment>, diameter: Real) -> Self {
+        let ends: Vec<(Vector, Vector)> = segments.iter().map(|s| (s.a, s.b)).collect();
+        let cells = SegmentCells::new(&ends, diameter, diameter, |_, _| true);
+        Self { segments, cells }
+    }
+
+    /// Every segment.
+    pub fn segments(&self) -> &[WallSegment] {
+        &self.segments
+    }
+
+    /// The segments (index, segment) that may lie within a diameter of a grain centred
+    /// at `p` (m), ascending: each that does, so that every contact test of a grain
+    /// against the walls (which reach at most `TOUCH_TOLERANCE d / 2`) finds what it
+    /// would find among every segment, in the same order.
+    #[inline]
+    pub fn near(&self, p: Vector) -> impl Iterator<Item = (usize, &WallSegment)> {
+        self.cells
+            .near(p)
+            .iter()
+            .map(|&k| (k as usize, &self.segments[k as usize]))
+    }
+}
+
 /// Damping ratio `η / (2 √(m* k))` of a contact of effective mass `m*` (kg).
 pub fn damping_ratio_of(stiffness: Real, damping: Real, effective_mass: Real) -> Real {
     damping / (2.0 * (effective_mass * stiffness).sqrt())
@@ -167,7 +202,7 @@ pub struct DemState {
     /// DEM sub-steps per fluid step.
     pub substeps: u32,
     /// Wall segments.
-    pub walls: Vec<WallSegment>,
+    pub walls: GrainWalls,
     /// Grain index of each particle id ([`NO_PARTNER`] for other particles).
     pub grain_of_id: Vec<u32>,
     /// Buffer slot of each grain, refreshed after every re-sort.
@@ -211,7 +246,7 @@ impl DemState {
         Self {
             properties,
             substeps,
-            walls,
+            walls: GrainWalls::new(walls, properties.diameter),
             grain_of_id,
             slot_of_grain: vec![0; n],
             history: vec![ContactHistory::default(); n],
@@ -324,7 +359,7 @@ pub fn contact_forces(
     grid: &crate::neighbors::CellGrid,
     particles: &ParticleBuffers,
     properties: &SandProperties,
-    walls: &[WallSegment],
+    walls: &GrainWalls,
     slot_of_grain: &[u32],
     history: &[ContactHistory],
     dt: Real,
@@ -408,7 +443,7 @@ pub fn contact_forces(
                     );
                 },
             );
-            for (k, segment) in walls.iter().enumerate() {
+            for (k, segment) in walls.near(xi) {
                 if let Some((normal, overlap, partner)) = wall_contact(xi, radius, k, segment) {
                     add(
                         partner,
@@ -607,13 +642,6 @@ pub fn hexagonal_packing(polygon: &[Vector], diameter: Real) -> Vec<Vector> {
     centres
 }
 
-/// Distance (m) from `p` to the segment `ab`.
-fn distance_to_segment(p: Vector, a: Vector, b: Vector) -> Real {
-    let ab = b - a;
-    let t = ((p - a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0);
-    (a + ab * t - p).length()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -652,6 +680,48 @@ mod tests {
             }
         }
         assert!(contacts > 500, "the grid reaches the contacts ({contacts})");
+    }
+
+    /// The segments near a grain give the contacts of every segment, in their order,
+    /// at every reach of the grain queries; and they are few.
+    #[test]
+    fn the_walls_near_a_grain_hold_all_its_wall_contacts() {
+        let diameter = 0.005;
+        let polyline = [
+            Vector::new(-0.1, 0.12),
+            Vector::new(-0.1, 0.02),
+            Vector::new(0.03, 0.02),
+            Vector::new(0.03, 0.0),
+            Vector::new(0.13, 0.0),
+            Vector::new(0.13, -0.08),
+            Vector::new(0.92, -0.08),
+            Vector::new(0.92, -0.04),
+            Vector::new(1.22, -0.04086),
+        ];
+        let walls = GrainWalls::new(wall_segments(&[polyline.to_vec()]), diameter);
+        let (mut contacts, mut near, mut points) = (0, 0, 0);
+        for ix in -120..1240 {
+            for iy in -100..140 {
+                let p = Vector::new(ix as Real, iy as Real) * 1.0e-3 * 0.99937;
+                for reach in [0.5 * diameter, 0.505 * diameter, diameter] {
+                    let found = |segments: &mut dyn Iterator<Item = (usize, &WallSegment)>| {
+                        segments
+                            .filter_map(|(k, s)| wall_contact(p, reach, k, s))
+                            .collect::<Vec<_>>()
+                    };
+                    let every = found(&mut walls.segments().iter().enumerate());
+                    assert_eq!(found(&mut walls.near(p)), every, "{p} at {reach} m");
+                    contacts += every.len();
+                }
+                near += walls.near(p).count();
+                points += 1;
+            }
+        }
+        assert!(contacts > 10_000, "the points reach the walls ({contacts})");
+        assert!(
+            near < points / 4,
+            "{near} segments near {points} points, of 8"
+        );
     }
 
     #[test]
