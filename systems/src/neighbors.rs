@@ -219,11 +219,13 @@ struct ListBlock {
 }
 
 /// A particle's lists: its full list of offsets, and its inner list as positions in
-/// the full one.
+/// the full one; or, for a particle with contact lists, its full list within the
+/// inner radius and its contact list, positions in the full one.
 #[derive(Clone, Copy)]
 struct Listed<'a> {
     full: &'a [i16],
     inner: &'a [u8],
+    contact: Option<&'a [u8]>,
 }
 
 impl VerletLists {
@@ -238,31 +240,21 @@ impl VerletLists {
     }
 
     /// The lists of particle `i` of `n`, if the lists hold it (the inner one is empty
-    /// where the grid has no inner radius).
+    /// where the grid has no inner radius, and for a particle with contact lists).
     #[inline(always)]
     fn of(&self, n: usize, i: usize) -> Option<Listed<'_>> {
         let block = self.block_of(n, i)?;
         let k = i % LIST_BLOCK;
         let (fs, is) = (&block.full_start, &block.inner_start);
+        let contact = (block.has_contact[k / 64] & (1 << (k % 64)) != 0).then(|| {
+            let cs = &block.contact_start;
+            &block.contact[cs[k] as usize..cs[k + 1] as usize]
+        });
         Some(Listed {
             full: &block.full[fs[k] as usize..fs[k + 1] as usize],
             inner: &block.inner[is[k] as usize..is[k + 1] as usize],
+            contact,
         })
-    }
-
-    /// The full and the contact list of particle `i` of `n`, if it has one.
-    #[inline(always)]
-    fn contact_of(&self, n: usize, i: usize) -> Option<(&[i16], &[u8])> {
-        let block = self.block_of(n, i)?;
-        let k = i % LIST_BLOCK;
-        if block.has_contact[k / 64] & (1 << (k % 64)) == 0 {
-            return None;
-        }
-        let (fs, cs) = (&block.full_start, &block.contact_start);
-        Some((
-            &block.full[fs[k] as usize..fs[k + 1] as usize],
-            &block.contact[cs[k] as usize..cs[k + 1] as usize],
-        ))
     }
 
     fn clear(&mut self) {
@@ -526,6 +518,17 @@ impl CellGrid {
         self
     }
 
+    /// Radius (m) up to which the full list of a particle with contact lists holds
+    /// its neighbours: the inner radius, or the largest where there is none.
+    #[inline]
+    fn contact_list_reach(&self) -> Real {
+        if self.inner_radius > 0.0 {
+            self.inner_radius
+        } else {
+            self.max_radius
+        }
+    }
+
     /// Side of a cell (m).
     pub fn cell_size(&self) -> Real {
         self.cell_size
@@ -654,8 +657,8 @@ impl CellGrid {
         let contact = self.contact_radius + self.skin;
         let has_inner = self.inner_radius > 0.0;
         let contact_lists = self.contact_radius > 0.0;
-        let (radius_squared, inner_squared, contact_squared) =
-            (radius * radius, inner * inner, contact * contact);
+        let (inner_squared, contact_squared) = (inner * inner, contact * contact);
+        let contact_list_reach = self.contact_list_reach() + self.skin;
         let mut lists = std::mem::take(&mut self.lists);
         lists
             .blocks
@@ -668,19 +671,25 @@ impl CellGrid {
                 block.clear(contact_lists);
                 for i in b * LIST_BLOCK..((b + 1) * LIST_BLOCK).min(n) {
                     let xi = positions[i];
+                    // A grain's queries (its contacts, the bed release, the fluid
+                    // around it) reach the inner radius at most: its lists end there,
+                    // with half the candidates, and its inner list is its full one.
+                    let grain = contact_lists && has_contact(i);
+                    let reach = if grain { contact_list_reach } else { radius };
+                    let reach_squared = reach * reach;
                     // The cells were sorted from these very positions: no
                     // displacement margin.
-                    let (runs, rows) = self.disc_runs(xi, radius - 0.5 * self.skin);
+                    let (runs, rows) = self.disc_runs(xi, reach - 0.5 * self.skin);
                     let classify = |j: usize| {
                         let distance_squared = (positions[j] - xi).length_squared();
-                        let kept = (j != i) & (distance_squared < radius_squared) & keeps(i, j);
+                        let kept = (j != i) & (distance_squared < reach_squared) & keeps(i, j);
                         (
                             kept,
-                            has_inner & kept & (distance_squared < inner_squared),
+                            has_inner & !grain & kept & (distance_squared < inner_squared),
                             kept & (distance_squared < contact_squared),
                         )
                     };
-                    if contact_lists && has_contact(i) {
+                    if grain {
                         block.append::<true>(i, &runs[..rows], classify);
                     } else {
                         block.append::<false>(i, &runs[..rows], classify);
@@ -753,16 +762,22 @@ impl CellGrid {
             i,
             radius_squared: radius * radius,
         };
-        if radius <= self.contact_radius
-            && let Some((full, contact)) = self.lists.contact_of(n, i)
-        {
-            entries.visit(contact, |k| full[usize::from(k)], among, kernel, visit);
-        } else if let Some(listed) = self.lists.of(n, i) {
-            if inner {
-                let full = listed.full;
-                entries.visit(listed.inner, |k| full[usize::from(k)], among, kernel, visit);
-            } else {
-                entries.visit(listed.full, |offset| offset, among, kernel, visit);
+        let listed = self.lists.of(n, i).filter(|listed| {
+            // A particle with contact lists (a grain) lists its neighbours only out to
+            // the inner radius: a query that reaches farther scans the cells.
+            listed.contact.is_none() || radius <= self.contact_list_reach()
+        });
+        if let Some(listed) = listed {
+            let full = listed.full;
+            match listed.contact {
+                Some(contact) if radius <= self.contact_radius => {
+                    entries.visit(contact, |k| full[usize::from(k)], among, kernel, visit);
+                }
+                Some(_) => entries.visit(full, |offset| offset, among, kernel, visit),
+                None if inner => {
+                    entries.visit(listed.inner, |k| full[usize::from(k)], among, kernel, visit);
+                }
+                None => entries.visit(full, |offset| offset, among, kernel, visit),
             }
         } else {
             self.scan_disc(xi, radius, |j| {
@@ -1022,22 +1037,32 @@ mod tests {
         let has_contact = |i: usize| i.is_multiple_of(3);
         grid.build_lists_with_contacts(&pos, |_, _| true, has_contact);
         let n = pos.len();
-        let listed = (0..n).filter(|&i| grid.lists.contact_of(n, i).is_some());
+        fn contact_of(grid: &CellGrid, i: usize) -> Option<&[u8]> {
+            grid.lists
+                .of(grid.len(), i)
+                .and_then(|listed| listed.contact)
+        }
+        let listed = (0..n).filter(|&i| contact_of(&grid, i).is_some());
         assert!(
             listed.eq((0..n).filter(|&i| has_contact(i))),
             "who has them"
         );
-        let contact_entries: usize = (0..n)
-            .filter_map(|i| grid.lists.contact_of(n, i))
-            .map(|(_, contact)| contact.len())
-            .sum();
-        let inner_entries: usize = (0..n)
-            .filter(|&i| has_contact(i))
-            .map(|i| grid.lists.of(n, i).unwrap().inner.len())
-            .sum();
+        let entries = |length: &dyn Fn(usize) -> usize, who: &dyn Fn(usize) -> bool| {
+            (0..n).filter(|&i| who(i)).map(length).sum::<usize>()
+        };
+        let others = |i: usize| !has_contact(i);
+        let contact = entries(&|i| contact_of(&grid, i).unwrap().len(), &has_contact);
+        let short_full = entries(&|i| grid.lists.of(n, i).unwrap().full.len(), &has_contact);
+        let others_inner = entries(&|i| grid.lists.of(n, i).unwrap().inner.len(), &others);
         assert!(
-            0 < contact_entries && contact_entries < inner_entries / 2,
-            "the contact lists are the shortest: {contact_entries} against {inner_entries}"
+            0 < contact && contact < short_full / 2,
+            "the contact lists are the shortest: {contact} against {short_full}"
+        );
+        // A third of the particles have contact lists; their full lists end where the
+        // others' inner lists do, so they hold about half as many entries in all.
+        assert!(
+            short_full.abs_diff(others_inner / 2) < others_inner / 20,
+            "full lists of a third {short_full}, inner lists of two thirds {others_inner}"
         );
         displace_within_half_the_skin(&mut pos, skin);
         assert!(!grid.is_stale(&pos));
@@ -1054,7 +1079,7 @@ mod tests {
         // Without the flag, no particle has one.
         grid.build(&pos);
         grid.build_lists(&pos, |_, _| true);
-        assert!((0..n).all(|i| grid.lists.contact_of(n, i).is_none()));
+        assert!((0..n).all(|i| contact_of(&grid, i).is_none()));
     }
 
     #[test]
