@@ -18,7 +18,7 @@ use crate::clock::StepClock;
 use crate::components::Phase;
 use crate::emps::number_density::Nearest;
 use crate::geometry::{
-    SegmentCells, signed_distance_to_polyline_within, signed_distance_to_segments_within,
+    SegmentCells, cross, signed_distance_to_polyline_within, signed_distance_to_segments_within,
 };
 use crate::neighbors::{CellGrid, NeighborGrid, refresh_neighbor_grid};
 use crate::parallel::arg_max;
@@ -193,6 +193,20 @@ pub fn deepest_wall_penetration(
                 .map(|line| {
                     let wall = &walls[band_cells.segment(line[0]).0];
                     let segments = line.iter().map(|&k| band_cells.segment(k).1);
+                    // The side is that of the closest feature, a segment or the vertex
+                    // of two: in front of every line near it (most of the water, most
+                    // of the bed), a particle is behind none (no roots or divisions).
+                    // The margin leaves the points on a line, rounding either way, to
+                    // the exact test.
+                    let margin = 1e-9 * band;
+                    let in_front = |k: usize| {
+                        let ab = wall[k + 1] - wall[k];
+                        let ahead = cross(ab, p - wall[k]);
+                        ahead > 0.0 && ahead * ahead > margin * margin * ab.length_squared()
+                    };
+                    if segments.clone().all(in_front) {
+                        return 0.0;
+                    }
                     depth_behind(-signed_distance_to_segments_within(
                         wall,
                         segments,
