@@ -117,8 +117,8 @@ pub struct WallBand {
 }
 
 impl WallBand {
-    /// Cells of side about `band` (m) whose centre lies within `band` plus half a cell
-    /// diagonal of a wall line, with the segments within `2 band` of them.
+    /// Cells of side about `2 band` (m) whose centre lies within `band` plus half a
+    /// cell diagonal of a wall line, with the segments within `2 band` of them.
     pub fn new(walls: &[Vec<Vector>], band: Real) -> Self {
         let mut ends = Vec::new();
         let mut segments = Vec::new();
@@ -128,8 +128,11 @@ impl WallBand {
                 segments.push((w as u32, k as u32));
             }
         }
-        let half_diagonal = band * std::f64::consts::FRAC_1_SQRT_2;
-        let cells = SegmentCells::new(&ends, 2.0 * band, band, |_, distance_of| {
+        // Cells of twice the band: a 32-bit start per cell then costs what a flag per
+        // cell of the band did.
+        let cell = 2.0 * band;
+        let half_diagonal = cell * std::f64::consts::FRAC_1_SQRT_2;
+        let cells = SegmentCells::new(&ends, 2.0 * band, cell, |_, distance_of| {
             // The distance to a line is its closest segment's.
             (0..ends.len()).any(|k| distance_of(k) <= band + half_diagonal)
         });

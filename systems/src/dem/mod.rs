@@ -127,7 +127,10 @@ impl GrainWalls {
     /// The walls `segments` of grains of `diameter` (m).
     pub fn new(segments: Vec<WallSegment>, diameter: Real) -> Self {
         let ends: Vec<(Vector, Vector)> = segments.iter().map(|s| (s.a, s.b)).collect();
-        let cells = SegmentCells::new(&ends, diameter, diameter, |_, _| true);
+        // Cells of four diameters: one or two segments each along a flume, in a few
+        // kilobytes (of one diameter, a 1.3 m flume took 52 KB, 28 bytes per
+        // particle of weir Case 1).
+        let cells = SegmentCells::new(&ends, diameter, 4.0 * diameter, |_, _| true);
         Self { segments, cells }
     }
 
