@@ -463,29 +463,37 @@ mod tests {
         assert_eq!(measured, scanned);
     }
 
-    #[test]
-    fn wall_band_holds_every_point_within_the_band_of_a_wall() {
-        // A weir-like polyline: floor, step down, slope, floor.
-        let wall = vec![
+    /// A weir-like polyline: floor, step down, slope, floor.
+    fn weir_like_wall() -> Vec<Vector> {
+        vec![
             Vector::new(0.0, 0.1),
             Vector::new(0.3, 0.1),
             Vector::new(0.3, 0.0),
             Vector::new(0.5, 0.04),
             Vector::new(1.0, 0.04),
-        ];
+        ]
+    }
+
+    /// 48 000 points over and around [`weir_like_wall`].
+    fn points_around_the_weir() -> impl Iterator<Item = Vector> {
+        (0..400).flat_map(|i| {
+            (0..120).map(move |j| Vector::new(-0.1 + i as Real * 0.003, -0.1 + j as Real * 0.0035))
+        })
+    }
+
+    #[test]
+    fn wall_band_holds_every_point_within_the_band_of_a_wall() {
+        let wall = weir_like_wall();
         let band = 0.02;
         let mask = WallBand::new(std::slice::from_ref(&wall), band);
         let (mut inside, mut skipped) = (0, 0);
-        for i in 0..400 {
-            for j in 0..120 {
-                let p = Vector::new(-0.1 + i as Real * 0.003, -0.1 + j as Real * 0.0035);
-                let d = signed_distance_to_polyline(&wall, p).abs();
-                if d <= band {
-                    inside += 1;
-                    assert!(mask.may_contain(p), "{p:?} at {d} m from the wall");
-                } else if !mask.may_contain(p) {
-                    skipped += 1;
-                }
+        for p in points_around_the_weir() {
+            let d = signed_distance_to_polyline(&wall, p).abs();
+            if d <= band {
+                inside += 1;
+                assert!(mask.may_contain(p), "{p:?} at {d} m from the wall");
+            } else if !mask.may_contain(p) {
+                skipped += 1;
             }
         }
         assert!(inside > 1000, "the sample crosses the band");
@@ -500,15 +508,9 @@ mod tests {
     /// from every segment of every line, to the bit; and the segments are few.
     #[test]
     fn wall_band_segments_give_the_depths_of_every_segment() {
-        let floor = vec![
-            Vector::new(0.0, 0.1),
-            Vector::new(0.3, 0.1),
-            Vector::new(0.3, 0.0),
-            Vector::new(0.5, 0.04),
-            Vector::new(0.7, 0.04),
-            Vector::new(0.71, 0.041),
-            Vector::new(1.0, 0.04),
-        ];
+        // With a kink of two short segments.
+        let mut floor = weir_like_wall();
+        floor.splice(4..4, [Vector::new(0.7, 0.04), Vector::new(0.71, 0.041)]);
         // A second line: a block standing on the floor.
         let block = vec![
             Vector::new(0.8, 0.04),
@@ -520,22 +522,16 @@ mod tests {
         let band = 0.02;
         let mask = WallBand::new(&walls, band);
         let (mut behind, mut segments, mut near) = (0, 0, 0);
-        for i in 0..400 {
-            for j in 0..120 {
-                let p = [Vector::new(
-                    -0.1 + i as Real * 0.003,
-                    -0.1 + j as Real * 0.0035,
-                )];
-                let phase = [Phase::Fluid];
-                let indexed = deepest_wall_penetration(&p, &phase, &walls, band, Some(&mask));
-                let full = deepest_wall_penetration(&p, &phase, &walls, band, None);
-                assert_eq!(indexed, full, "{:?}", p[0]);
-                behind += usize::from(full.is_some());
-                let s = mask.segments_near(p[0]);
-                if !s.is_empty() {
-                    segments += s.len();
-                    near += 1;
-                }
+        for point in points_around_the_weir() {
+            let (p, phase) = ([point], [Phase::Fluid]);
+            let indexed = deepest_wall_penetration(&p, &phase, &walls, band, Some(&mask));
+            let full = deepest_wall_penetration(&p, &phase, &walls, band, None);
+            assert_eq!(indexed, full, "{point:?}");
+            behind += usize::from(full.is_some());
+            let s = mask.segments_near(point);
+            if !s.is_empty() {
+                segments += s.len();
+                near += 1;
             }
         }
         assert!(behind > 1000, "points behind a wall: {behind}");
