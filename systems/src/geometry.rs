@@ -237,13 +237,13 @@ pub struct SegmentCells {
 impl SegmentCells {
     /// Cells of side `cell` (m; larger where they would be more than about a million)
     /// over `segments`, each with the indices of those within `reach` (m) of it, where
-    /// `keep(centre, distance_of)` accepts the cell (`distance_of(k)`: segment `k`'s
-    /// distance from the cell's centre, m); other cells hold none.
+    /// `keep(distance_of)` accepts the cell (`distance_of(k)`: segment `k`'s distance
+    /// from the cell's centre, m); other cells hold none.
     pub fn new(
         segments: &[(Vector, Vector)],
         reach: Real,
         cell: Real,
-        keep: impl Fn(Vector, &dyn Fn(usize) -> Real) -> bool,
+        keep: impl Fn(&dyn Fn(usize) -> Real) -> bool,
     ) -> Self {
         let points: Vec<Vector> = segments.iter().flat_map(|&(a, b)| [a, b]).collect();
         if points.is_empty() {
@@ -265,7 +265,7 @@ impl SegmentCells {
             let centre =
                 min + Vector::new((c % cells_x) as Real + 0.5, (c / cells_x) as Real + 0.5) * cell;
             let distance_of = |k: usize| distance_to_segment(centre, segments[k].0, segments[k].1);
-            if keep(centre, &distance_of) {
+            if keep(&distance_of) {
                 near.extend(
                     (0..segments.len() as u32).filter(|&k| distance_of(k as usize) <= within),
                 );

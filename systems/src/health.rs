@@ -132,7 +132,7 @@ impl WallBand {
         // cell of the band did.
         let cell = 2.0 * band;
         let half_diagonal = cell * std::f64::consts::FRAC_1_SQRT_2;
-        let cells = SegmentCells::new(&ends, 2.0 * band, cell, |_, distance_of| {
+        let cells = SegmentCells::new(&ends, 2.0 * band, cell, |distance_of| {
             // The distance to a line is its closest segment's.
             (0..ends.len()).any(|k| distance_of(k) <= band + half_diagonal)
         });

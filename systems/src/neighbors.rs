@@ -329,19 +329,23 @@ impl ListedQuery<'_> {
 impl ListBlock {
     /// Empties the block for a build, with contact lists or without.
     fn clear(&mut self, contact_lists: bool) {
-        let mut starts = vec![&mut self.full_start, &mut self.inner_start];
-        self.contact_start.clear();
-        if contact_lists {
-            starts.push(&mut self.contact_start);
-        } else {
-            self.contact_start.shrink_to_fit();
-        }
-        for starts in starts {
+        let starts = [
+            &mut self.full_start,
+            &mut self.inner_start,
+            &mut self.contact_start,
+        ];
+        let used = if contact_lists { 3 } else { 2 };
+        for (tier, starts) in starts.into_iter().enumerate() {
             starts.clear();
-            // One start per slot and the end: grown by doubling, the 513 starts took
-            // 1024 slots, 4 bytes per particle.
-            starts.reserve_exact(LIST_BLOCK + 1);
-            starts.push(0);
+            if tier < used {
+                // One start per slot and the end: grown by doubling, the 513 starts
+                // took 1024 slots, 4 bytes per particle.
+                starts.reserve_exact(LIST_BLOCK + 1);
+                starts.push(0);
+            } else {
+                // Without contact lists, empty starts: `append` then pushes none.
+                starts.shrink_to_fit();
+            }
         }
         self.has_contact = [0; LIST_BLOCK / 64];
         self.offsets_fit = true;

@@ -130,7 +130,7 @@ impl GrainWalls {
         // Cells of four diameters: one or two segments each along a flume, in a few
         // kilobytes (of one diameter, a 1.3 m flume took 52 KB, 28 bytes per
         // particle of weir Case 1).
-        let cells = SegmentCells::new(&ends, diameter, 4.0 * diameter, |_, _| true);
+        let cells = SegmentCells::new(&ends, diameter, 4.0 * diameter, |_| true);
         Self { segments, cells }
     }
 
