@@ -23,9 +23,10 @@
 //! from its own, and, where the grid has an inner radius (the density and gradient
 //! radius), its inner list within that radius plus the skin, as 8-bit positions in
 //! the full list, and, where it has a contact radius, the grains' contact lists within
-//! that radius plus the skin, positions in the full list too. Particle queries read
-//! the shortest list that holds their radius instead of scanning the cells, which was
-//! most of the cost of a pair pass.
+//! that radius plus the skin, positions in the full list too; a grain's full list then
+//! ends at the inner radius, which no query of a grain in the step passes. Particle
+//! queries read the shortest list that holds their radius instead of scanning the
+//! cells, which was most of the cost of a pair pass.
 //! Builds and queries do not branch on each candidate's distance: in a flow, which
 //! candidates lie within a radius is random, and such a branch mispredicts often.
 //! The lists of water and walls leave out the grains that the water ignores (every
@@ -505,7 +506,9 @@ impl CellGrid {
     /// inner lists reach 2.4 l0. A packed grain touches six of the twenty-odd grains
     /// of its inner list, and every entry costs a load and a distance: the contact
     /// search of a sand pile was two thirds list entries. They cost 1 byte per entry,
-    /// a position in the full list, and a 16-bit start per particle.
+    /// a position in the full list, and a 16-bit start per particle. The full lists
+    /// of those particles end at the inner radius, and their inner lists are their
+    /// full ones ([`Self::build_lists_with_contacts`]).
     pub fn with_contact_radius(mut self, radius: Real) -> Self {
         let below = if self.inner_radius > 0.0 {
             self.inner_radius
@@ -1027,8 +1030,10 @@ mod tests {
     }
 
     /// The contact lists of the particles that have them answer the queries up to
-    /// the contact radius with the neighbours of the cell scan, in its order; the
-    /// others' queries, and the longer ones, read the inner and full lists.
+    /// the contact radius with the neighbours of the cell scan, in its order, their
+    /// full lists (which end at the inner radius) the queries up to it, and their
+    /// longer queries scan the cells; the others' queries read the inner and full
+    /// lists.
     #[test]
     fn contact_lists_visit_what_the_cell_scan_visits_in_the_same_order() {
         let (radius, skin) = (0.02, 0.004);
