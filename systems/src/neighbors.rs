@@ -510,12 +510,7 @@ impl CellGrid {
     /// of those particles end at the inner radius, and their inner lists are their
     /// full ones ([`Self::build_lists_with_contacts`]).
     pub fn with_contact_radius(mut self, radius: Real) -> Self {
-        let below = if self.inner_radius > 0.0 {
-            self.inner_radius
-        } else {
-            self.max_radius
-        };
-        self.contact_radius = if radius > 0.0 && radius < below {
+        self.contact_radius = if radius > 0.0 && radius < self.contact_list_reach() {
             radius
         } else {
             0.0
@@ -780,11 +775,11 @@ impl CellGrid {
                 Some(contact) if radius <= self.contact_radius => {
                     entries.visit(contact, |k| full[usize::from(k)], among, kernel, visit);
                 }
-                Some(_) => entries.visit(full, |offset| offset, among, kernel, visit),
                 None if inner => {
                     entries.visit(listed.inner, |k| full[usize::from(k)], among, kernel, visit);
                 }
-                None => entries.visit(full, |offset| offset, among, kernel, visit),
+                // A grain's full list (it ends at the inner radius), or anyone's.
+                _ => entries.visit(full, |offset| offset, among, kernel, visit),
             }
         } else {
             self.scan_disc(xi, radius, |j| {
