@@ -301,7 +301,16 @@ impl ListedQuery<'_> {
                 // In 32 bits (slots are): decoded in 64, the entry cost the flow
                 // 3–4 % (measured), its positions' loads no longer paired.
                 let j = (i as u32).wrapping_add(offset_of(entry) as i32 as u32) as usize;
-                let distance_squared = (positions[j] - xi).length_squared();
+                debug_assert!(j < positions.len());
+                // SAFETY: `j` is in bounds. The lists are only ever written by a build
+                // (checkpoints do not hold them), which stores `j − i` only for slots
+                // `j` whose position it has read (checked) among its `n`, and keeps a
+                // block's lists only where every offset fits in 16 bits
+                // (`offsets_fit`); `VerletLists::of` hands them out only to queries
+                // over `n` positions. The bounds check was 5 % of the dam break's
+                // instructions (callgrind).
+                let distance_squared =
+                    (unsafe { *positions.get_unchecked(j) } - xi).length_squared();
                 // `count` < VISIT_CHUNK: the mask only spares a bounds check.
                 kept[count % VISIT_CHUNK].write(j as u32);
                 weight[count % VISIT_CHUNK].write(distance_squared);
@@ -321,7 +330,12 @@ impl ListedQuery<'_> {
                 *w = kernel(*w);
             }
             for (&j, &w) in kept.iter().zip(weight.iter()) {
-                visit(j as usize, positions[j as usize] - xi, w);
+                // SAFETY: as above, `j` is one of the entries' slots.
+                visit(
+                    j as usize,
+                    unsafe { *positions.get_unchecked(j as usize) } - xi,
+                    w,
+                );
             }
         }
     }
