@@ -41,6 +41,13 @@ impl FluidRole {
         !matches!(self, FluidRole::Ignored)
     }
 
+    /// Whether some particle of `roles` is [`FluidRole::Ignored`]: a pass over the
+    /// water's neighbours that finds none (water alone, or all the sand on the bed)
+    /// needs no filter.
+    pub fn any_ignored(roles: &[FluidRole]) -> bool {
+        roles.contains(&FluidRole::Ignored)
+    }
+
     /// Whether the particle carries pressure (eq. 9) and enters the gradient (eq. 11).
     #[inline]
     pub fn carries_pressure(self) -> bool {

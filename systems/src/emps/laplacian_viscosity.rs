@@ -31,6 +31,52 @@ pub fn add_viscous_acceleration(
     acceleration: &mut [Vector],
 ) {
     let factor = kinematic_viscosity * 2.0 * DIMENSIONS / (lambda0 * n0_laplacian);
+    // The released grains, in the lists until their next build, are filtered with the
+    // distances: cheaper than a test in each visit. With none released (water alone,
+    // or sand all on the bed), no filter: a load and a test less per candidate.
+    if FluidRole::any_ignored(role) {
+        let seen_by_water = |j: usize| role[j].counts_in_number_density();
+        add_laplacian(
+            grid,
+            position,
+            velocity,
+            role,
+            weight,
+            factor,
+            seen_by_water,
+            acceleration,
+        );
+    } else {
+        add_laplacian(
+            grid,
+            position,
+            velocity,
+            role,
+            weight,
+            factor,
+            |_| true,
+            acceleration,
+        );
+    }
+}
+
+/// `factor Σ_j (u_j − u_i) w(r_ij)` over the neighbours `j` that `among` keeps, added
+/// to the acceleration of every fluid particle.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a model over slices names each input"
+)]
+#[inline(always)]
+fn add_laplacian(
+    grid: &CellGrid,
+    position: &[Vector],
+    velocity: &[Vector],
+    role: &[FluidRole],
+    weight: NumberDensityWeight,
+    factor: Real,
+    among: impl Fn(usize) -> bool + Sync,
+    acceleration: &mut [Vector],
+) {
     acceleration
         .par_iter_mut()
         .with_min_len(MIN_PARTICLES_PER_TASK)
@@ -45,9 +91,7 @@ pub fn add_viscous_acceleration(
                 position,
                 i,
                 weight.re,
-                // The released grains, in the lists until their next build, are
-                // filtered with the distances: cheaper than a test in each visit.
-                |j| role[j].counts_in_number_density(),
+                &among,
                 |r2| weight.weight_of_squared(r2),
                 |j, _, w| laplacian += (velocity[j] - ui) * w,
             );

@@ -92,6 +92,26 @@ pub fn number_density(
         weight,
     };
     let skip = skip.filter(|dry| dry.gradient_radius <= weight.re);
+    // The released grains are in the lists until their next build; with none
+    // released, no test (a load and a branch per neighbour).
+    if FluidRole::any_ignored(role) {
+        let seen_by_water = |j: usize| role[j].counts_in_number_density();
+        densities(&inputs, seen_by_water, skip, number_density)
+    } else {
+        densities(&inputs, |_| true, skip, number_density)
+    }
+}
+
+/// [`number_density`] from its inputs, over the neighbours that the water sees
+/// (`seen_by_water`).
+#[inline(always)]
+fn densities(
+    inputs: &Inputs,
+    seen_by_water: impl Fn(usize) -> bool + Sync,
+    skip: Option<DryWalls>,
+    number_density: &mut [Real],
+) -> Option<Nearest> {
+    let role = inputs.role;
     // In chunks of fixed slots, each reduced in slot order: as a filter and map of
     // single slots, the pass took 7 % more instructions (callgrind, 10 k dam break).
     let nearest = number_density
@@ -106,7 +126,7 @@ pub fn number_density(
                     continue;
                 }
                 let distance;
-                (*n, distance) = inputs.density_and_nearest(i, |j, offset| {
+                (*n, distance) = inputs.density_and_nearest(i, &seen_by_water, |j, offset| {
                     // Read before writing: a wall is the neighbour of many fluid
                     // particles, and stores by both cores to one cache line contend.
                     if let Some(dry) = skip
@@ -133,7 +153,7 @@ pub fn number_density(
             wet
         };
         if role[i] == FluidRole::Wall && skip.is_none_or(wet) {
-            *n = inputs.density_and_nearest(i, |_, _| {}).0;
+            *n = inputs.density_and_nearest(i, &seen_by_water, |_, _| {}).0;
         } else if role[i] != FluidRole::Fluid {
             *n = 0.0;
         }
@@ -162,10 +182,16 @@ struct Inputs<'a> {
 }
 
 impl Inputs<'_> {
-    /// Eq. 8 at slot `i`, and its nearest neighbour seen by the water (fluid only);
-    /// `seen(j, x_j − x_i)` is called with every neighbour.
+    /// Eq. 8 at slot `i` over the neighbours `j` that the water sees
+    /// (`seen_by_water(j)`), and its nearest one (fluid only); `seen(j, x_j − x_i)` is
+    /// called with every neighbour.
     #[inline(always)]
-    fn density_and_nearest(&self, i: usize, mut seen: impl FnMut(usize, Vector)) -> (Real, Real) {
+    fn density_and_nearest(
+        &self,
+        i: usize,
+        seen_by_water: impl Fn(usize) -> bool,
+        mut seen: impl FnMut(usize, Vector),
+    ) -> (Real, Real) {
         let (role, weight) = (self.role, self.weight);
         let is_fluid = role[i] == FluidRole::Fluid;
         // The nearest by its squared distance, one root at the end: the root is
@@ -178,7 +204,9 @@ impl Inputs<'_> {
             |_| true,
             |r2| weight.weight_of_squared(r2),
             |j, offset, w| {
-                if role[j].counts_in_number_density() {
+                // Tested on the kept neighbours, not filtered with the distances: in
+                // weir Case 2 the filter cost 0.7 % more instructions per step.
+                if seen_by_water(j) {
                     // Loaded once for both uses: written twice, the pass ran 9 % slower
                     // (measured; the compiler did not merge the loads).
                     let presence = self.wall_presence[j];
