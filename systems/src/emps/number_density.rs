@@ -86,28 +86,58 @@ pub fn number_density(
         grid,
         position,
         role,
-        phase,
-        contribution_factor: contribution_factors(bed_density_scale),
-        wall_presence,
         weight,
     };
     let skip = skip.filter(|dry| dry.gradient_radius <= weight.re);
-    // The released grains are in the lists until their next build; with none
-    // released, no test (a load and a branch per neighbour).
-    if FluidRole::any_ignored(role) {
-        let seen_by_water = |j: usize| role[j].counts_in_number_density();
-        densities(&inputs, seen_by_water, skip, number_density)
+    // What the water sees of a neighbour, in three forms: where the buffers hold no
+    // sand every neighbour counts in full (no loads), where no grain is released none
+    // needs the test, and otherwise the released grains (in the lists until their
+    // next build) are left out.
+    let factor = contribution_factors(bed_density_scale);
+    if !phase.contains(&Phase::Solid) {
+        densities(&inputs, |_| Seen::FULL, skip, number_density)
+    } else if !FluidRole::any_ignored(role) {
+        let seen = |j: usize| Seen {
+            counts: true,
+            factor: factor[phase[j] as usize],
+            presence: wall_presence[j],
+        };
+        densities(&inputs, seen, skip, number_density)
     } else {
-        densities(&inputs, |_| true, skip, number_density)
+        let seen = |j: usize| Seen {
+            counts: role[j].counts_in_number_density(),
+            factor: factor[phase[j] as usize],
+            presence: wall_presence[j],
+        };
+        densities(&inputs, seen, skip, number_density)
     }
 }
 
-/// [`number_density`] from its inputs, over the neighbours that the water sees
-/// (`seen_by_water`).
+/// What the water sees of a neighbour `j`.
+#[derive(Clone, Copy)]
+struct Seen {
+    /// Whether `j` counts in the number density (not a released grain).
+    counts: bool,
+    /// `s_j` of eq. 8.
+    factor: Real,
+    /// Its wall presence (1 but for a re-deposited grain growing into the bed).
+    presence: Real,
+}
+
+impl Seen {
+    /// Water or a wall.
+    const FULL: Seen = Seen {
+        counts: true,
+        factor: 1.0,
+        presence: 1.0,
+    };
+}
+
+/// [`number_density`] from its inputs, with `seen(j)` what the water sees of `j`.
 #[inline(always)]
 fn densities(
     inputs: &Inputs,
-    seen_by_water: impl Fn(usize) -> bool + Sync,
+    seen: impl Fn(usize) -> Seen + Sync,
     skip: Option<DryWalls>,
     number_density: &mut [Real],
 ) -> Option<Nearest> {
@@ -126,7 +156,7 @@ fn densities(
                     continue;
                 }
                 let distance;
-                (*n, distance) = inputs.density_and_nearest(i, &seen_by_water, |j, offset| {
+                (*n, distance) = inputs.density_and_nearest(i, &seen, |j, offset| {
                     // Read before writing: a wall is the neighbour of many fluid
                     // particles, and stores by both cores to one cache line contend.
                     if let Some(dry) = skip
@@ -153,7 +183,7 @@ fn densities(
             wet
         };
         if role[i] == FluidRole::Wall && skip.is_none_or(wet) {
-            *n = inputs.density_and_nearest(i, &seen_by_water, |_, _| {}).0;
+            *n = inputs.density_and_nearest(i, &seen, |_, _| {}).0;
         } else if role[i] != FluidRole::Fluid {
             *n = 0.0;
         }
@@ -174,10 +204,6 @@ struct Inputs<'a> {
     grid: &'a CellGrid,
     position: &'a [Vector],
     role: &'a [FluidRole],
-    phase: &'a [Phase],
-    /// `s_j` of eq. 8 by phase.
-    contribution_factor: [Real; 4],
-    wall_presence: &'a [Real],
     weight: NumberDensityWeight,
 }
 
@@ -189,8 +215,8 @@ impl Inputs<'_> {
     fn density_and_nearest(
         &self,
         i: usize,
-        seen_by_water: impl Fn(usize) -> bool,
-        mut seen: impl FnMut(usize, Vector),
+        seen_by_water: impl Fn(usize) -> Seen,
+        mut visited: impl FnMut(usize, Vector),
     ) -> (Real, Real) {
         let (role, weight) = (self.role, self.weight);
         let is_fluid = role[i] == FluidRole::Fluid;
@@ -204,21 +230,18 @@ impl Inputs<'_> {
             |_| true,
             |r2| weight.weight_of_squared(r2),
             |j, offset, w| {
+                let seen = seen_by_water(j);
                 // Tested on the kept neighbours, not filtered with the distances: in
                 // weir Case 2 the filter cost 0.7 % more instructions per step.
-                if seen_by_water(j) {
-                    // Loaded once for both uses: written twice, the pass ran 9 % slower
-                    // (measured; the compiler did not merge the loads).
-                    let presence = self.wall_presence[j];
-                    let s = self.contribution_factor[self.phase[j] as usize];
-                    n += s * presence * w;
+                if seen.counts {
+                    n += seen.factor * seen.presence * w;
                     // A re-deposited grain still growing into the bed is not yet a
                     // wall: the water it displaces is moving aside.
-                    if is_fluid && presence == 1.0 {
+                    if is_fluid && seen.presence == 1.0 {
                         nearest_squared = nearest_squared.min(offset.length_squared());
                     }
                 }
-                seen(j, offset);
+                visited(j, offset);
             },
         );
         (n, nearest_squared.sqrt())

@@ -142,6 +142,51 @@ pub fn pressure_acceleration<N: GradientNormalisation>(
     normalisation: &N,
     acceleration: &mut [Vector],
 ) {
+    // Where every presence is 1 (no re-deposited grain is growing into the bed), its
+    // product is exact without it: a load less per neighbour.
+    if wall_presence.iter().all(|&presence| presence == 1.0) {
+        let full = |_| 1.0;
+        add_pressure_acceleration(
+            grid,
+            position,
+            role,
+            full,
+            pressure,
+            weight,
+            normalisation,
+            acceleration,
+        );
+    } else {
+        let presence = |j: usize| wall_presence[j];
+        add_pressure_acceleration(
+            grid,
+            position,
+            role,
+            presence,
+            pressure,
+            weight,
+            normalisation,
+            acceleration,
+        );
+    }
+}
+
+/// [`pressure_acceleration`] with `presence(j)` the wall presence of slot `j`.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a model over slices names each input"
+)]
+#[inline(always)]
+fn add_pressure_acceleration<N: GradientNormalisation>(
+    grid: &CellGrid,
+    position: &[Vector],
+    role: &[FluidRole],
+    presence: impl Fn(usize) -> Real + Sync,
+    pressure: &[Real],
+    weight: GradientWeight,
+    normalisation: &N,
+    acceleration: &mut [Vector],
+) {
     acceleration
         .par_iter_mut()
         .with_min_len(MIN_PARTICLES_PER_TASK)
@@ -154,7 +199,7 @@ pub fn pressure_acceleration<N: GradientNormalisation>(
             let pi = pressure[i];
             let mut sum = N::Sum::default();
             for_each_pressure_neighbor(grid, position, role, weight, i, |j, offset, w_over_r2| {
-                let term = offset * (wall_presence[j] * (pressure[j] + pi) * w_over_r2);
+                let term = offset * (presence(j) * (pressure[j] + pi) * w_over_r2);
                 normalisation.add(&mut sum, j, term);
             });
             *a = normalisation.acceleration(i, sum);
@@ -212,6 +257,16 @@ mod tests {
             (acc[c] - expected).length() < 1e-9 * expected.length(),
             "{:?}",
             acc[c]
+        );
+        // Neighbours at half presence (re-deposited grains growing into the bed) give
+        // half of each term, so half the gradient.
+        let half = vec![0.5; pos.len()];
+        let mut acc_half = vec![Vector::ZERO; pos.len()];
+        pressure_acceleration(&grid, &pos, &role, &half, &p, w, &norm, &mut acc_half);
+        assert!(
+            (acc_half[c] - 0.5 * acc[c]).length() < 1e-12 * expected.length(),
+            "{:?}",
+            acc_half[c]
         );
     }
 }
