@@ -34,69 +34,65 @@ pub fn add_viscous_acceleration(
     // The released grains, in the lists until their next build, are filtered with the
     // distances: cheaper than a test in each visit. With none released (water alone,
     // or sand all on the bed), no filter: a load and a test less per candidate.
+    let laplacian = Laplacian {
+        grid,
+        position,
+        velocity,
+        role,
+        weight,
+        factor,
+    };
     if FluidRole::any_ignored(role) {
-        let seen_by_water = |j: usize| role[j].counts_in_number_density();
-        add_laplacian(
-            grid,
-            position,
-            velocity,
-            role,
-            weight,
-            factor,
-            seen_by_water,
-            acceleration,
-        );
+        laplacian.add_to(acceleration, |j| role[j].counts_in_number_density());
     } else {
-        add_laplacian(
-            grid,
-            position,
-            velocity,
-            role,
-            weight,
-            factor,
-            |_| true,
-            acceleration,
-        );
+        laplacian.add_to(acceleration, |_| true);
     }
 }
 
-/// `factor Σ_j (u_j − u_i) w(r_ij)` over the neighbours `j` that `among` keeps, added
-/// to the acceleration of every fluid particle.
-#[allow(
-    clippy::too_many_arguments,
-    reason = "a model over slices names each input"
-)]
-#[inline(always)]
-fn add_laplacian(
-    grid: &CellGrid,
-    position: &[Vector],
-    velocity: &[Vector],
-    role: &[FluidRole],
+/// What the viscous term of a particle reads; `factor` is `ν 2d/(λ0 n0)`.
+struct Laplacian<'a> {
+    grid: &'a CellGrid,
+    position: &'a [Vector],
+    velocity: &'a [Vector],
+    role: &'a [FluidRole],
     weight: NumberDensityWeight,
     factor: Real,
-    among: impl Fn(usize) -> bool + Sync,
-    acceleration: &mut [Vector],
-) {
-    acceleration
-        .par_iter_mut()
-        .with_min_len(MIN_PARTICLES_PER_TASK)
-        .enumerate()
-        .for_each(|(i, a)| {
-            if role[i] != FluidRole::Fluid {
-                return;
-            }
-            let ui = velocity[i];
-            let mut laplacian = Vector::ZERO;
-            grid.for_each_weighted_neighbor(
-                position,
-                i,
-                weight.re,
-                &among,
-                |r2| weight.weight_of_squared(r2),
-                |j, _, w| laplacian += (velocity[j] - ui) * w,
-            );
-            *a += laplacian * factor;
-        });
+}
+
+impl Laplacian<'_> {
+    /// Adds `factor Σ_j (u_j − u_i) w(r_ij)` over the neighbours `j` that `among`
+    /// keeps to the acceleration of every fluid particle.
+    #[inline(always)]
+    fn add_to(&self, acceleration: &mut [Vector], among: impl Fn(usize) -> bool + Sync) {
+        let Self {
+            grid,
+            position,
+            velocity,
+            role,
+            weight,
+            factor,
+        } = *self;
+        acceleration
+            .par_iter_mut()
+            .with_min_len(MIN_PARTICLES_PER_TASK)
+            .enumerate()
+            .for_each(|(i, a)| {
+                if role[i] != FluidRole::Fluid {
+                    return;
+                }
+                let ui = velocity[i];
+                let mut laplacian = Vector::ZERO;
+                grid.for_each_weighted_neighbor(
+                    position,
+                    i,
+                    weight.re,
+                    &among,
+                    |r2| weight.weight_of_squared(r2),
+                    |j, _, w| laplacian += (velocity[j] - ui) * w,
+                );
+                *a += laplacian * factor;
+            });
+    }
 }
 
 #[cfg(test)]
