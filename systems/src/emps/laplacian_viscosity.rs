@@ -64,33 +64,26 @@ impl Laplacian<'_> {
     /// keeps to the acceleration of every fluid particle.
     #[inline(always)]
     fn add_to(&self, acceleration: &mut [Vector], among: impl Fn(usize) -> bool + Sync) {
-        let Self {
-            grid,
-            position,
-            velocity,
-            role,
-            weight,
-            factor,
-        } = *self;
+        let (velocity, weight) = (self.velocity, self.weight);
         acceleration
             .par_iter_mut()
             .with_min_len(MIN_PARTICLES_PER_TASK)
             .enumerate()
             .for_each(|(i, a)| {
-                if role[i] != FluidRole::Fluid {
+                if self.role[i] != FluidRole::Fluid {
                     return;
                 }
                 let ui = velocity[i];
                 let mut laplacian = Vector::ZERO;
-                grid.for_each_weighted_neighbor(
-                    position,
+                self.grid.for_each_weighted_neighbor(
+                    self.position,
                     i,
                     weight.re,
                     &among,
                     |r2| weight.weight_of_squared(r2),
                     |j, _, w| laplacian += (velocity[j] - ui) * w,
                 );
-                *a += laplacian * factor;
+                *a += laplacian * self.factor;
             });
     }
 }
