@@ -90,11 +90,12 @@ pub fn number_density(
     };
     let skip = skip.filter(|dry| dry.gradient_radius <= weight.re);
     // What the water sees of a neighbour, in three forms: where the buffers hold no
-    // sand every neighbour counts in full (no loads), where no grain is released none
-    // needs the test, and otherwise the released grains (in the lists until their
-    // next build) are left out.
+    // sand and every presence is 1, every neighbour counts in full (no loads; the
+    // products by 1 are exact); where no grain is released none needs the test;
+    // otherwise the released grains (in the lists until their next build) are left
+    // out.
     let factor = contribution_factors(bed_density_scale);
-    if !phase.contains(&Phase::Solid) {
+    if !phase.contains(&Phase::Solid) && wall_presence.iter().all(|&presence| presence == 1.0) {
         densities(&inputs, |_| Seen::FULL, skip, number_density)
     } else if !FluidRole::any_ignored(role) {
         let seen = |j: usize| Seen {
@@ -208,8 +209,8 @@ struct Inputs<'a> {
 }
 
 impl Inputs<'_> {
-    /// Eq. 8 at slot `i` over the neighbours `j` that the water sees
-    /// (`seen_by_water(j)`), and its nearest one (fluid only); `seen(j, x_j − x_i)` is
+    /// Eq. 8 at slot `i` with `seen_by_water(j)` what the water sees of neighbour `j`,
+    /// and its nearest neighbour that counts (fluid only); `visited(j, x_j − x_i)` is
     /// called with every neighbour.
     #[inline(always)]
     fn density_and_nearest(
