@@ -143,6 +143,8 @@ fn densities(
     number_density: &mut [Real],
 ) -> Option<Nearest> {
     let role = inputs.role;
+    // At equal radii (the default) every neighbour is within the gradient radius.
+    let gradient_reaches_density = skip.is_some_and(|dry| dry.gradient_radius >= inputs.weight.re);
     // In chunks of fixed slots, each reduced in slot order: as a filter and map of
     // single slots, the pass took 7 % more instructions (callgrind, 10 k dam break).
     let nearest = number_density
@@ -161,7 +163,8 @@ fn densities(
                     // Read before writing: a wall is the neighbour of many fluid
                     // particles, and stores by both cores to one cache line contend.
                     if let Some(dry) = skip
-                        && offset.length_squared() < dry.gradient_radius * dry.gradient_radius
+                        && (gradient_reaches_density
+                            || offset.length_squared() < dry.gradient_radius * dry.gradient_radius)
                         && role[j] == FluidRole::Wall
                         && !dry.flags[j].load(Ordering::Relaxed)
                     {
