@@ -297,7 +297,7 @@ impl ListedQuery<'_> {
         let mut weight = [MaybeUninit::<Real>::uninit(); VISIT_CHUNK];
         for chunk in entries.chunks(VISIT_CHUNK) {
             let mut count = 0;
-            for &entry in chunk {
+            let distance_squared = |entry: E| {
                 // In 32 bits (slots are): decoded in 64, the entry cost the flow
                 // 3–4 % (measured), its positions' loads no longer paired.
                 let j = (i as u32).wrapping_add(offset_of(entry) as i32 as u32) as usize;
@@ -309,12 +309,32 @@ impl ListedQuery<'_> {
                 // (`offsets_fit`); `VerletLists::of` hands them out only to queries
                 // over `n` positions. The bounds check was 5 % of the dam break's
                 // instructions (callgrind).
-                let distance_squared =
-                    (unsafe { *positions.get_unchecked(j) } - xi).length_squared();
-                // `count` < VISIT_CHUNK: the mask only spares a bounds check.
-                kept[count % VISIT_CHUNK].write(j as u32);
-                weight[count % VISIT_CHUNK].write(distance_squared);
-                count += usize::from((distance_squared < self.radius_squared) & among(j));
+                (
+                    j,
+                    (unsafe { *positions.get_unchecked(j) } - xi).length_squared(),
+                )
+            };
+            let mut store = |count: &mut usize, (j, distance_squared): (usize, Real)| {
+                // SAFETY: `count` is at most the number of entries before this one in
+                // the chunk, so below `VISIT_CHUNK`. The mask that spared the bounds
+                // check took two instructions per entry.
+                unsafe {
+                    kept.get_unchecked_mut(*count).write(j as u32);
+                    weight.get_unchecked_mut(*count).write(distance_squared);
+                }
+                *count += usize::from((distance_squared < self.radius_squared) & among(j));
+            };
+            // Four entries at a time: the loop's own count, test and jump were 3 of
+            // the 20 instructions per entry, and unrolled by four the dam break's step
+            // took 6 % fewer instructions than one by one (callgrind).
+            let mut quads = chunk.chunks_exact(4);
+            for quad in &mut quads {
+                for entry in [0, 1, 2, 3].map(|k| distance_squared(quad[k])) {
+                    store(&mut count, entry);
+                }
+            }
+            for &entry in quads.remainder() {
+                store(&mut count, distance_squared(entry));
             }
             // SAFETY: entry `count` is written before `count` grows past it, so
             // the first `count` entries of both arrays are initialised, and
@@ -785,12 +805,20 @@ impl CellGrid {
         });
         if let Some(listed) = listed {
             let full = listed.full;
+            let offset_at = |k: u8| {
+                debug_assert!(usize::from(k) < full.len());
+                // SAFETY: an inner or contact entry is the position of a kept entry in
+                // the same particle's full list (`ListBlock::append`), so within it.
+                // The check was 2 of the 25 instructions per entry of the density and
+                // gradient passes.
+                unsafe { *full.get_unchecked(usize::from(k)) }
+            };
             match listed.contact {
                 Some(contact) if radius <= self.contact_radius => {
-                    entries.visit(contact, |k| full[usize::from(k)], among, kernel, visit);
+                    entries.visit(contact, offset_at, among, kernel, visit);
                 }
                 None if inner => {
-                    entries.visit(listed.inner, |k| full[usize::from(k)], among, kernel, visit);
+                    entries.visit(listed.inner, offset_at, among, kernel, visit);
                 }
                 // A grain's full list (it ends at the inner radius), or anyone's.
                 _ => entries.visit(full, |offset| offset, among, kernel, visit),
