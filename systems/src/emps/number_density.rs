@@ -143,8 +143,15 @@ fn densities(
     number_density: &mut [Real],
 ) -> Option<Nearest> {
     let role = inputs.role;
-    // At equal radii (the default) every neighbour is within the gradient radius.
-    let gradient_reaches_density = skip.is_some_and(|dry| dry.gradient_radius >= inputs.weight.re);
+    // The walls to mark wet, and how near (squared, m²): at equal radii (the
+    // default) every neighbour is within the gradient radius, so none is tested.
+    let marks = skip.map(|dry| dry.flags);
+    let mark_within_squared = match skip {
+        Some(dry) if dry.gradient_radius < inputs.weight.re => {
+            dry.gradient_radius * dry.gradient_radius
+        }
+        _ => Real::INFINITY,
+    };
     // In chunks of fixed slots, each reduced in slot order: as a filter and map of
     // single slots, the pass took 7 % more instructions (callgrind, 10 k dam break).
     let nearest = number_density
@@ -159,16 +166,15 @@ fn densities(
                     continue;
                 }
                 let distance;
-                (*n, distance) = inputs.density_and_nearest(i, &seen, |j, offset| {
+                (*n, distance) = inputs.density_and_nearest(i, &seen, |j, distance_squared| {
                     // Read before writing: a wall is the neighbour of many fluid
                     // particles, and stores by both cores to one cache line contend.
-                    if let Some(dry) = skip
-                        && (gradient_reaches_density
-                            || offset.length_squared() < dry.gradient_radius * dry.gradient_radius)
+                    if let Some(flags) = marks
+                        && distance_squared < mark_within_squared
                         && role[j] == FluidRole::Wall
-                        && !dry.flags[j].load(Ordering::Relaxed)
+                        && !flags[j].load(Ordering::Relaxed)
                     {
-                        dry.flags[j].store(true, Ordering::Relaxed);
+                        flags[j].store(true, Ordering::Relaxed);
                     }
                 });
                 let here = Nearest { slot: i, distance };
@@ -213,17 +219,16 @@ struct Inputs<'a> {
 
 impl Inputs<'_> {
     /// Eq. 8 at slot `i` with `seen_by_water(j)` what the water sees of neighbour `j`,
-    /// and its nearest neighbour that counts (fluid only); `visited(j, x_j − x_i)` is
-    /// called with every neighbour.
+    /// and its nearest neighbour that counts (the distance, m); `visited(j, |x_j −
+    /// x_i|²)` is called with every neighbour.
     #[inline(always)]
     fn density_and_nearest(
         &self,
         i: usize,
         seen_by_water: impl Fn(usize) -> Seen,
-        mut visited: impl FnMut(usize, Vector),
+        mut visited: impl FnMut(usize, Real),
     ) -> (Real, Real) {
-        let (role, weight) = (self.role, self.weight);
-        let is_fluid = role[i] == FluidRole::Fluid;
+        let weight = self.weight;
         // The nearest by its squared distance, one root at the end: the root is
         // monotonic, so the same distance.
         let (mut n, mut nearest_squared) = (0.0, weight.re * weight.re);
@@ -235,17 +240,20 @@ impl Inputs<'_> {
             |r2| weight.weight_of_squared(r2),
             |j, offset, w| {
                 let seen = seen_by_water(j);
+                let distance_squared = offset.length_squared();
                 // Tested on the kept neighbours, not filtered with the distances: in
                 // weir Case 2 the filter cost 0.7 % more instructions per step.
                 if seen.counts {
                     n += seen.factor * seen.presence * w;
                     // A re-deposited grain still growing into the bed is not yet a
-                    // wall: the water it displaces is moving aside.
-                    if is_fluid && seen.presence == 1.0 {
-                        nearest_squared = nearest_squared.min(offset.length_squared());
+                    // wall: the water it displaces is moving aside. A comparison, not
+                    // `min`, whose care for a NaN took eight instructions per
+                    // neighbour: a NaN distance keeps the nearest in both.
+                    if seen.presence == 1.0 && distance_squared < nearest_squared {
+                        nearest_squared = distance_squared;
                     }
                 }
-                visited(j, offset);
+                visited(j, distance_squared);
             },
         );
         (n, nearest_squared.sqrt())
