@@ -4,7 +4,8 @@
 //! Reference data: ../shared/data/dam_break_koshizuka_oka_1996.csv, embedded as
 //! `scour::study::KOSHIZUKA_OKA_1996` (Koshizuka, S. and
 //! Oka, Y. (1996), Nuclear Science and Engineering 123: 421–434, as digitised in the
-//! PySPH examples). Tolerance: within 15 % for T ≤ 3. A nearly inviscid scheme runs
+//! PySPH examples). Tolerance: the median of an ensemble within 15 % for T ≤ 3
+//! ([`ENSEMBLE`]). A nearly inviscid scheme runs
 //! ahead of the measured front (gate opening and floor friction slow the experiment):
 //! the test prints the gap at every data point.
 
@@ -26,20 +27,55 @@ fn the_embedded_reference_data_is_the_shared_file() {
     );
 }
 
+/// Runs whose kinematic viscosity differs by `k × 1e-7` of itself, `k = 0..9`.
+///
+/// Past T ≈ 2 the leading particle of the front is chaotic: a change of the bits
+/// alone moves it by several per cent. Measured on scenes/dam_break.ron with the
+/// viscosity perturbed so (a change that no physics can see), the front at T = 2.72
+/// read between +7.7 % and +17.1 % of the data in nine runs, three of them beyond
+/// 15 %, with the same code. One run's gap says more about its bits than about the
+/// model; the median of the nine says what the model does.
+const ENSEMBLE: usize = 9;
+
 #[test]
 fn surge_front_within_15_percent_of_koshizuka_oka_up_to_t_3() {
-    let (_, series) = with_threads(2, || simulate(scene("scenes/dam_break.ron"), 0.3));
     let time_scale = (2.0 * 9.81 / COLUMN_WIDTH_M).sqrt();
-    println!("   T     Z exp   Z sim   gap");
+    let data: Vec<(f64, f64)> = koshizuka_oka()
+        .into_iter()
+        .filter(|(t, _)| *t <= 3.0)
+        .collect();
+    let fronts: Vec<Vec<f64>> = (0..ENSEMBLE)
+        .map(|k| {
+            let mut source = scene("scenes/dam_break.ron");
+            let viscosity = source.scene.materials.water.kinematic_viscosity_m2_s;
+            source
+                .apply_overrides(&[format!(
+                    "materials.water.kinematic_viscosity_m2_s={}",
+                    viscosity * (1.0 + k as f64 * 1e-7)
+                )])
+                .unwrap();
+            let (_, series) = with_threads(2, || simulate(source, 0.3));
+            data.iter()
+                .map(|(t_dimensionless, _)| {
+                    series
+                        .at_time("front_x_m", t_dimensionless / time_scale)
+                        .unwrap()
+                        / COLUMN_WIDTH_M
+                })
+                .collect()
+        })
+        .collect();
+    println!("   T     Z exp   Z sim (median of {ENSEMBLE}; range)   gap of the median");
     let mut worst: f64 = 0.0;
-    for (t_dimensionless, z_exp) in koshizuka_oka().into_iter().filter(|(t, _)| *t <= 3.0) {
-        let z_sim = series
-            .at_time("front_x_m", t_dimensionless / time_scale)
-            .unwrap()
-            / COLUMN_WIDTH_M;
-        let gap = (z_sim - z_exp) / z_exp;
+    for (point, &(t_dimensionless, z_exp)) in data.iter().enumerate() {
+        let mut z: Vec<f64> = fronts.iter().map(|run| run[point]).collect();
+        z.sort_by(f64::total_cmp);
+        let median = z[ENSEMBLE / 2];
+        let gap = (median - z_exp) / z_exp;
         println!(
-            "  {t_dimensionless:.3}  {z_exp:.3}  {z_sim:.3}  {:+.1} %",
+            "  {t_dimensionless:.3}  {z_exp:.3}  {median:.3} ({:.3}–{:.3})  {:+.1} %",
+            z[0],
+            z[ENSEMBLE - 1],
             gap * 100.0
         );
         worst = worst.max(gap.abs());
