@@ -286,7 +286,7 @@ impl ListedQuery<'_> {
         entries: &[E],
         offset_of: impl Fn(E) -> i16,
         among: impl Fn(usize) -> bool,
-        kernel: impl Fn(Real) -> Real,
+        kernel: impl Fn(&mut [Real]),
         mut visit: impl FnMut(usize, Vector, Real),
     ) {
         let (positions, i) = (self.positions, self.i);
@@ -346,9 +346,7 @@ impl ListedQuery<'_> {
                     &mut *(&mut weight[..count] as *mut [MaybeUninit<Real>] as *mut [Real]),
                 )
             };
-            for w in weight.iter_mut() {
-                *w = kernel(*w);
-            }
+            kernel(weight);
             for (&j, &w) in kept.iter().zip(weight.iter()) {
                 // SAFETY: as above, `j` is one of the entries' slots.
                 visit(
@@ -769,13 +767,15 @@ impl CellGrid {
     ) {
         // The root of the squared distance is `|offset|` to the bit (`length` is that
         // root), computed in bulk.
-        self.for_each_weighted_neighbor(positions, i, radius, among, Real::sqrt, &mut visit);
+        let roots = |block: &mut [Real]| block.iter_mut().for_each(|r| *r = r.sqrt());
+        self.for_each_weighted_neighbor(positions, i, radius, among, roots, &mut visit);
     }
 
     /// [`Self::for_each_neighbor_among`] that hands each visit, instead of the
     /// distance, a pair's weight as a function of the squared distance:
-    /// `visit(j, x_j − x_i, kernel(|x_j − x_i|²))`. From the lists, the kernels of a
-    /// chunk's kept entries are computed in one loop that the compiler vectorises:
+    /// `visit(j, x_j − x_i, w)`, where `kernel` turns a block of squared distances
+    /// into their weights in place. From the lists, the kernels of a chunk's kept
+    /// entries are computed in one call, whose loop the compiler vectorises:
     /// the root and the division of each pair, in one divider, bound the water's
     /// passes where each followed the other pair by pair.
     #[inline]
@@ -785,7 +785,7 @@ impl CellGrid {
         i: usize,
         radius: Real,
         among: impl Fn(usize) -> bool,
-        kernel: impl Fn(Real) -> Real,
+        kernel: impl Fn(&mut [Real]),
         mut visit: impl FnMut(usize, Vector, Real),
     ) {
         debug_assert!(radius <= self.max_radius() * (1.0 + 1e-12));
@@ -827,7 +827,9 @@ impl CellGrid {
             self.scan_disc(xi, radius, |j| {
                 let offset = positions[j] - xi;
                 if j != i && among(j) && is_within(offset, radius) {
-                    visit(j, offset, kernel(offset.length_squared()));
+                    let mut weight = [offset.length_squared()];
+                    kernel(&mut weight);
+                    visit(j, offset, weight[0]);
                 }
             });
         }
@@ -1170,7 +1172,7 @@ mod tests {
                         i,
                         query,
                         |_| true,
-                        kernel,
+                        |block: &mut [Real]| block.iter_mut().for_each(|r2| *r2 = kernel(*r2)),
                         |j, o, w| weighted.push((j, o, w)),
                     );
                     let all = visited(grid, &pos, i, query);

@@ -3,12 +3,15 @@
 //! `⟨∇²u⟩_i = 2d/(λ0 n0) Σ_{j≠i} (u_j − u_i) w(|r_j − r_i|)`,
 //!
 //! with `w` of eq. 5 at the Laplacian radius and its own `n0`, `λ0`. Wall and dummy
-//! particles enter with their (zero) velocity: the no-slip condition.
+//! particles enter with their (zero) velocity: the no-slip condition. The weights are
+//! single precision (relative error a few 1e-7), the sums double: the pass weighs the
+//! most pairs of the step, and in double precision their roots and divisions bound it
+//! ([`crate::kernels::NumberDensityWeight::weights_of_squared`]).
 
 use rayon::prelude::*;
 
 use crate::emps::DIMENSIONS;
-use crate::kernels::{NumberDensityWeight, Weight};
+use crate::kernels::NumberDensityWeight;
 use crate::neighbors::CellGrid;
 use crate::parallel::MIN_PARTICLES_PER_TASK;
 use crate::particles::FluidRole;
@@ -80,7 +83,7 @@ impl Laplacian<'_> {
                     i,
                     weight.re,
                     &among,
-                    |r2| weight.weight_of_squared(r2),
+                    |block: &mut [Real]| weight.weights_of_squared(block),
                     |j, _, w| laplacian += (velocity[j] - ui) * w,
                 );
                 *a += laplacian * self.factor;
@@ -93,6 +96,7 @@ mod tests {
     use super::*;
     use crate::emps::reference::ReferenceDensities;
     use crate::kernels::GradientWeight;
+    use crate::kernels::PAIR_WEIGHT_TOLERANCE;
 
     /// For a quadratic field `u = (y², 0)` the Laplacian is `(2, 0)`; on a full lattice
     /// eq. 12 with the lattice's own `λ0` and `n0` reproduces it.
@@ -142,7 +146,12 @@ mod tests {
             .position(|x| (*x - centre_at).length() < 1e-9)
             .unwrap();
         // ∇²(x² + y²) = 4; the isotropic lattice model is exact for this field.
-        assert!((acc[c].x - 4.0).abs() < 1e-9, "{}", acc[c].x);
+        // To the single-precision weights.
+        assert!(
+            (acc[c].x - 4.0).abs() < 4.0 * PAIR_WEIGHT_TOLERANCE,
+            "{}",
+            acc[c].x
+        );
         assert!(acc[c].y.abs() < 1e-12);
     }
 

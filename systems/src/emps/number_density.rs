@@ -237,7 +237,11 @@ impl Inputs<'_> {
             i,
             weight.re,
             |_| true,
-            |r2| weight.weight_of_squared(r2),
+            |block: &mut [Real]| {
+                block
+                    .iter_mut()
+                    .for_each(|r2| *r2 = weight.weight_of_squared(*r2))
+            },
             |j, offset, w| {
                 let seen = seen_by_water(j);
                 let distance_squared = offset.length_squared();

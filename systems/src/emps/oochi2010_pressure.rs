@@ -115,7 +115,11 @@ pub fn for_each_pressure_neighbor(
         i,
         weight.re,
         |_| true,
-        |r2| weight.weight_over_squared(r2),
+        |block: &mut [Real]| {
+            block
+                .iter_mut()
+                .for_each(|r2| *r2 = weight.weight_over_squared(*r2))
+        },
         |j, offset, weight_over_r_squared| {
             // Tested here, not with the distances: there it was 2 % slower (the
             // dummies are few but everywhere along the walls).
