@@ -6,7 +6,7 @@
 //!   `x = r/re` (the printed `4x⁵ − 5x⁴ − 1` is not zero at `re`).
 //!
 //! The viscosity's pass evaluates eq. 5 in single precision, four pairs at a time
-//! ([`NumberDensityWeight::weights_of_squared`]); every other pass in double.
+//! ([`NumberDensityWeight::single_precision_weights_of_squared`]); every other pass in double.
 //!
 //! All vanish at and beyond `re`. `w` and `wg` are singular at `r → 0`, which repels
 //! particles that come too close; `ws` is smooth and finite, used for averaging.
@@ -40,7 +40,7 @@ impl NumberDensityWeight {
     /// (m², each below `re²`), in single precision ([`in_single_precision`]): the
     /// form of the viscosity's pass (eq. 12).
     #[inline(always)]
-    pub fn weights_of_squared(&self, block: &mut [Real]) {
+    pub fn single_precision_weights_of_squared(&self, block: &mut [Real]) {
         let re = Lanes::splat(self.re as f32);
         // `(re − r)²/(re r)`, with `re − r = (re² − r²)/(re + r)`: no cancellation
         // near `re`, where the printed form subtracts numbers near 2.
@@ -96,6 +96,14 @@ impl GradientWeight {
     pub fn weight_over_squared(&self, distance_squared: Real) -> Real {
         self.weight_over_r_squared(distance_squared.sqrt())
     }
+}
+
+/// A kernel of the squared distance as the pair passes take it: applied in place to a
+/// block of squared distances (m²), one after the other, which the compiler
+/// vectorises ([`crate::neighbors::CellGrid::for_each_weighted_neighbor`]).
+#[inline(always)]
+pub fn in_bulk(kernel: impl Fn(Real) -> Real) -> impl Fn(&mut [Real]) {
+    move |block| block.iter_mut().for_each(|entry| *entry = kernel(*entry))
 }
 
 /// Relative accuracy of the viscosity's weights, which are single precision
@@ -335,7 +343,7 @@ mod tests {
         for len in [1, 3, 4, 7, distances.len()] {
             let r = &distances[distances.len() - len..];
             let mut block: Vec<Real> = r.iter().map(|r| r * r).collect();
-            w.weights_of_squared(&mut block);
+            w.single_precision_weights_of_squared(&mut block);
             for (&r, &got) in r.iter().zip(&block) {
                 let expected = exact(r);
                 assert!(

@@ -44,6 +44,7 @@ use bevy_ecs::prelude::*;
 use rayon::prelude::*;
 
 use crate::components::Phase;
+use crate::kernels::in_bulk;
 use crate::parallel::any_particle;
 use crate::particles::{FluidRole, ParticleBuffers};
 use crate::real::{Real, Vector};
@@ -767,7 +768,7 @@ impl CellGrid {
     ) {
         // The root of the squared distance is `|offset|` to the bit (`length` is that
         // root), computed in bulk.
-        let roots = |block: &mut [Real]| block.iter_mut().for_each(|r| *r = r.sqrt());
+        let roots = in_bulk(Real::sqrt);
         self.for_each_weighted_neighbor(positions, i, radius, among, roots, &mut visit);
     }
 
@@ -1172,7 +1173,7 @@ mod tests {
                         i,
                         query,
                         |_| true,
-                        |block: &mut [Real]| block.iter_mut().for_each(|r2| *r2 = kernel(*r2)),
+                        in_bulk(kernel),
                         |j, o, w| weighted.push((j, o, w)),
                     );
                     let all = visited(grid, &pos, i, query);

@@ -6,7 +6,7 @@
 //! particles enter with their (zero) velocity: the no-slip condition. The weights are
 //! single precision (relative error a few 1e-7), the sums double: the pass weighs the
 //! most pairs of the step, and in double precision their roots and divisions bound it
-//! ([`crate::kernels::NumberDensityWeight::weights_of_squared`]).
+//! ([`crate::kernels::NumberDensityWeight::single_precision_weights_of_squared`]).
 
 use rayon::prelude::*;
 
@@ -83,7 +83,7 @@ impl Laplacian<'_> {
                     i,
                     weight.re,
                     &among,
-                    |block: &mut [Real]| weight.weights_of_squared(block),
+                    |block: &mut [Real]| weight.single_precision_weights_of_squared(block),
                     |j, _, w| laplacian += (velocity[j] - ui) * w,
                 );
                 *a += laplacian * self.factor;

@@ -20,7 +20,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use rayon::prelude::*;
 
 use crate::components::Phase;
-use crate::kernels::{NumberDensityWeight, Weight};
+use crate::kernels::{NumberDensityWeight, Weight, in_bulk};
 use crate::neighbors::CellGrid;
 use crate::parallel::MIN_PARTICLES_PER_TASK;
 use crate::particles::FluidRole;
@@ -237,11 +237,7 @@ impl Inputs<'_> {
             i,
             weight.re,
             |_| true,
-            |block: &mut [Real]| {
-                block
-                    .iter_mut()
-                    .for_each(|r2| *r2 = weight.weight_of_squared(*r2))
-            },
+            in_bulk(|r2| weight.weight_of_squared(r2)),
             |j, offset, w| {
                 let seen = seen_by_water(j);
                 let distance_squared = offset.length_squared();

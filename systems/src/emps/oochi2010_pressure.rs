@@ -16,7 +16,7 @@
 use rayon::prelude::*;
 
 use crate::emps::DIMENSIONS;
-use crate::kernels::GradientWeight;
+use crate::kernels::{GradientWeight, in_bulk};
 use crate::neighbors::CellGrid;
 use crate::parallel::MIN_PARTICLES_PER_TASK;
 use crate::particles::FluidRole;
@@ -115,11 +115,7 @@ pub fn for_each_pressure_neighbor(
         i,
         weight.re,
         |_| true,
-        |block: &mut [Real]| {
-            block
-                .iter_mut()
-                .for_each(|r2| *r2 = weight.weight_over_squared(*r2))
-        },
+        in_bulk(|r2| weight.weight_over_squared(r2)),
         |j, offset, weight_over_r_squared| {
             // Tested here, not with the distances: there it was 2 % slower (the
             // dummies are few but everywhere along the walls).
