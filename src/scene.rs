@@ -347,8 +347,9 @@ pub struct Numerics {
     /// Layers of dummy particles behind them.
     #[serde(default = "default_dummy_layers")]
     pub dummy_layers: u32,
-    /// Neighbour-grid skin, in units of `l0`: the grid is rebuilt once a particle has
-    /// moved half of it.
+    /// Largest neighbour-grid skin, in units of `l0`, which the grid's cells fit: each
+    /// build chooses a skin up to it from the particles' speed (from rest, a sixth of
+    /// it), and the grid is rebuilt once a particle has moved half of that.
     #[serde(default = "default_skin")]
     pub neighbor_skin_factor: Real,
     /// Whether each grid build also records every particle's Verlet lists (the

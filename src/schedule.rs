@@ -4,7 +4,7 @@
 //!
 //! 1. [`Stage::Gather`] — copy the particle components into the cell-sorted buffers;
 //! 2. [`Stage::NeighborBuild`] — rebuild the neighbour grid when particles have moved
-//!    half the skin (and re-sort the buffers with it);
+//!    half the skin that the last build chose (and re-sort the buffers with it);
 //! 3. [`Stage::BodyForces`] — gravity;
 //! 4. [`Stage::ViscousForces`] — viscosity (eq. 12);
 //! 5. [`Stage::Predict`] — E-MPS predictor `u*`, `r*`;

@@ -10,7 +10,7 @@ use scour::prelude::*;
 /// Update this, deliberately, when the physics changes on purpose: run
 /// `cargo test --release --test determinism -- --nocapture` and copy the hash it
 /// prints, saying in the commit message why the numbers changed.
-const EXPECTED_HASH: u64 = 0x68ff61292dccbc7c;
+const EXPECTED_HASH: u64 = 0x5e94438e80beb637;
 
 #[test]
 fn dam_break_state_after_2000_steps_matches_the_stored_hash() {

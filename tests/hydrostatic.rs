@@ -264,9 +264,10 @@ const ENSEMBLE: usize = 7;
 
 /// The corrected gradient removes eq. 11's few per cent at the bottom: the median of
 /// the ensemble ([`ENSEMBLE`]) within 3 % of `ρ g h` at the bottom probe (mean over
-/// 2–3 s, as above; measured −0.1 %, where eq. 11 reads −3.6 %). Through the depth
-/// it does not: against the weight of the water above them, the profile probes read
-/// from −1.0 % at 0.02 m to −4.9 % at 0.22 m (medians; eq. 11 reads 3–7 % below
+/// 2–3 s, as above; measured −0.1 % at a5b5aaa and −1.6 % once each build chooses its skin
+/// (`CellGrid::choose_skin`), where eq. 11 reads −3.6 %). Through the depth it does not:
+/// against the weight of the water above them, the profile probes read from −1.0 %
+/// (−0.3 %) at 0.02 m to −4.9 % (−4.9 %) at 0.22 m (medians; eq. 11 reads 3–7 % below
 /// `ρ g (h − y)`), so every profile probe five or more spacings below the surface
 /// must be within 6 % of that weight. Every member's kinetic energy must decay.
 #[test]

@@ -15,6 +15,12 @@
 //! third of the reach was slower than a half). [`CellGrid::is_stale`] tells when to
 //! rebuild.
 //!
+//! The skin `skin` of the cells is the largest that the lists may take. Each build
+//! chooses the skin of its lists, and of the staleness test, up to it
+//! ([`CellGrid::choose_skin`]): wide enough that the next build is some steps away at
+//! the particles' present speed, and no wider, since every entry within the skin costs
+//! each pair pass a load and a distance.
+//!
 //! Cell coordinates are clamped to the grid, so particles outside the domain still
 //! find their neighbours (clamping never separates two cells by more than one).
 //!
@@ -43,6 +49,7 @@ use bevy_ecs::prelude::*;
 
 use rayon::prelude::*;
 
+use crate::clock::StepClock;
 use crate::components::Phase;
 use crate::kernels::in_bulk;
 use crate::parallel::any_particle;
@@ -62,6 +69,11 @@ pub struct NeighborGrid {
     /// Whether a build also records the Verlet lists ([`CellGrid::build_lists`]).
     #[serde(default = "lists_by_default")]
     pub lists: bool,
+    /// Length of the current step (s), set by [`update_neighbor_grid`]: with the
+    /// particles' speed, how far they travel per step, from which a build chooses its
+    /// skin.
+    #[serde(default)]
+    pub step_s: Real,
 }
 
 fn lists_by_default() -> bool {
@@ -76,6 +88,7 @@ impl NeighborGrid {
             force_rebuild: true,
             builds: 0,
             lists: true,
+            step_s: 0.0,
         }
     }
 
@@ -97,6 +110,10 @@ pub fn refresh_neighbor_grid(
     if !neighbors.force_rebuild && !neighbors.grid.is_stale(&particles.position) {
         return false;
     }
+    let speed =
+        crate::parallel::arg_max(particles.len(), |i| particles.velocity[i].length_squared())
+            .map_or(0.0, |(_, speed_squared)| speed_squared.sqrt());
+    neighbors.grid.choose_skin(speed * neighbors.step_s);
     let order = neighbors.grid.build(&particles.position);
     particles.permute(order);
     if neighbors.lists {
@@ -121,7 +138,9 @@ pub fn refresh_neighbor_grid(
 pub fn update_neighbor_grid(
     mut particles: ResMut<ParticleBuffers>,
     mut neighbors: ResMut<NeighborGrid>,
+    clock: Res<StepClock>,
 ) {
+    neighbors.step_s = clock.dt_s;
     refresh_neighbor_grid(&mut particles, &mut neighbors);
 }
 
@@ -140,6 +159,10 @@ pub const CELLS_PER_REACH: usize = 2;
 /// `CELLS_PER_REACH` cells, one more for its rounding.
 const MAX_ROWS: usize = 2 * CELLS_PER_REACH + 2;
 
+/// `λ / re_max` of [`CellGrid::choose_skin`]: how much wider than the largest radius
+/// the skin would have to grow for the step's pair passes to cost one build more.
+const BUILD_COST_IN_LARGEST_RADII: Real = 1.3;
+
 /// List entries per chunk of a query's passes ([`CellGrid::for_each_weighted_neighbor`]):
 /// a power of two, so that the slot index's remainder is a mask (48 was a quarter
 /// slower; 32, 2 %).
@@ -151,7 +174,12 @@ pub struct CellGrid {
     origin: Vector,
     cell_size: Real,
     max_radius: Real,
+    /// The largest skin (m), which the cells fit.
     skin: Real,
+    /// The skin (m) of the last build's lists and of the staleness test, up to `skin`
+    /// ([`Self::choose_skin`]).
+    #[serde(default)]
+    list_skin: Real,
     cells_x: usize,
     cells_y: usize,
     /// `cell_start[c]..cell_start[c + 1]` are the (sorted) particles of cell `c`.
@@ -503,6 +531,7 @@ impl CellGrid {
             cell_size,
             max_radius,
             skin,
+            list_skin: skin,
             cells_x,
             cells_y,
             cell_start: vec![0; cells_x * cells_y + 1],
@@ -640,13 +669,37 @@ impl CellGrid {
         &self.order
     }
 
-    /// Whether some particle moved more than `skin / 2` since the build (positions in
-    /// sorted order), or the particle count changed.
+    /// Sets the skin of the next build from `travel` (m), the farthest a particle
+    /// moves in one step at the present speeds: `sqrt(2 λ travel)`, between a sixth of
+    /// the largest skin and the largest.
+    ///
+    /// A skin `s` costs each step's pair passes about `P1 s` more than none, and brings
+    /// a build every `s / (2 travel)` steps, each costing `B`: the sum
+    /// `P1 s + 2 B travel / s` is least at `s = sqrt(2 λ travel)`, `λ = B / P1`.
+    /// On the dam break (40 k, 2 threads) a build cost 1.5 steps, and the step took
+    /// 10 % more at a skin of 0.3 l0 than at 0.05 l0 (`P1 ≈ 0.4 P / l0`): `λ ≈ 4 l0`,
+    /// 1.3 times the Laplacian radius. In a flow at a particle Courant number of 0.02
+    /// that gives 0.35 l0, builds every 9 steps; from rest, the smallest skin,
+    /// whose pair passes were a tenth faster.
+    pub fn choose_skin(&mut self, travel: Real) {
+        let balance = (2.0 * BUILD_COST_IN_LARGEST_RADII * self.max_radius * travel).sqrt();
+        // `max` then `min`: a NaN travel (a diverging run, which the state check
+        // stops) takes the smallest skin, never a NaN one.
+        self.list_skin = balance.max(self.skin / 6.0).min(self.skin);
+    }
+
+    /// The skin (m) of the last build ([`Self::choose_skin`]).
+    pub fn list_skin(&self) -> Real {
+        self.list_skin
+    }
+
+    /// Whether some particle moved more than half the last build's skin since the
+    /// build (positions in sorted order), or the particle count changed.
     pub fn is_stale(&self, positions: &[Vector]) -> bool {
         if positions.len() != self.built_at.len() {
             return true;
         }
-        let limit = 0.25 * self.skin * self.skin;
+        let limit = 0.25 * self.list_skin * self.list_skin;
         // Several stages ask at every step: in parallel (a yes or no does not depend on
         // the order of the test).
         any_particle(positions.len(), |i| {
@@ -687,13 +740,14 @@ impl CellGrid {
     ) {
         let n = positions.len();
         debug_assert_eq!(n, self.built_at.len(), "lists follow a build");
-        let radius = self.max_radius + self.skin;
-        let inner = self.inner_radius + self.skin;
-        let contact = self.contact_radius + self.skin;
+        let skin = self.list_skin;
+        let radius = self.max_radius + skin;
+        let inner = self.inner_radius + skin;
+        let contact = self.contact_radius + skin;
         let has_inner = self.inner_radius > 0.0;
         let contact_lists = self.contact_radius > 0.0;
         let (inner_squared, contact_squared) = (inner * inner, contact * contact);
-        let contact_list_reach = self.contact_list_reach() + self.skin;
+        let contact_list_reach = self.contact_list_reach() + skin;
         let mut lists = std::mem::take(&mut self.lists);
         lists
             .blocks
@@ -714,7 +768,7 @@ impl CellGrid {
                     let reach_squared = reach * reach;
                     // The cells were sorted from these very positions: no
                     // displacement margin.
-                    let (runs, rows) = self.disc_runs(xi, reach - 0.5 * self.skin);
+                    let (runs, rows) = self.disc_runs(xi, reach - 0.5 * skin);
                     let classify = |j: usize| {
                         let distance_squared = (positions[j] - xi).length_squared();
                         let kept = (j != i) & (distance_squared < reach_squared) & keeps(i, j);
@@ -871,7 +925,7 @@ impl CellGrid {
     /// The slot ranges of [`Self::scan_disc`], one per row: the first `rows` of them.
     #[inline(always)]
     fn disc_runs(&self, point: Vector, radius: Real) -> ([(u32, u32); MAX_ROWS], usize) {
-        let reach = radius + 0.5 * self.skin;
+        let reach = radius + 0.5 * self.list_skin;
         let rel = (point - self.origin) / self.cell_size;
         let reach_cells = reach / self.cell_size;
         // `as usize` truncates, which is the floor for the non-negative, and saturates
@@ -1011,6 +1065,47 @@ mod tests {
             );
         }
         pos[7] += Vector::new(0.6 * skin, 0.0);
+        assert!(grid.is_stale(&pos));
+    }
+
+    #[test]
+    fn the_chosen_skin_balances_builds_against_list_length_within_its_bounds() {
+        let (radius, skin) = (0.02, 0.004);
+        let mut grid = CellGrid::new(Vector::ZERO, Vector::splat(0.25), radius, skin);
+        // At rest, and at a NaN speed (a diverging run): the smallest skin.
+        grid.choose_skin(0.0);
+        assert_eq!(grid.list_skin(), skin / 6.0);
+        grid.choose_skin(1.0);
+        assert_eq!(grid.list_skin(), skin);
+        grid.choose_skin(Real::NAN);
+        assert_eq!(grid.list_skin(), skin / 6.0);
+        grid.choose_skin(1.0);
+        assert_eq!(grid.list_skin(), skin);
+        // In between, sqrt(2 λ travel), λ = 1.3 re_max: 2.6e-3 m at 0.13 mm per step.
+        let travel = 1.3e-4;
+        grid.choose_skin(travel);
+        let balance = (2.0 * BUILD_COST_IN_LARGEST_RADII * radius * travel).sqrt();
+        assert!((grid.list_skin() - balance).abs() < 1e-15 && balance < skin);
+    }
+
+    #[test]
+    fn lists_of_a_smaller_skin_stay_exact_within_half_of_it() {
+        let (radius, skin) = (0.02, 0.004);
+        let (mut grid, _) = sorted_cloud(radius, skin);
+        grid.choose_skin(0.0);
+        let small = grid.list_skin();
+        let mut pos = sorted(&mut grid, &cloud(2000, 0.25));
+        grid.build_lists(&pos, |_, _| true);
+        displace_within_half_the_skin(&mut pos, small);
+        assert!(!grid.is_stale(&pos));
+        for i in 0..pos.len() {
+            let listed: Vec<usize> = visited(&grid, &pos, i, radius)
+                .into_iter()
+                .map(|(j, ..)| j)
+                .collect();
+            assert_eq!(listed, naive_neighbors(&pos, i, radius));
+        }
+        pos[7] += Vector::new(0.6 * small, 0.0);
         assert!(grid.is_stale(&pos));
     }
 
