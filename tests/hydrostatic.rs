@@ -258,18 +258,19 @@ fn weight_above(
 /// up, read between −8.5 % and +2.8 % of the weight above it in seven runs; the
 /// single run that the test used to check read −0.4 % there, and −2.8 % at worst,
 /// within a 3 % that the median of the seven (−3.4 % at 0.14 m) was not. Averaged
-/// over nine probes across the band ([`PROFILE_ABSCISSAE_M`]) the spread is 3–5 %. One run says more about its bits than about the model; the median says what
-/// the model does.
+/// over nine probes across the band ([`PROFILE_ABSCISSAE_M`]) the spread is 3–5 %.
+/// One run says more about its bits than about the model; the median says what the
+/// model does.
 const ENSEMBLE: usize = 7;
 
 /// The corrected gradient removes eq. 11's few per cent at the bottom: the median of
 /// the ensemble ([`ENSEMBLE`]) within 3 % of `ρ g h` at the bottom probe (mean over
-/// 2–3 s, as above; measured −0.1 % at a5b5aaa and −1.6 % once each build chooses its skin
-/// (`CellGrid::choose_skin`), where eq. 11 reads −3.6 %). Through the depth it does not:
-/// against the weight of the water above them, the profile probes read from −1.0 %
-/// (−0.3 %) at 0.02 m to −4.9 % (−4.9 %) at 0.22 m (medians; eq. 11 reads 3–7 % below
-/// `ρ g (h − y)`), so every profile probe five or more spacings below the surface
-/// must be within 6 % of that weight. Every member's kinetic energy must decay.
+/// 2–3 s, as above; measured −0.1 % at a5b5aaa and −1.6 % once each build chooses
+/// its skin, `CellGrid::choose_skin`; eq. 11 reads −3.6 %). Through the depth it does
+/// not: against the weight of the water above them, the profile probes read from
+/// −1.0 % (with the chosen skin −0.3 %) at 0.02 m to −4.9 % (−4.9 %) at 0.22 m
+/// (medians; eq. 11 reads 3–7 % below `ρ g (h − y)`), so every profile probe five or
+/// more spacings below the surface must be within 6 % of that weight. Every member's kinetic energy must decay.
 #[test]
 fn still_tank_with_the_corrected_gradient_comes_within_3_percent_at_10_mm() {
     let spacing = 0.01;
