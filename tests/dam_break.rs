@@ -11,7 +11,10 @@
 
 mod common;
 
-use common::{repo_path, run_outputs, scene, scratch_dir, simulate, with_threads};
+use common::{
+    median_and_range, perturb_viscosity, repo_path, run_outputs, scene, scratch_dir, simulate,
+    with_threads,
+};
 use scour::study::{KOSHIZUKA_OKA_1996, koshizuka_oka};
 
 const COLUMN_WIDTH_M: f64 = 0.146;
@@ -47,13 +50,7 @@ fn surge_front_within_15_percent_of_koshizuka_oka_up_to_t_3() {
     let fronts: Vec<Vec<f64>> = (0..ENSEMBLE)
         .map(|k| {
             let mut source = scene("scenes/dam_break.ron");
-            let viscosity = source.scene.materials.water.kinematic_viscosity_m2_s;
-            source
-                .apply_overrides(&[format!(
-                    "materials.water.kinematic_viscosity_m2_s={}",
-                    viscosity * (1.0 + k as f64 * 1e-7)
-                )])
-                .unwrap();
+            perturb_viscosity(&mut source, k);
             let (_, series) = with_threads(2, || simulate(source, 0.3));
             data.iter()
                 .map(|(t_dimensionless, _)| {
@@ -68,14 +65,10 @@ fn surge_front_within_15_percent_of_koshizuka_oka_up_to_t_3() {
     println!("   T     Z exp   Z sim (median of {ENSEMBLE}; range)   gap of the median");
     let mut worst: f64 = 0.0;
     for (point, &(t_dimensionless, z_exp)) in data.iter().enumerate() {
-        let mut z: Vec<f64> = fronts.iter().map(|run| run[point]).collect();
-        z.sort_by(f64::total_cmp);
-        let median = z[ENSEMBLE / 2];
+        let (median, low, high) = median_and_range(fronts.iter().map(|run| run[point]).collect());
         let gap = (median - z_exp) / z_exp;
         println!(
-            "  {t_dimensionless:.3}  {z_exp:.3}  {median:.3} ({:.3}–{:.3})  {:+.1} %",
-            z[0],
-            z[ENSEMBLE - 1],
+            "  {t_dimensionless:.3}  {z_exp:.3}  {median:.3} ({low:.3}–{high:.3})  {:+.1} %",
             gap * 100.0
         );
         worst = worst.max(gap.abs());

@@ -15,7 +15,7 @@
 
 mod common;
 
-use common::{scene, simulate, with_threads};
+use common::{median_and_range, perturb_viscosity, scene, simulate, with_threads};
 use scour::scene::Probe;
 use scour_systems::components::{Phase, Position};
 
@@ -56,17 +56,13 @@ fn run_perturbed_tank(
     Vec<(f64, f64)>,
 ) {
     let mut source = scene("scenes/hydrostatic.ron");
-    let viscosity = source.scene.materials.water.kinematic_viscosity_m2_s;
     source
         .apply_overrides(&[
             format!("numerics.particle_spacing_m={spacing}"),
             format!("numerics.time_step_s={}", spacing * 1e-2),
-            format!(
-                "materials.water.kinematic_viscosity_m2_s={}",
-                viscosity * (1.0 + k as f64 * 1e-7)
-            ),
         ])
         .unwrap();
+    perturb_viscosity(&mut source, k);
     if let Some(section) = corrected_gradient {
         source
             .scene
@@ -270,7 +266,8 @@ const ENSEMBLE: usize = 7;
 /// not: against the weight of the water above them, the profile probes read from
 /// −1.0 % (with the chosen skin −0.3 %) at 0.02 m to −4.9 % (−4.9 %) at 0.22 m
 /// (medians; eq. 11 reads 3–7 % below `ρ g (h − y)`), so every profile probe five or
-/// more spacings below the surface must be within 6 % of that weight. Every member's kinetic energy must decay.
+/// more spacings below the surface must be within 6 % of that weight. Every member's
+/// kinetic energy must decay.
 #[test]
 fn still_tank_with_the_corrected_gradient_comes_within_3_percent_at_10_mm() {
     let spacing = 0.01;
@@ -295,16 +292,12 @@ fn still_tank_with_the_corrected_gradient_comes_within_3_percent_at_10_mm() {
             (bottom, ratios)
         })
         .collect();
-    let median = |mut values: Vec<f64>| {
-        values.sort_by(f64::total_cmp);
-        (values[ENSEMBLE / 2], values[0], values[ENSEMBLE - 1])
-    };
-    let (bottom, low, high) = median(members.iter().map(|(bottom, _)| *bottom).collect());
+    let (bottom, low, high) = median_and_range(members.iter().map(|(bottom, _)| *bottom).collect());
     println!("bottom probe, median of {ENSEMBLE}: {bottom:.1} Pa ({low:.1} to {high:.1} Pa)");
     assert_bottom_within(bottom, 0.03);
     println!("pressure against the weight above (median of {ENSEMBLE}; range):");
     for (probe, &y) in PROFILE_HEIGHTS_M.iter().enumerate() {
-        let (ratio, low, high) = median(members.iter().map(|(_, r)| r[probe]).collect());
+        let (ratio, low, high) = median_and_range(members.iter().map(|(_, r)| r[probe]).collect());
         let percent = |r: f64| (r - 1.0) * 100.0;
         println!(
             "  y = {y:.2}: {:+.1} % ({:+.1} to {:+.1} %)",

@@ -678,9 +678,9 @@ impl CellGrid {
     /// `P1 s + 2 B travel / s` is least at `s = sqrt(2 λ travel)`, `λ = B / P1`.
     /// On the dam break (40 k, 2 threads) a build cost 1.5 steps, and the step took
     /// 10 % more at a skin of 0.3 l0 than at 0.05 l0 (`P1 ≈ 0.4 P / l0`): `λ ≈ 4 l0`,
-    /// 1.3 times the Laplacian radius. In a flow at a particle Courant number of 0.02
-    /// that gives 0.35 l0, builds every 9 steps; from rest, the smallest skin,
-    /// whose pair passes were a tenth faster.
+    /// 1.3 times the Laplacian radius. In a flow at a particle Courant number of 0.01
+    /// that gives 0.28 l0, a build every 14 steps (the dam break's flow: a build every
+    /// 15); from rest, the smallest skin, whose pair passes were a tenth faster.
     pub fn choose_skin(&mut self, travel: Real) {
         let balance = (2.0 * BUILD_COST_IN_LARGEST_RADII * self.max_radius * travel).sqrt();
         // `max` then `min`: a NaN travel (a diverging run, which the state check

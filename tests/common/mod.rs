@@ -24,6 +24,29 @@ pub fn with_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T 
         .install(f)
 }
 
+/// Raises the kinematic viscosity of `source` by `k × 1e-7` of itself: a member of
+/// an ensemble whose runs differ in their bits, not in any physics one can see.
+pub fn perturb_viscosity(source: &mut SceneSource, k: usize) {
+    let viscosity = source.scene.materials.water.kinematic_viscosity_m2_s;
+    source
+        .apply_overrides(&[format!(
+            "materials.water.kinematic_viscosity_m2_s={}",
+            viscosity * (1.0 + k as f64 * 1e-7)
+        )])
+        .unwrap();
+}
+
+/// The median (the middle value, for an odd count), the least and the largest of
+/// `values`.
+pub fn median_and_range(mut values: Vec<f64>) -> (f64, f64, f64) {
+    values.sort_by(f64::total_cmp);
+    (
+        values[values.len() / 2],
+        values[0],
+        values[values.len() - 1],
+    )
+}
+
 /// Builds the simulation and steps it to `until_s`, failing on instability.
 pub fn simulate(source: SceneSource, until_s: f64) -> (Simulation, TimeSeries) {
     let mut simulation =
