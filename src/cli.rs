@@ -242,6 +242,12 @@ fn run_and_report(
                 1e6 * line.seconds / steps
             );
         }
+        match &summary.per_step_sync {
+            Some(system) => {
+                eprintln!("particle components written back and gathered every step, for {system}")
+            }
+            None => eprintln!("particle components written back at outputs only"),
+        }
         eprintln!("profile (wall time per system):");
         for line in summary.system_profile.iter().flatten() {
             eprintln!(

@@ -113,6 +113,10 @@ pub struct Summary {
     /// Wall time per system (`--profile`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub system_profile: Option<Vec<crate::profile::SystemProfile>>,
+    /// The system for whose sake the particle components were written back and
+    /// gathered at every step; `None` when they followed only at outputs
+    /// ([`scour_systems::particles::ComponentSync`]).
+    pub per_step_sync: Option<String>,
 }
 
 /// Appends the current metrics row to `DIR/metrics.csv` (header first).
@@ -121,12 +125,9 @@ fn write_metrics_row(simulation: &mut Simulation, directory: &Path) -> Result<()
     let header = metrics.columns().join(",");
     let row: Vec<String> = metrics.values().iter().map(|v| format!("{v}")).collect();
     let row = row.join(",") + "\n";
-    simulation.world_mut().resource_mut::<TextOutputs>().append(
-        directory,
-        "metrics.csv",
-        &header,
-        &row,
-    )
+    simulation
+        .resource_mut::<TextOutputs>()
+        .append(directory, "metrics.csv", &header, &row)
 }
 
 /// Shows progress on a terminal bar or as periodic plain lines.
@@ -387,6 +388,7 @@ fn run_loop(
             .then_some(simulation.steps() - session_first_step),
         profile: simulation.profile(),
         system_profile: simulation.system_profile(),
+        per_step_sync: simulation.per_step_sync().map(str::to_owned),
     };
     simulation.finish(RunOutcome {
         status: serde_json::to_value(status)?

@@ -15,7 +15,9 @@
 //! 9. [`Stage::BedRelease`] — sand leaving the bed;
 //! 10. [`Stage::Integrate`] — integration of the sand;
 //! 11. [`Stage::Check`] — stability checks;
-//! 12. [`Stage::Scatter`] — write the state back to the components.
+//! 12. [`Stage::Scatter`] — despawn the particles that the step removed, and write the
+//!     state back to the components where some system needs them every step
+//!     ([`scour_systems::particles::ComponentSync`]).
 //!
 //! After a step whose end is an output time, the observation schedule runs
 //! [`Stage::Measure`] (metrics, probes) and then [`Stage::Record`] (recorders).
@@ -30,7 +32,7 @@ use bevy_ecs::schedule::{LogLevel, ScheduleBuildSettings, ScheduleLabel, SingleT
 /// The sets of a step, in execution order. Plug-ins add their systems to one of them.
 #[derive(SystemSet, Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Stage {
-    /// Components → buffers.
+    /// Components → buffers (when they may differ), roles.
     Gather,
     /// Neighbour grid and cell sort.
     NeighborBuild,
@@ -52,7 +54,7 @@ pub enum Stage {
     Integrate,
     /// Stability checks.
     Check,
-    /// Buffers → components.
+    /// Buffers → components (when needed every step), removals.
     Scatter,
     /// Metrics and probes (output steps only).
     Measure,

@@ -18,7 +18,9 @@ use scour_systems::dem::{
 };
 use scour_systems::health::{Diagnosis, Instability};
 use scour_systems::neighbors::{NeighborGrid, refresh_neighbor_grid};
-use scour_systems::particles::ParticleBuffers;
+use scour_systems::particles::{
+    ComponentSync, ParticleBuffers, gather_particles, scatter_particles, sync_components,
+};
 use scour_systems::time_step::TimeStepControl;
 
 /// Why a simulation could not be built.
@@ -71,6 +73,8 @@ pub struct Simulation {
     finished: bool,
     source: SceneSource,
     initial_counts: [usize; 4],
+    /// The system for whose sake the particle components follow every step, if any.
+    per_step_sync: Option<String>,
 }
 
 impl Simulation {
@@ -157,6 +161,9 @@ impl Simulation {
                 return Err(BuildError::Schedule(e.to_string(schedule.graph(), &world)));
             }
         }
+        let per_step_sync =
+            system_accessing_particle_components(&world, [&step, &settle], &observe);
+        world.resource_mut::<ComponentSync>().every_step = per_step_sync.is_some();
         prepare.run(&mut world);
         Ok(Self {
             world,
@@ -168,6 +175,7 @@ impl Simulation {
             finished: false,
             source,
             initial_counts,
+            per_step_sync,
         })
     }
 
@@ -237,6 +245,7 @@ impl Simulation {
         for &entity in &entities {
             self.world.despawn(entity);
         }
+        self.world.resource_mut::<ComponentSync>().edited = true;
         if !entities.is_empty() {
             self.prepare.run(&mut self.world);
             self.initial_counts[Phase::Fluid as usize] -= entities.len();
@@ -256,6 +265,7 @@ impl Simulation {
         if std::mem::replace(&mut self.finished, true) {
             return;
         }
+        sync_components(&mut self.world);
         self.world.insert_resource(outcome);
         self.finish.run(&mut self.world);
     }
@@ -300,6 +310,7 @@ impl Simulation {
 
     /// Runs the measurements and recorders for the current state.
     pub fn observe(&mut self) -> &Metrics {
+        sync_components(&mut self.world);
         self.observe.run(&mut self.world);
         self.world.resource::<Metrics>()
     }
@@ -339,24 +350,64 @@ impl Simulation {
         self.world.resource::<ParticleBuffers>().len()
     }
 
-    /// The world, for inspection.
+    /// The world, for inspection. Its resources are current, the particle buffers
+    /// among them; its particle components are as of the last sync (observations,
+    /// [`Self::world_mut`], [`Self::sync_components`]; every step where
+    /// [`Self::per_step_sync`] names a system).
     pub fn world(&self) -> &World {
         &self.world
     }
 
-    /// The world, for plug-ins and tests that edit it between steps.
+    /// The world, with its particle components brought up to date, for plug-ins and
+    /// tests that edit it between steps: the next step gathers the components again.
     pub fn world_mut(&mut self) -> &mut World {
+        sync_components(&mut self.world);
+        self.world.resource_mut::<ComponentSync>().edited = true;
         &mut self.world
+    }
+
+    /// A resource of the world, to edit; the particle components stay as they are.
+    pub fn resource_mut<R: Resource<Mutability = bevy_ecs::component::Mutable>>(
+        &mut self,
+    ) -> Mut<'_, R> {
+        self.world.resource_mut::<R>()
+    }
+
+    /// Brings the particle components of [`Self::world`] up to date with the buffers.
+    pub fn sync_components(&mut self) {
+        sync_components(&mut self.world);
+    }
+
+    /// The first system of the step (or of the observations) that accesses particle
+    /// components, or may through deferred commands: for its sake the engine writes
+    /// them back and gathers them at every step. `None` when every system works on
+    /// the buffers, and the components follow only at syncs.
+    pub fn per_step_sync(&self) -> Option<&str> {
+        self.per_step_sync.as_deref()
+    }
+
+    /// Makes the particle components follow the buffers at every step, whatever the
+    /// systems access (the same numbers, more copies).
+    pub fn sync_every_step(&mut self) {
+        self.per_step_sync
+            .get_or_insert_with(|| "sync_every_step".into());
+        self.world.resource_mut::<ComponentSync>().every_step = true;
     }
 
     /// Saves the particles and the declared run state (see [`crate::checkpoint`]).
     pub fn snapshot(&mut self) -> anyhow::Result<crate::checkpoint::WorldSnapshot> {
+        sync_components(&mut self.world);
         crate::checkpoint::snapshot(&mut self.world)
     }
 
     /// Puts back a saved state: the next step continues the saved run bit for bit.
     pub fn restore(&mut self, snapshot: &crate::checkpoint::WorldSnapshot) -> anyhow::Result<()> {
-        crate::checkpoint::restore(&mut self.world, snapshot)
+        crate::checkpoint::restore(&mut self.world, snapshot)?;
+        let mut sync = self.world.resource_mut::<ComponentSync>();
+        // The components are the snapshot's, and the next gather copies them.
+        sync.behind = false;
+        sync.edited = true;
+        Ok(())
     }
 
     /// Times every stage from now on (see [`crate::profile`]).
@@ -501,6 +552,66 @@ const RESOURCE_ENTITY_SLOTS: usize = 256;
 /// used, which left up to 35 bytes per particle (at 40 k, 37 at 160 k). So the last
 /// particle is spawned first, at the top of the indices that the particles take:
 /// the metadata is then allocated once, exactly.
+/// The first system, other than the gather and the scatter, for whose sake the particle
+/// components must follow the buffers at every step ([`ComponentSync`]): one of
+/// `steps` that reads or writes a particle component, has exclusive access to the
+/// World, or has deferred commands (which may insert components); or one of
+/// `observations` that writes (the World is synced before they run, so that reads
+/// are current). `None` when the components may lag between syncs.
+fn system_accessing_particle_components(
+    world: &World,
+    steps: [&Schedule; 2],
+    observations: &Schedule,
+) -> Option<String> {
+    use bevy_ecs::component::ComponentId;
+    use bevy_ecs::system::SystemAccess;
+    use scour_systems::components::{BufferSlot, ParticleId, Position, Pressure};
+    let ids: Vec<ComponentId> = [
+        world.component_id::<Position>(),
+        world.component_id::<Velocity>(),
+        world.component_id::<Pressure>(),
+        world.component_id::<BedBound>(),
+        world.component_id::<Phase>(),
+        world.component_id::<BufferSlot>(),
+        world.component_id::<ParticleId>(),
+        world.component_id::<AngularVelocity>(),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    // The sync points that apply deferred commands are exclusive, but only apply
+    // those of systems that are judged by their own deferred flag.
+    let exempt = [
+        IntoSystem::into_system(gather_particles).system_type(),
+        IntoSystem::into_system(scatter_particles).system_type(),
+        std::any::TypeId::of::<bevy_ecs::schedule::ApplyDeferred>(),
+    ];
+    let needs = |schedule: &Schedule, reads_count: bool| {
+        schedule
+            .systems_with_access()
+            .expect("the schedules are initialised")
+            .map(|(_, system)| system)
+            .filter(|system| !exempt.contains(&system.system().system_type()))
+            .find(|system| {
+                let touches = match system.access() {
+                    SystemAccess::None => false,
+                    SystemAccess::Exclusive => true,
+                    SystemAccess::Shared(set) => {
+                        let access = set.combined_access();
+                        ids.iter()
+                            .any(|&id| access.has_write(id) || (reads_count && access.has_read(id)))
+                    }
+                };
+                touches || system.system().has_deferred()
+            })
+            .map(|system| system.system().name().to_string())
+    };
+    steps
+        .into_iter()
+        .find_map(|schedule| needs(schedule, true))
+        .or_else(|| needs(observations, false))
+}
+
 fn spawn_particles(world: &mut World, particles: &InitialParticles) {
     let all = &particles.particles;
     let first_grain = all

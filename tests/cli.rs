@@ -336,10 +336,11 @@ fn check_prints_counts_numbers_effects_and_ordered_systems() {
             "solve_pressure",
             "check_finite_state",
             "remove_escaped_particles",
-            "apply_deferred",
             "check_speed_bounds",
             "check_particle_placement",
-            "scatter_particles"
+            "scatter_particles",
+            // The scatter's despawns: no system of the step has deferred commands.
+            "apply_deferred"
         ]
     );
     assert!(

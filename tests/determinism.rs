@@ -57,3 +57,45 @@ fn verlet_lists_do_not_change_the_numbers() {
     });
     assert_eq!(hash, EXPECTED_HASH, "cell scan without lists: {hash:#018x}");
 }
+
+/// Where no system of the step touches the particle components, they follow the
+/// buffers only when the World is looked at: the same 2 000 steps, with an edit of
+/// the components half-way, give the same state to the bit as with the components
+/// written back and gathered at every step.
+#[test]
+fn syncing_the_components_only_when_observed_does_not_change_the_numbers() {
+    use scour_systems::components::{ParticleId, Velocity};
+    let run = |every_step: bool| {
+        with_threads(2, || {
+            let mut simulation =
+                Simulation::new(scene("scenes/dam_break.ron"), &Registry::default()).unwrap();
+            assert_eq!(
+                simulation.per_step_sync(),
+                None,
+                "no system of the dam break needs its components every step"
+            );
+            if every_step {
+                simulation.sync_every_step();
+            }
+            for step in 0..2000 {
+                if step == 1000 {
+                    // A kick between steps, as a researcher's script would give it.
+                    let world = simulation.world_mut();
+                    for (id, mut velocity) in world
+                        .query::<(&ParticleId, &mut Velocity)>()
+                        .iter_mut(world)
+                    {
+                        if id.0 % 97 == 0 {
+                            velocity.0.x += 0.01;
+                        }
+                    }
+                }
+                simulation.step();
+            }
+            state_hash(&mut simulation)
+        })
+    };
+    let (lazy, every_step) = (run(false), run(true));
+    assert_eq!(lazy, every_step, "{lazy:#018x} against {every_step:#018x}");
+    assert_ne!(lazy, EXPECTED_HASH, "the kick changed the state");
+}

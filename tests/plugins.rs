@@ -56,6 +56,78 @@ fn a_registered_plugin_runs_only_when_the_scene_names_it() {
     );
 }
 
+/// Reads the particle components in the step, and checks them against the buffers.
+struct ComponentReader;
+
+/// Positions (bit patterns) of the components and of the buffers that differed after
+/// the gather, over all steps.
+#[derive(Resource, Default)]
+struct StaleComponents(usize);
+
+fn compare_components(
+    positions: Query<&scour_systems::components::Position>,
+    particles: Res<ParticleBuffers>,
+    mut stale: ResMut<StaleComponents>,
+) {
+    let bits = |x: scour_systems::real::Vector| (x.x.to_bits(), x.y.to_bits());
+    let mut components: Vec<_> = positions.iter().map(|x| bits(x.0)).collect();
+    let mut buffers: Vec<_> = particles.position.iter().map(|&x| bits(x)).collect();
+    components.sort_unstable();
+    buffers.sort_unstable();
+    stale.0 += components
+        .iter()
+        .zip(&buffers)
+        .filter(|(a, b)| a != b)
+        .count();
+}
+
+impl Plugin for ComponentReader {
+    fn effect(&self) -> &'static str {
+        "component_reader"
+    }
+    fn summary(&self) -> &'static str {
+        "test: reads the particle components in the step"
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        builder.world.insert_resource(StaleComponents::default());
+        builder.add_systems(
+            Stage::Gather,
+            compare_components.after(scour_systems::particles::gather_particles),
+        );
+    }
+}
+
+/// A system of the step that reads particle components sees them current: for its
+/// sake the engine writes them back and gathers them at every step. A plug-in that
+/// works on the buffers alone (damping) leaves them to follow at outputs only.
+#[test]
+fn a_system_that_reads_components_in_the_step_sees_them_current() {
+    let mut registry = Registry::with_builtin_effects();
+    registry.register(ComponentReader);
+    registry.register(Damping(0.999));
+    let mut source = scene("scenes/dam_break.ron");
+    source.scene.effects.push("damping".into());
+    assert_eq!(
+        Simulation::new(source.clone(), &registry)
+            .unwrap()
+            .per_step_sync(),
+        None
+    );
+    source.scene.effects.push("component_reader".into());
+    let mut simulation = Simulation::new(source, &registry).unwrap();
+    assert!(
+        simulation
+            .per_step_sync()
+            .is_some_and(|system| system.ends_with("compare_components")),
+        "{:?}",
+        simulation.per_step_sync()
+    );
+    for _ in 0..50 {
+        simulation.step();
+    }
+    assert_eq!(simulation.world().resource::<StaleComponents>().0, 0);
+}
+
 /// A second writer of the particle buffers in the same stage, unordered.
 struct Conflicting;
 

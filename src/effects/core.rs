@@ -15,7 +15,9 @@ use scour_systems::emps::{self, EmpsParameters, ReferenceDensities};
 use scour_systems::health::{Instability, check_finite_state};
 use scour_systems::kernels::{GradientWeight, NumberDensityWeight};
 use scour_systems::neighbors::{CellGrid, NeighborGrid, update_neighbor_grid};
-use scour_systems::particles::{ParticleBuffers, gather_particles, scatter_particles};
+use scour_systems::particles::{
+    ComponentSync, ParticleBuffers, gather_particles, scatter_particles,
+};
 use scour_systems::real::Vector;
 
 /// The engine core: buffers, neighbour grid, the fluid predictor, the finiteness
@@ -90,6 +92,8 @@ impl Plugin for Core {
             bed_density_scale: 1.0,
             ..Default::default()
         });
+        // Every step until the simulation has seen what its systems access.
+        builder.world.insert_resource(ComponentSync::default());
         builder
             .world
             .insert_resource(NeighborGrid::new(grid).with_lists(n.neighbor_lists));

@@ -1,14 +1,26 @@
 //! The solver's structure-of-arrays copy of the particle entities.
 //!
-//! Once per step the engine gathers the components of every particle into these
-//! buffers, the models compute on the slices (in cell-sorted order, in parallel, each
-//! particle writing only its own slot), and the engine scatters the results back. The
-//! buffers are a cache of the `World`, never the other way round: a plug-in that edits
-//! a component between steps sees its edit taken into account.
+//! The engine gathers the components of every particle into these buffers, the models
+//! compute on the slices (in cell-sorted order, in parallel, each particle writing only
+//! its own slot), and the engine scatters the results back. The buffers are the live
+//! state of a step; the components are the state of the `World`, which the engine
+//! brings up to date ([`ComponentSync`]):
+//!
+//! - at every step, when some system of the step reads or writes particle components
+//!   (or may, through deferred commands): it then sees them current, and its edits are
+//!   taken into account at the next step;
+//! - otherwise, only when the `World` is observed or handed out (outputs, checkpoints,
+//!   the end of the run, [`sync_components`]), as physics engines write their bodies
+//!   back to the ECS once per frame and not per sub-step. A step whose systems work on
+//!   the buffers alone then copies nothing: the copies in and out were 8 % of the dam
+//!   break's step.
+//!
+//! Either way the numbers are the same to the bit: the copies are exact.
 
 use std::sync::atomic::AtomicBool;
 
 use bevy_ecs::prelude::*;
+use bevy_ecs::system::SystemState;
 use rayon::prelude::*;
 
 use crate::components::{BedBound, BufferSlot, ParticleId, Phase, Position, Pressure, Velocity};
@@ -103,6 +115,10 @@ pub struct ParticleBuffers {
     pub slot_remap: Option<Vec<u32>>,
     /// Set when the particle set changed and the slots must be rebuilt from the World.
     pub needs_regather: bool,
+    /// Entities that a system of this step removed ([`Self::remove_at_step_end`]):
+    /// despawned by the scatter.
+    #[serde(skip)]
+    pub pending_removal: Vec<Entity>,
     /// `n0/ns0` of eq. 8: number-density factor of bed-bound sand.
     pub bed_density_scale: Real,
     /// Whether bed-bound sand is a wall for the water (effect `bed_as_wall`).
@@ -121,6 +137,32 @@ pub fn fluid_role(phase: Phase, bed_bound: bool, bed_is_wall: bool) -> FluidRole
         (Phase::DummyWall, _) => FluidRole::Dummy,
         (Phase::Solid, true) => FluidRole::Wall,
         (Phase::Solid, false) => FluidRole::Ignored,
+    }
+}
+
+/// How far the particle components of the `World` follow the buffers (see the
+/// module's doc).
+#[derive(Resource, Clone, Debug, PartialEq, Eq)]
+pub struct ComponentSync {
+    /// Scatter and gather at every step: some system of the step or of the
+    /// observations accesses particle components, or may through deferred commands
+    /// ([`crate::particles`]). The safe default; the engine clears it when no system
+    /// needs it.
+    pub every_step: bool,
+    /// The components lag the buffers: the scatters since the last sync wrote nothing.
+    pub behind: bool,
+    /// The components were edited, or particles spawned or despawned, since the last
+    /// gather: the next gather copies them.
+    pub edited: bool,
+}
+
+impl Default for ComponentSync {
+    fn default() -> Self {
+        Self {
+            every_step: true,
+            behind: false,
+            edited: true,
+        }
     }
 }
 
@@ -154,17 +196,44 @@ pub type ScatterQuery<'w, 's> = Query<
 
 const TABLE_COMPONENTS: &str = "particle components are table components";
 
-/// System, first of the step: copies the particle components into their slots. When
-/// particles were spawned or despawned, rebuilds the slots from scratch (existing
+/// System, first of the step: copies the particle components into their slots, when
+/// they may differ from the buffers ([`ComponentSync`]), and derives each slot's role.
+/// When particles were spawned or despawned, rebuilds the slots from scratch (existing
 /// particles in their previous order, new ones by id) and forces a neighbour rebuild.
 pub fn gather_particles(
     mut particles: ResMut<ParticleBuffers>,
     mut neighbors: ResMut<NeighborGrid>,
-    mut query: GatherQuery,
+    mut sync: ResMut<ComponentSync>,
+    mut queries: ParamSet<(GatherQuery, ScatterQuery)>,
 ) {
     let p = &mut *particles;
     // Measured in the last step, and its slot may be void after a regather.
     p.nearest_neighbor = None;
+    if sync.every_step || sync.edited {
+        // Edits, spawns or despawns made while the components lagged: the others
+        // catch up first, so that the copy below reads the buffers' own state.
+        if sync.behind {
+            write_back(p, &mut queries.p1());
+        }
+        *sync = ComponentSync {
+            behind: false,
+            edited: false,
+            ..*sync
+        };
+        let query = &mut queries.p0();
+        if !copy_components(p, query) {
+            regather(p, query);
+            neighbors.force_rebuild = true;
+        }
+    }
+    // The lists of the water and the walls leave out the grains it ignores
+    // (`refresh_neighbor_grid`): one that re-joined the bed must be listed again.
+    neighbors.force_rebuild |= derive_roles(p);
+}
+
+/// Copies the components into the slots they name, after this step's re-sorts; false
+/// when the slots no longer match the buffers (particles spawned or despawned).
+fn copy_components(p: &mut ParticleBuffers, query: &mut GatherQuery) -> bool {
     let remap = p.slot_remap.take();
     let n = p.len();
     let mut seen = 0usize;
@@ -181,12 +250,8 @@ pub fn gather_particles(
         }
     }
     if !consistent || seen != n {
-        regather(p, &mut query);
-        neighbors.force_rebuild = true;
-        return;
+        return false;
     }
-    let bed_is_wall = p.bed_is_wall;
-    let mut seen_again = false;
     for (_, _, phases, beds, slots, positions, velocities) in
         query.contiguous_iter().expect(TABLE_COMPONENTS)
     {
@@ -196,17 +261,36 @@ pub fn gather_particles(
             p.velocity[s] = velocities[k].0;
             p.phase[s] = phases[k];
             p.bed_bound[s] = beds[k].0;
-            let role = fluid_role(phases[k], beds[k].0, bed_is_wall);
-            seen_again |= (p.role[s] == FluidRole::Ignored) & (role != FluidRole::Ignored);
-            p.role[s] = role;
-            p.wall_presence[s] = 1.0;
         }
     }
-    // The lists of the water and the walls leave out the grains it ignores
-    // (`refresh_neighbor_grid`): one that re-joined the bed must be listed again.
-    neighbors.force_rebuild |= seen_again;
-    p.acceleration.fill(Vector::ZERO);
+    true
 }
+
+/// Every slot's role from its phase and bed-bound flag, its full wall presence, and a
+/// zero acceleration; returns whether some grain that the water ignored is seen again.
+fn derive_roles(p: &mut ParticleBuffers) -> bool {
+    let bed_is_wall = p.bed_is_wall;
+    // A boolean or: the same whatever the split.
+    p.role
+        .par_iter_mut()
+        .with_min_len(DERIVE_CHUNK)
+        .zip(&mut p.wall_presence)
+        .zip(&mut p.acceleration)
+        .zip(&p.phase)
+        .zip(&p.bed_bound)
+        .map(|((((role, presence), acceleration), &phase), &bed)| {
+            let derived = fluid_role(phase, bed, bed_is_wall);
+            let seen_again = (*role == FluidRole::Ignored) & (derived != FluidRole::Ignored);
+            *role = derived;
+            *presence = 1.0;
+            *acceleration = Vector::ZERO;
+            seen_again
+        })
+        .reduce(|| false, |a, b| a | b)
+}
+
+/// Slots per task of [`derive_roles`]: a few instructions per slot.
+const DERIVE_CHUNK: usize = 2048;
 
 /// Rebuilds every slot from the World: particles that had a slot keep their relative
 /// order, new ones follow by id, so the layout never depends on table order.
@@ -226,7 +310,6 @@ fn regather(p: &mut ParticleBuffers, query: &mut GatherQuery) {
     });
     p.resize(n);
     p.entity.truncate(n);
-    let bed_is_wall = p.bed_is_wall;
     for (new_slot, &(_, _, entity)) in all.iter().enumerate() {
         let (_, id, phase, bed, mut slot, position, velocity) =
             query.get_mut(entity).expect("entity was just listed");
@@ -235,21 +318,57 @@ fn regather(p: &mut ParticleBuffers, query: &mut GatherQuery) {
         p.id[new_slot] = id.0;
         p.phase[new_slot] = *phase;
         p.bed_bound[new_slot] = bed.0;
-        p.role[new_slot] = fluid_role(*phase, bed.0, bed_is_wall);
-        p.wall_presence[new_slot] = 1.0;
         p.position[new_slot] = position.0;
         p.velocity[new_slot] = velocity.0;
     }
-    p.acceleration.fill(Vector::ZERO);
     p.slot_remap = None;
     p.needs_regather = false;
 }
 
-/// System, last of the step: writes the state (position, velocity, pressure, bed-bound
-/// flag) back to the components and moves each entity's slot along with this step's
-/// re-sorts.
-pub fn scatter_particles(mut particles: ResMut<ParticleBuffers>, mut query: ScatterQuery) {
+/// System, last of the step: despawns the particles that the step removed, and writes
+/// the state (position, velocity, pressure, bed-bound flag) back to the components
+/// when they must follow every step ([`ComponentSync`]); otherwise leaves them behind
+/// until the next sync.
+pub fn scatter_particles(
+    mut commands: Commands,
+    mut particles: ResMut<ParticleBuffers>,
+    mut sync: ResMut<ComponentSync>,
+    mut query: ScatterQuery,
+) {
     let p = &mut *particles;
+    if !p.pending_removal.is_empty() {
+        for entity in p.pending_removal.drain(..) {
+            commands.entity(entity).despawn();
+        }
+        sync.edited = true;
+    }
+    if sync.every_step || sync.edited {
+        write_back(p, &mut query);
+        sync.behind = false;
+    } else {
+        sync.behind = true;
+    }
+}
+
+/// Brings the particle components of `world` up to date with the buffers, if they lag.
+pub fn sync_components(world: &mut World) {
+    if !world
+        .get_resource::<ComponentSync>()
+        .is_some_and(|s| s.behind)
+    {
+        return;
+    }
+    let mut state = SystemState::<(ResMut<ParticleBuffers>, ScatterQuery)>::new(world);
+    let (mut particles, mut query) = state
+        .get_mut(world)
+        .expect("the buffers and the particle components exist");
+    write_back(&mut particles, &mut query);
+    world.resource_mut::<ComponentSync>().behind = false;
+}
+
+/// Writes position, velocity, pressure and bed-bound flag back to the components, and
+/// moves each entity's slot along with the re-sorts since the last write.
+fn write_back(p: &mut ParticleBuffers, query: &mut ScatterQuery) {
     let remap = p.slot_remap.take();
     for (mut slots, mut positions, mut velocities, mut pressures, mut beds) in
         query.contiguous_iter_mut().expect(TABLE_COMPONENTS)
@@ -265,7 +384,7 @@ pub fn scatter_particles(mut particles: ResMut<ParticleBuffers>, mut query: Scat
             .zip(beds.bypass_change_detection().par_chunks_mut(chunk))
             .for_each(|((((slots, positions), velocities), pressures), beds)| {
                 for k in 0..slots.len() {
-                    // Spawned during this step (inflow): the next gather places it.
+                    // Spawned since the last gather (inflow): the next gather places it.
                     if slots[k] == BufferSlot::UNASSIGNED {
                         continue;
                     }
@@ -351,6 +470,18 @@ impl ParticleBuffers {
                 }
             }
         }
+    }
+
+    /// Removes the particle in `slot` from the simulation at the end of the step (the
+    /// scatter despawns its entity; the buffers keep it until the next gather).
+    /// Returns false when it was already removed this step.
+    pub fn remove_at_step_end(&mut self, slot: usize) -> bool {
+        let entity = self.entity[slot];
+        let new = !self.pending_removal.contains(&entity);
+        if new {
+            self.pending_removal.push(entity);
+        }
+        new
     }
 
     /// Count of particles of `phase`.
@@ -440,6 +571,7 @@ mod tests {
             bed_is_wall: true,
             ..Default::default()
         });
+        world.insert_resource(ComponentSync::default());
         world.insert_resource(NeighborGrid::new(CellGrid::new(
             Vector::ZERO,
             Vector::splat(1.0),

@@ -5,7 +5,7 @@
 
 use bevy_ecs::prelude::*;
 
-use crate::components::{ParticleId, Phase};
+use crate::components::Phase;
 use crate::parallel::any_particle;
 use crate::particles::ParticleBuffers;
 use crate::real::Vector;
@@ -35,34 +35,30 @@ impl DomainExits {
     }
 }
 
-/// System, check stage (core): despawns the moving particles outside the domain and
+/// System, check stage (core): removes the moving particles outside the domain and
 /// counts them.
 pub fn remove_escaped_particles(
-    mut commands: Commands,
-    particles: Res<ParticleBuffers>,
+    mut particles: ResMut<ParticleBuffers>,
     mut exits: ResMut<DomainExits>,
-    present: Query<(), With<ParticleId>>,
 ) {
     let bounds = exits.clone();
-    let escaped = |i: usize| {
-        matches!(particles.phase[i], Phase::Fluid | Phase::Solid)
-            & bounds.is_outside(particles.position[i])
+    let escaped = |p: &ParticleBuffers, i: usize| {
+        matches!(p.phase[i], Phase::Fluid | Phase::Solid) & bounds.is_outside(p.position[i])
     };
-    // Escapes are rare: one parallel test, and the despawns only when there are some.
-    if !any_particle(particles.len(), escaped) {
+    // Escapes are rare: one parallel test, and the removals only when there are some.
+    if !any_particle(particles.len(), |i| escaped(&particles, i)) {
         return;
     }
     for i in 0..particles.len() {
-        if !escaped(i) {
+        if !escaped(&particles, i) {
             continue;
         }
         let phase = particles.phase[i];
         // The outfall (integrate stage) may have taken it already this step: count
-        // each particle once. (The buffers keep it until the next gather.)
-        if !present.contains(particles.entity[i]) {
+        // each particle once.
+        if !particles.remove_at_step_end(i) {
             continue;
         }
-        commands.entity(particles.entity[i]).despawn();
         match phase {
             Phase::Fluid => exits.fluid_total += 1,
             _ => exits.grains_total += 1,

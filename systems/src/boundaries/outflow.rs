@@ -30,19 +30,15 @@ impl Outflow {
     }
 }
 
-/// System, integrate stage: despawns the fluid particles and grains that have left.
-pub fn drain_outflow(
-    mut commands: Commands,
-    particles: Res<ParticleBuffers>,
-    mut outflow: ResMut<Outflow>,
-) {
+/// System, integrate stage: removes the fluid particles and grains that have left.
+pub fn drain_outflow(mut particles: ResMut<ParticleBuffers>, mut outflow: ResMut<Outflow>) {
     for i in 0..particles.len() {
         let phase = particles.phase[i];
         if !matches!(phase, Phase::Fluid | Phase::Solid) || !outflow.has_left(particles.position[i])
         {
             continue;
         }
-        commands.entity(particles.entity[i]).despawn();
+        particles.remove_at_step_end(i);
         if phase == Phase::Fluid {
             outflow.fluid_removed_total += 1;
         } else {

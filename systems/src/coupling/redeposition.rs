@@ -140,7 +140,6 @@ pub fn resting_grains(
 /// System, bed-release stage (after the release): re-binds the grains that have
 /// rested on the bed for the dwell time, and counts every grain's state changes.
 pub fn redeposit_grains(
-    mut commands: Commands,
     mut particles: ResMut<ParticleBuffers>,
     mut neighbors: ResMut<NeighborGrid>,
     mut dem: ResMut<DemState>,
@@ -206,7 +205,7 @@ pub fn redeposit_grains(
     }
     redeposition.redeposited_total += settled.len() as u64;
     for &j in &displaced {
-        commands.entity(particles.entity[j]).try_despawn();
+        particles.remove_at_step_end(j);
     }
     redeposition.displaced_total += displaced.len() as u64;
     for (grain, &slot) in dem.slot_of_grain.iter().enumerate() {

@@ -73,18 +73,18 @@ impl TrapParameters {
 #[derive(Resource, Default, Debug, Serialize, Deserialize)]
 pub struct TrappedGrains(pub u64);
 
-/// System, integration stage: despawns the grains inside the trap (the engine gathers
-/// the particles anew at the next step) and counts them.
+/// System, integration stage: removes the grains inside the trap (the engine despawns
+/// them at the end of the step and gathers the particles anew at the next) and counts
+/// them.
 pub fn trap_grains(
-    mut commands: Commands,
-    particles: Res<ParticleBuffers>,
+    mut particles: ResMut<ParticleBuffers>,
     trap: Res<TrapParameters>,
     mut trapped: ResMut<TrappedGrains>,
 ) {
     for i in 0..particles.len() {
         let x = particles.position[i];
         if particles.phase[i] == Phase::Solid && trap.contains(x.x, x.y) {
-            commands.entity(particles.entity[i]).despawn();
+            particles.remove_at_step_end(i);
             trapped.0 += 1;
         }
     }
