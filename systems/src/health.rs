@@ -288,7 +288,30 @@ pub fn check_particle_placement(
     if instability.0.is_some() {
         return;
     }
-    refresh_neighbor_grid(&mut particles, &mut neighbors);
+    // The cost is the cell scan, whatever the radius: search out to l0 so that the
+    // metrics show the margin.
+    let radius = limits
+        .spacing
+        .max(limits.min_pair_distance)
+        .min(neighbors.grid.max_radius());
+    let cluster = if let Some(nearest) = particles.nearest_neighbor {
+        // The number-density pass of this step measured every fluid particle's
+        // nearest neighbour (at r*, where the singular weight acts): no scan needed.
+        closest_measured_pair(nearest, radius)
+    } else {
+        // No density pass this step (a scene without water pressure), or no water,
+        // where the scan finds no pair either. Only this path needs the grid: the
+        // staleness test is a pass over every particle, which the next step's
+        // neighbour build makes anyway.
+        refresh_neighbor_grid(&mut particles, &mut neighbors);
+        closest_fluid_pair(
+            &neighbors.grid,
+            &particles.position,
+            &particles.role,
+            &particles.wall_presence,
+            radius,
+        )
+    };
     let p = &*particles;
     let penetration = deepest_wall_penetration(
         &p.position,
@@ -297,27 +320,6 @@ pub fn check_particle_placement(
         limits.wall_thickness,
         Some(&walls.band),
     );
-    // The cost is the cell scan, whatever the radius: search out to l0 so that the
-    // metrics show the margin.
-    let radius = limits
-        .spacing
-        .max(limits.min_pair_distance)
-        .min(neighbors.grid.max_radius());
-    let cluster = if let Some(nearest) = p.nearest_neighbor {
-        // The number-density pass of this step measured every fluid particle's
-        // nearest neighbour (at r*, where the singular weight acts): no scan needed.
-        closest_measured_pair(nearest, radius)
-    } else {
-        // No density pass this step (a scene without water pressure), or no water,
-        // where the scan finds no pair either.
-        closest_fluid_pair(
-            &neighbors.grid,
-            &p.position,
-            &p.role,
-            &p.wall_presence,
-            radius,
-        )
-    };
     *margins = PlacementMargins {
         max_wall_penetration: penetration.map_or(0.0, |(_, d)| d),
         min_pair_distance: cluster.map_or(radius, |(_, r)| r),
