@@ -18,7 +18,7 @@
 //! | `outflow` | `drain_outflow` | integrate |
 //! | `scour_metrics` | `measure_scour`, `write_bed_profile` (see [`crate::scour_outputs`]) | measure, record |
 //! | `recorder` | `record_frame`, `finish_recording` (see [`crate::recorder`]) | record, finish |
-//! | `dem_contacts` | `gather_spin`, `step_sand` (eqs. 3–4, 13–15), `scatter_spin`, `measure_sand` | gather, DEM contacts, scatter, measure |
+//! | `dem_contacts` | `step_sand` (eqs. 3–4, 13–15), `measure_sand` | DEM contacts, measure |
 
 mod boundaries;
 mod core;

@@ -15,8 +15,7 @@ use scour_systems::dem::linear_spring_dashpot::{
     no_pull_restitution, stiffness_for_duration,
 };
 use scour_systems::dem::{
-    DemState, NO_SLOT, SandProperties, damping_ratio_of, gather_spin, grain_energies, scatter_spin,
-    step_sand, wall_segments,
+    DemState, NO_SLOT, SandProperties, damping_ratio_of, grain_energies, step_sand, wall_segments,
 };
 use scour_systems::gravity::Gravity;
 use scour_systems::neighbors::NeighborGrid;
@@ -197,18 +196,14 @@ impl Plugin for DemContactsEffect {
             builder.add_metric(column);
         }
         builder
-            .add_systems(Stage::Gather, gather_spin.after(gather_particles))
             .add_systems(Stage::DemContacts, step_sand)
-            .add_systems(Stage::Scatter, scatter_spin.after(scatter_particles))
             .add_systems(Stage::Measure, measure_sand)
             .add_settle_systems(
                 (
                     gather_particles,
-                    gather_spin,
                     update_neighbor_grid,
                     step_sand,
                     scatter_particles,
-                    scatter_spin,
                 )
                     .chain(),
             );

@@ -32,6 +32,11 @@ pub struct ParticleId(pub u32);
 #[derive(Component, Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct BedBound(pub bool);
 
+/// Angular velocity of a grain about the axis normal to the plane (rad/s,
+/// counter-clockwise positive). Grains only: the other particles do not spin.
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct AngularVelocity(pub Real);
+
 /// Index of the particle in the cell-sorted buffers; [`BufferSlot::UNASSIGNED`] for a
 /// particle that has not been gathered yet (just spawned).
 #[derive(Component, Clone, Copy, Debug, PartialEq, Eq)]

@@ -23,7 +23,10 @@ use bevy_ecs::prelude::*;
 use bevy_ecs::system::SystemState;
 use rayon::prelude::*;
 
-use crate::components::{BedBound, BufferSlot, ParticleId, Phase, Position, Pressure, Velocity};
+use crate::components::{
+    AngularVelocity, BedBound, BufferSlot, ParticleBundle, ParticleId, Phase, Position, Pressure,
+    Velocity,
+};
 use crate::emps::number_density::Nearest;
 use crate::neighbors::NeighborGrid;
 use crate::parallel::MIN_PARTICLES_PER_TASK;
@@ -119,6 +122,10 @@ pub struct ParticleBuffers {
     /// despawned by the scatter.
     #[serde(skip)]
     pub pending_removal: Vec<Entity>,
+    /// Particles that a system of this step added ([`Self::spawn_at_step_end`]):
+    /// spawned by the scatter, gathered at the next step.
+    #[serde(skip)]
+    pub pending_spawn: Vec<ParticleBundle>,
     /// `n0/ns0` of eq. 8: number-density factor of bed-bound sand.
     pub bed_density_scale: Real,
     /// Whether bed-bound sand is a wall for the water (effect `bed_as_wall`).
@@ -181,6 +188,9 @@ pub type GatherQuery<'w, 's> = Query<
     ),
 >;
 
+/// The grains' spin, which the gather and the scatter copy along with the rest.
+pub type SpinQuery<'w, 's> = Query<'w, 's, (&'static BufferSlot, &'static mut AngularVelocity)>;
+
 /// Components that the scatter writes.
 pub type ScatterQuery<'w, 's> = Query<
     'w,
@@ -204,7 +214,7 @@ pub fn gather_particles(
     mut particles: ResMut<ParticleBuffers>,
     mut neighbors: ResMut<NeighborGrid>,
     mut sync: ResMut<ComponentSync>,
-    mut queries: ParamSet<(GatherQuery, ScatterQuery)>,
+    mut queries: ParamSet<(GatherQuery, ScatterQuery, SpinQuery)>,
 ) {
     let p = &mut *particles;
     // Measured in the last step, and its slot may be void after a regather.
@@ -214,6 +224,7 @@ pub fn gather_particles(
         // catch up first, so that the copy below reads the buffers' own state.
         if sync.behind {
             write_back(p, &mut queries.p1());
+            write_back_spin(p, &mut queries.p2());
         }
         *sync = ComponentSync {
             behind: false,
@@ -224,6 +235,9 @@ pub fn gather_particles(
         if !copy_components(p, query) {
             regather(p, query);
             neighbors.force_rebuild = true;
+        }
+        for (slot, spin) in &queries.p2() {
+            p.angular_velocity[slot.0 as usize] = spin.0;
         }
     }
     // The lists of the water and the walls leave out the grains it ignores
@@ -333,9 +347,13 @@ pub fn scatter_particles(
     mut commands: Commands,
     mut particles: ResMut<ParticleBuffers>,
     mut sync: ResMut<ComponentSync>,
-    mut query: ScatterQuery,
+    mut queries: ParamSet<(ScatterQuery, SpinQuery)>,
 ) {
     let p = &mut *particles;
+    if !p.pending_spawn.is_empty() {
+        commands.spawn_batch(std::mem::take(&mut p.pending_spawn));
+        sync.edited = true;
+    }
     if !p.pending_removal.is_empty() {
         for entity in p.pending_removal.drain(..) {
             commands.entity(entity).despawn();
@@ -343,7 +361,8 @@ pub fn scatter_particles(
         sync.edited = true;
     }
     if sync.every_step || sync.edited {
-        write_back(p, &mut query);
+        write_back(p, &mut queries.p0());
+        write_back_spin(p, &mut queries.p1());
         sync.behind = false;
     } else {
         sync.behind = true;
@@ -358,11 +377,13 @@ pub fn sync_components(world: &mut World) {
     {
         return;
     }
-    let mut state = SystemState::<(ResMut<ParticleBuffers>, ScatterQuery)>::new(world);
-    let (mut particles, mut query) = state
+    let mut state =
+        SystemState::<(ResMut<ParticleBuffers>, ParamSet<(ScatterQuery, SpinQuery)>)>::new(world);
+    let (mut particles, mut queries) = state
         .get_mut(world)
         .expect("the buffers and the particle components exist");
-    write_back(&mut particles, &mut query);
+    write_back(&mut particles, &mut queries.p0());
+    write_back_spin(&particles, &mut queries.p1());
     world.resource_mut::<ComponentSync>().behind = false;
 }
 
@@ -398,6 +419,15 @@ fn write_back(p: &mut ParticleBuffers, query: &mut ScatterQuery) {
                     beds[k].0 = p.bed_bound[s];
                 }
             });
+    }
+}
+
+/// Writes the grains' spin back, after [`write_back`] has moved their slots.
+fn write_back_spin(p: &ParticleBuffers, spins: &mut SpinQuery) {
+    for (slot, mut spin) in spins {
+        if *slot != BufferSlot::UNASSIGNED {
+            spin.bypass_change_detection().0 = p.angular_velocity[slot.0 as usize];
+        }
     }
 }
 
@@ -482,6 +512,12 @@ impl ParticleBuffers {
             self.pending_removal.push(entity);
         }
         new
+    }
+
+    /// Adds `particle` to the simulation at the end of the step (the scatter spawns
+    /// it; the next gather gives it a slot).
+    pub fn spawn_at_step_end(&mut self, particle: ParticleBundle) {
+        self.pending_spawn.push(particle);
     }
 
     /// Count of particles of `phase`.

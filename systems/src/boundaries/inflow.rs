@@ -75,7 +75,6 @@ pub fn drive_buffer(particles: &mut ParticleBuffers, inflow: &Inflow) {
 
 /// System, integrate stage: drives the buffer strip and emits the columns that are due.
 pub fn feed_inflow(
-    mut commands: Commands,
     mut particles: ResMut<ParticleBuffers>,
     mut inflow: ResMut<Inflow>,
     mut ids: ResMut<ParticleIds>,
@@ -89,17 +88,13 @@ pub fn feed_inflow(
         let x = inflow.x + inflow.travelled;
         let first = ids.take(inflow.rows.len() as u32);
         let velocity = Velocity(Vector::new(inflow.velocity, 0.0));
-        let column: Vec<ParticleBundle> = inflow
-            .rows
-            .iter()
-            .enumerate()
-            .map(|(k, &y)| ParticleBundle {
+        for (k, &y) in inflow.rows.iter().enumerate() {
+            particles.spawn_at_step_end(ParticleBundle {
                 velocity,
                 ..ParticleBundle::at_rest(first + k as u32, Phase::Fluid, Vector::new(x, y))
-            })
-            .collect();
-        inflow.emitted_total += column.len() as u64;
-        commands.spawn_batch(column);
+            });
+        }
+        inflow.emitted_total += inflow.rows.len() as u64;
     }
 }
 

@@ -24,7 +24,7 @@ use bevy_ecs::prelude::*;
 use rayon::prelude::*;
 
 use crate::clock::StepClock;
-use crate::components::{BufferSlot, Phase};
+use crate::components::Phase;
 use crate::geometry::{SegmentCells, cross, distance_to_segment};
 use crate::gravity::Gravity;
 use crate::neighbors::{NeighborGrid, refresh_neighbor_grid};
@@ -33,12 +33,7 @@ use crate::particles::ParticleBuffers;
 use crate::real::{Real, Vector};
 use linear_spring_dashpot::{ContactConstants, contact_force};
 
-/// Angular velocity of a grain about the axis normal to the plane (rad/s,
-/// counter-clockwise positive).
-#[derive(
-    Component, Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize,
-)]
-pub struct AngularVelocity(pub Real);
+pub use crate::components::AngularVelocity;
 
 /// Most contacts a grain keeps at once: six equal neighbours in a packed plane, plus
 /// walls, with room to spare.
@@ -532,26 +527,6 @@ pub fn step_sand(
             dt,
             &mut particles,
         );
-    }
-}
-
-/// Components that the spin gather and scatter touch.
-pub type SpinQuery<'w, 's> = Query<'w, 's, (&'static BufferSlot, &'static mut AngularVelocity)>;
-
-/// System, after the particle gather: copies the grains' angular velocities.
-pub fn gather_spin(
-    mut particles: ResMut<ParticleBuffers>,
-    query: Query<(&BufferSlot, &AngularVelocity)>,
-) {
-    for (slot, spin) in &query {
-        particles.angular_velocity[slot.0 as usize] = spin.0;
-    }
-}
-
-/// System, after the particle scatter: writes the grains' angular velocities back.
-pub fn scatter_spin(particles: Res<ParticleBuffers>, mut query: SpinQuery) {
-    for (slot, mut spin) in &mut query {
-        spin.bypass_change_detection().0 = particles.angular_velocity[slot.0 as usize];
     }
 }
 
