@@ -37,7 +37,7 @@ pub struct NumberDensityWeight {
 
 impl NumberDensityWeight {
     /// [`Weight::weight_of_squared`] in place over a block of squared distances
-    /// (m², each below `re²`), in single precision ([`in_single_precision`]): the
+    /// (m², each below `re²`), in single precision (`in_single_precision`): the
     /// form of the viscosity's pass (eq. 12).
     #[inline(always)]
     pub fn single_precision_weights_of_squared(&self, block: &mut [Real]) {
@@ -107,7 +107,7 @@ pub fn in_bulk(kernel: impl Fn(Real) -> Real) -> impl Fn(&mut [Real]) {
 }
 
 /// Relative accuracy of the viscosity's weights, which are single precision
-/// ([`in_single_precision`]): what their sums match the double-precision
+/// (`in_single_precision`): what their sums match the double-precision
 /// definition to.
 pub const PAIR_WEIGHT_TOLERANCE: Real = 1e-6;
 

@@ -715,7 +715,7 @@ impl CellGrid {
     /// arithmetic, was most of a pair pass (a density pass on a 40 k lattice: 100 ns
     /// per particle scanning, 37 from a list). With an inner radius, the same scan
     /// also fills each particle's inner list. The lists cost 2 bytes per entry of the
-    /// full list and 1 per entry of the inner one ([`ListBlock`]): about 36 entries
+    /// full list and 1 per entry of the inner one (`ListBlock`): about 36 entries
     /// per particle at the Laplacian radius, 18 at the density radius.
     ///
     /// Particle `i`'s lists hold only the slots `j` for which `keeps(i, j)`: the

@@ -3,7 +3,7 @@
 //!
 //! | module | model | equations |
 //! |---|---|---|
-//! | [`reference`] | reference densities `n0`, `ng0`, `λ0` of a square lattice | 6, 11, 12 |
+//! | [`reference`](mod@reference) | reference densities `n0`, `ng0`, `λ0` of a square lattice | 6, 11, 12 |
 //! | [`number_density`] | particle number density with the solid scaling | 5, 6, 8 |
 //! | [`oochi2010_pressure`] | weakly compressible pressure and its gradient | 9, 10, 11 |
 //! | [`khayyer_gotoh2011_gradient`] | corrected pressure gradient (optional effect) | 11 with the corrective matrix |
