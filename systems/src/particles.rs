@@ -152,9 +152,8 @@ pub fn fluid_role(phase: Phase, bed_bound: bool, bed_is_wall: bool) -> FluidRole
 #[derive(Resource, Clone, Debug, PartialEq, Eq)]
 pub struct ComponentSync {
     /// Scatter and gather at every step: some system of the step or of the
-    /// observations accesses particle components, or may through deferred commands
-    /// ([`crate::particles`]). The safe default; the engine clears it when no system
-    /// needs it.
+    /// observations accesses particle components, or may through deferred commands.
+    /// The safe default; the engine clears it when no system needs it.
     pub every_step: bool,
     /// The components lag the buffers: the scatters since the last sync wrote nothing.
     pub behind: bool,
