@@ -8,8 +8,10 @@
 //! resources, metrics columns and systems to the named [`Stage`]s of the schedule.
 //!
 //! A system of the step works on the cell-sorted
-//! [`ParticleBuffers`](scour_systems::particles::ParticleBuffers), and removes particles
-//! with [`ParticleBuffers::remove_at_step_end`](scour_systems::particles::ParticleBuffers::remove_at_step_end).
+//! [`ParticleBuffers`](scour_systems::particles::ParticleBuffers), adds particles with
+//! [`ParticleBuffers::spawn_at_step_end`](scour_systems::particles::ParticleBuffers::spawn_at_step_end)
+//! and removes them with
+//! [`ParticleBuffers::remove_at_step_end`](scour_systems::particles::ParticleBuffers::remove_at_step_end).
 //! One that queries particle components, or has `Commands`, is served too: the engine
 //! then writes the components back and gathers them at every step, so that it sees
 //! them current and its edits count ([`scour_systems::particles::ComponentSync`]);
