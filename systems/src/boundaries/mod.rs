@@ -1,6 +1,8 @@
 //! Open boundaries of the channel: the inflow that feeds the weir and the free
 //! outfall at the downstream end. Particles are created and removed as entities
-//! (through `Commands`), and counted, so that the water balance closes exactly:
+//! (queued in the buffers, [`crate::particles::ParticleBuffers::spawn_at_step_end`]
+//! and [`crate::particles::ParticleBuffers::remove_at_step_end`], which the scatter
+//! applies), and counted, so that the water balance closes exactly:
 //! emitted = removed + present − initial. The domain edge ([`domain`]) removes and
 //! counts what leaves elsewhere.
 
