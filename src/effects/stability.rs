@@ -43,7 +43,12 @@ impl Plugin for StabilityMonitorEffect {
             .map(|w| w.points.iter().map(|&p| vector(p)).collect())
             .collect();
         let wall_thickness = (n.wall_layers + n.dummy_layers) as f64 * l0;
-        let band = WallBand::new(&lines, wall_thickness);
+        // The particles farther than this from the band at a neighbour build are not
+        // measured until one moves that far: the builds come when one has moved half
+        // the skin, and the headroom of a spacing covers the corrector's move after
+        // the last staleness test.
+        let travel = (1.0 + n.neighbor_skin_factor) * l0;
+        let band = WallBand::new(&lines, wall_thickness, travel);
         builder.world.insert_resource(WallLines { lines, band });
         // Until the first check: nothing inside a wall, no pair within the search.
         builder.world.insert_resource(PlacementMargins {

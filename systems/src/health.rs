@@ -18,7 +18,8 @@ use crate::clock::StepClock;
 use crate::components::Phase;
 use crate::emps::number_density::Nearest;
 use crate::geometry::{
-    SegmentCells, cross, signed_distance_to_polyline_within, signed_distance_to_segments_within,
+    SegmentCells, cross, distance_to_segment, signed_distance_to_polyline_within,
+    signed_distance_to_segments_within,
 };
 use crate::neighbors::{CellGrid, NeighborGrid, refresh_neighbor_grid};
 use crate::parallel::arg_max;
@@ -108,18 +109,33 @@ pub struct WallLines {
 /// segments (in weir Case 2 the bed's grains lie along the floor, and the
 /// bounding-box tests of all eight segments cost more than the nearest one's
 /// distance). Built once; walls do not move.
+///
+/// Also the particles that may come within the band after moving a given `travel`
+/// ([`Self::may_reach`]): those the check measures while no particle has moved that
+/// far since the neighbour grid's last build ([`BandCandidates`]).
 #[derive(Clone, Debug, Default)]
 pub struct WallBand {
     cells: SegmentCells,
     /// (wall line, segment `k` from its vertex `k` to `k + 1`) of each segment of
     /// `cells`, ascending.
     segments: Vec<(u32, u32)>,
+    /// Cells within `band + travel` of a wall line, with the segments within that
+    /// distance of them.
+    reach_cells: SegmentCells,
+    /// Every segment's ends (m), in the order of `segments`.
+    ends: Vec<(Vector, Vector)>,
+    /// Thickness of the band (m).
+    band: Real,
+    /// How far (m) a particle may move and still be known to be out of the band
+    /// ([`Self::may_reach`]).
+    travel: Real,
 }
 
 impl WallBand {
     /// Cells of side about `2 band` (m) whose centre lies within `band` plus half a
-    /// cell diagonal of a wall line, with the segments within `2 band` of them.
-    pub fn new(walls: &[Vec<Vector>], band: Real) -> Self {
+    /// cell diagonal of a wall line, with the segments within `2 band` of them; and
+    /// cells that find the points within `band + travel` (m) of a line.
+    pub fn new(walls: &[Vec<Vector>], band: Real, travel: Real) -> Self {
         let mut ends = Vec::new();
         let mut segments = Vec::new();
         for (w, line) in walls.iter().enumerate() {
@@ -136,7 +152,19 @@ impl WallBand {
             // The distance to a line is its closest segment's.
             (0..ends.len()).any(|k| distance_of(k) <= band + half_diagonal)
         });
-        Self { cells, segments }
+        let reach = band + travel;
+        let reach_half_diagonal = reach * std::f64::consts::FRAC_1_SQRT_2;
+        let reach_cells = SegmentCells::new(&ends, reach, reach, |distance_of| {
+            (0..ends.len()).any(|k| distance_of(k) <= reach + reach_half_diagonal)
+        });
+        Self {
+            cells,
+            segments,
+            reach_cells,
+            ends,
+            band,
+            travel,
+        }
     }
 
     /// The segments that come within twice the band of a particle at `p`, ascending,
@@ -160,6 +188,58 @@ impl WallBand {
     pub fn may_contain(&self, p: Vector) -> bool {
         !self.cells.near(p).is_empty()
     }
+
+    /// How far (m) a particle may move from a point where [`Self::may_reach`] is false
+    /// and still lie outside the band.
+    pub fn travel(&self) -> Real {
+        self.travel
+    }
+
+    /// Whether a particle at `p` lies within `band + travel` of some wall line: false
+    /// where no point within `travel` of `p` lies within the band. The margin covers
+    /// the rounding of the distances, here and in the check's own tests.
+    pub fn may_reach(&self, p: Vector) -> bool {
+        let limit = (self.band + self.travel) * (1.0 + 1e-9);
+        self.reach_cells.near(p).iter().any(|&k| {
+            let (a, b) = self.ends[k as usize];
+            distance_to_segment(p, a, b) <= limit
+        })
+    }
+}
+
+/// The slots that the penetration check measures: those that lay within the band's
+/// travel of the band at the neighbour grid's last build ([`WallBand::may_reach`]),
+/// ascending. While no particle has moved farther than the travel since that build,
+/// every other particle lies outside the band, where a particle is behind no wall
+/// line within the band's depth: in the dam break they are a quarter of the
+/// particles, and the check's cost was the band's lookup for every one. Chosen anew
+/// after each build; a particle that moved farther makes the check measure every one.
+#[derive(Clone, Debug, Default)]
+pub struct BandCandidates {
+    /// The build they were chosen at ([`CellGrid::build_id`]); 0 for none.
+    build_id: u64,
+    slots: Vec<u32>,
+}
+
+impl BandCandidates {
+    /// The candidates at `position` (sorted order, the grid's), chosen anew if the grid
+    /// was built since; `None` where some particle moved farther than the band's travel
+    /// since that build, or the grid does not hold the current particles.
+    pub fn at(&mut self, grid: &CellGrid, position: &[Vector], band: &WallBand) -> Option<&[u32]> {
+        let at_build = grid.positions_at_build();
+        if at_build.len() != position.len() || grid.moved_farther_than(position, band.travel()) {
+            return None;
+        }
+        if self.build_id != grid.build_id() {
+            self.slots.clear();
+            self.slots.extend(
+                (0..at_build.len() as u32)
+                    .filter(|&i| band.may_reach(at_build[i as usize].as_dvec2())),
+            );
+            self.build_id = grid.build_id();
+        }
+        Some(&self.slots)
+    }
 }
 
 /// How close the state came to the placement criteria at the last check.
@@ -182,49 +262,84 @@ pub fn deepest_wall_penetration(
     band: Real,
     near_walls: Option<&WallBand>,
 ) -> Option<(usize, Real)> {
-    let depth_behind = |d: Real| if d <= band { d } else { 0.0 };
-    let depth = |i: usize| {
-        if !matches!(phase[i], Phase::Fluid | Phase::Solid) {
-            return 0.0;
-        }
-        let p = position[i];
-        match near_walls {
-            // A wall line with no segment within the limit gives the limit, no depth.
-            Some(band_cells) => band_cells
-                .segments_near(p)
-                .chunk_by(|&a, &b| band_cells.segment(a).0 == band_cells.segment(b).0)
-                .map(|line| {
-                    let wall = &walls[band_cells.segment(line[0]).0];
-                    let segments = line.iter().map(|&k| band_cells.segment(k).1);
-                    // The side is that of the closest feature, a segment or the vertex
-                    // of two: in front of every line near it (most of the water, most
-                    // of the bed), a particle is behind none (no roots or divisions).
-                    // The margin leaves the points on a line, rounding either way, to
-                    // the exact test.
-                    let margin = 1e-9 * band;
-                    let in_front = |k: usize| {
-                        let ab = wall[k + 1] - wall[k];
-                        let ahead = cross(ab, p - wall[k]);
-                        ahead > 0.0 && ahead * ahead > margin * margin * ab.length_squared()
-                    };
-                    if segments.clone().all(in_front) {
-                        return 0.0;
-                    }
-                    depth_behind(-signed_distance_to_segments_within(
-                        wall,
-                        segments,
-                        p,
-                        2.0 * band,
-                    ))
-                })
-                .fold(0.0, Real::max),
-            None => walls
-                .iter()
-                .map(|wall| depth_behind(-signed_distance_to_polyline_within(wall, p, 2.0 * band)))
-                .fold(0.0, Real::max),
-        }
-    };
+    let depth = |i: usize| penetration_depth(position[i], phase[i], walls, band, near_walls);
     arg_max(position.len(), depth).filter(|&(_, d)| d > 0.0)
+}
+
+/// [`deepest_wall_penetration`] among `slots` (ascending): the same answer where the
+/// other particles lie outside the band.
+pub fn deepest_wall_penetration_among(
+    slots: &[u32],
+    position: &[Vector],
+    phase: &[Phase],
+    walls: &[Vec<Vector>],
+    near_walls: &WallBand,
+) -> Option<(usize, Real)> {
+    let depth = |k: usize| {
+        let i = slots[k] as usize;
+        penetration_depth(
+            position[i],
+            phase[i],
+            walls,
+            near_walls.band,
+            Some(near_walls),
+        )
+    };
+    // The lowest of the slots on ties, as over all of them.
+    arg_max(slots.len(), depth)
+        .filter(|&(_, d)| d > 0.0)
+        .map(|(k, d)| (slots[k] as usize, d))
+}
+
+/// Depth (m) of a particle at `p` behind the wall lines, up to `band`; 0 for none, and
+/// for walls (only water and grains can stray into them).
+#[inline]
+fn penetration_depth(
+    p: Vector,
+    phase: Phase,
+    walls: &[Vec<Vector>],
+    band: Real,
+    near_walls: Option<&WallBand>,
+) -> Real {
+    let depth_behind = |d: Real| if d <= band { d } else { 0.0 };
+    if !matches!(phase, Phase::Fluid | Phase::Solid) {
+        return 0.0;
+    }
+    match near_walls {
+        // A wall line with no segment within the limit gives the limit, no depth.
+        Some(band_cells) => band_cells
+            .segments_near(p)
+            .chunk_by(|&a, &b| band_cells.segment(a).0 == band_cells.segment(b).0)
+            .map(|line| {
+                let wall = &walls[band_cells.segment(line[0]).0];
+                let segments = line.iter().map(|&k| band_cells.segment(k).1);
+                // The side is that of the closest feature, a segment or the vertex
+                // of two: in front of every line near it (most of the water, most
+                // of the bed), a particle is behind none (no roots or divisions).
+                // The margin leaves the points on a line, rounding either way, to
+                // the exact test.
+                let margin = 1e-9 * band;
+                let in_front = |k: usize| {
+                    let ab = wall[k + 1] - wall[k];
+                    let ahead = cross(ab, p - wall[k]);
+                    ahead > 0.0 && ahead * ahead > margin * margin * ab.length_squared()
+                };
+                if segments.clone().all(in_front) {
+                    return 0.0;
+                }
+                depth_behind(-signed_distance_to_segments_within(
+                    wall,
+                    segments,
+                    p,
+                    2.0 * band,
+                ))
+            })
+            .fold(0.0, Real::max),
+        None => walls
+            .iter()
+            .map(|wall| depth_behind(-signed_distance_to_polyline_within(wall, p, 2.0 * band)))
+            .fold(0.0, Real::max),
+    }
 }
 
 /// Slot of the fluid particle with the closest neighbour seen by the water (fluid,
@@ -276,9 +391,14 @@ fn closest_pair(
 /// System, stability monitor: stops the run when a particle lies inside a wall
 /// (`wall_penetration`) or two particles seen by the water cluster (`clustering`),
 /// and records the margins for the metrics.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a system names each resource it reads"
+)]
 pub fn check_particle_placement(
     mut particles: ResMut<ParticleBuffers>,
     mut neighbors: ResMut<NeighborGrid>,
+    mut candidates: Local<BandCandidates>,
     walls: Res<WallLines>,
     clock: Res<StepClock>,
     limits: Res<StabilityLimits>,
@@ -313,13 +433,24 @@ pub fn check_particle_placement(
         )
     };
     let p = &*particles;
-    let penetration = deepest_wall_penetration(
-        &p.position,
-        &p.phase,
-        &walls.lines,
-        limits.wall_thickness,
-        Some(&walls.band),
-    );
+    // A particle set that changed since the grid's build has no candidates yet.
+    let among = if neighbors.force_rebuild {
+        None
+    } else {
+        candidates.at(&neighbors.grid, &p.position, &walls.band)
+    };
+    let penetration = match among {
+        Some(slots) => {
+            deepest_wall_penetration_among(slots, &p.position, &p.phase, &walls.lines, &walls.band)
+        }
+        None => deepest_wall_penetration(
+            &p.position,
+            &p.phase,
+            &walls.lines,
+            limits.wall_thickness,
+            Some(&walls.band),
+        ),
+    };
     *margins = PlacementMargins {
         max_wall_penetration: penetration.map_or(0.0, |(_, d)| d),
         min_pair_distance: cluster.map_or(radius, |(_, r)| r),
@@ -386,6 +517,18 @@ pub fn check_speed_bounds(
         Phase::Fluid | Phase::Solid => particles.velocity[i].length_squared(),
         Phase::Wall | Phase::DummyWall => 0.0,
     };
+    // Nothing is too fast at almost every step: a test of every particle against the
+    // smaller bound first, which vectorises where the search for the fastest does
+    // not; the search only when it fails. Just under the bound, so that its rounding
+    // can only send a particle to the search, never spare one the criteria. (A NaN
+    // speed never gets here: the finiteness check runs first and stops the run.)
+    let bound = limits
+        .max_speed
+        .min(limits.max_particle_courant * limits.spacing / clock.dt_s);
+    let screen = bound * bound * (1.0 - 1e-9);
+    if !crate::parallel::any_particle(particles.len(), |i| speed2(i) > screen) {
+        return;
+    }
     let Some((i, s2)) = crate::parallel::arg_max(particles.len(), speed2) else {
         return;
     };
@@ -487,7 +630,7 @@ mod tests {
     fn wall_band_holds_every_point_within_the_band_of_a_wall() {
         let wall = weir_like_wall();
         let band = 0.02;
-        let mask = WallBand::new(std::slice::from_ref(&wall), band);
+        let mask = WallBand::new(std::slice::from_ref(&wall), band, 0.0);
         let (mut inside, mut skipped) = (0, 0);
         for p in points_around_the_weir() {
             let d = signed_distance_to_polyline(&wall, p).abs();
@@ -522,7 +665,7 @@ mod tests {
         ];
         let walls = vec![floor, block];
         let band = 0.02;
-        let mask = WallBand::new(&walls, band);
+        let mask = WallBand::new(&walls, band, 0.0);
         let (mut behind, mut segments, mut near) = (0, 0, 0);
         for point in points_around_the_weir() {
             let (p, phase) = ([point], [Phase::Fluid]);
@@ -541,5 +684,125 @@ mod tests {
             segments < 3 * near,
             "{segments} segments for {near} points near a wall, of 9"
         );
+    }
+
+    /// After any moves of at most the band's travel since the grid's build, every
+    /// particle behind a wall within the band is a candidate, so the deepest among
+    /// them is the deepest of all, to the bit; a particle that moved farther sends the
+    /// check back to every particle, and a new build chooses anew.
+    #[test]
+    fn band_candidates_hold_every_particle_that_can_be_behind_a_wall() {
+        let walls = vec![weir_like_wall()];
+        let (band, travel) = (0.02, 0.004);
+        let near_walls = WallBand::new(&walls, band, travel);
+        let cloud: Vec<Vector> = points_around_the_weir().collect();
+        let (lo, hi) = crate::geometry::bounding_box(&cloud);
+        let mut grid = CellGrid::new(lo, hi, 0.01, 0.003);
+        let order = grid.build(&cloud).to_vec();
+        let built: Vec<Vector> = order.iter().map(|&k| cloud[k as usize]).collect();
+        let phase = vec![Phase::Fluid; built.len()];
+        let mut candidates = BandCandidates::default();
+        // Every particle moved by the full travel, in a direction of its own.
+        let moved: Vec<Vector> = built
+            .iter()
+            .enumerate()
+            .map(|(i, &x)| {
+                let angle = i as Real * 2.399_963;
+                x + Vector::new(angle.cos(), angle.sin()) * travel * 0.999
+            })
+            .collect();
+        let slots = candidates
+            .at(&grid, &moved, &near_walls)
+            .expect("no particle moved farther than the travel")
+            .to_vec();
+        assert!(
+            slots.len() < built.len() / 4,
+            "{} candidates of {}",
+            slots.len(),
+            built.len()
+        );
+        let mut behind = 0;
+        for (i, &x) in moved.iter().enumerate() {
+            if deepest_wall_penetration(&[x], &[Phase::Fluid], &walls, band, None).is_some() {
+                behind += 1;
+                assert!(
+                    slots.binary_search(&(i as u32)).is_ok(),
+                    "{x:?} is no candidate"
+                );
+            }
+        }
+        assert!(behind > 1000, "particles behind the wall: {behind}");
+        let full = deepest_wall_penetration(&moved, &phase, &walls, band, Some(&near_walls));
+        let among = deepest_wall_penetration_among(&slots, &moved, &phase, &walls, &near_walls);
+        assert!(full.is_some());
+        assert_eq!(among, full);
+        // One particle too far: no candidates.
+        let mut strayed = moved.clone();
+        strayed[17] += Vector::new(0.0, 2.0 * travel);
+        assert!(candidates.at(&grid, &strayed, &near_walls).is_none());
+        // A new build: the candidates follow its order.
+        let order = grid.build(&moved).to_vec();
+        let rebuilt: Vec<Vector> = order.iter().map(|&k| moved[k as usize]).collect();
+        let slots = candidates.at(&grid, &rebuilt, &near_walls).unwrap();
+        assert!(
+            slots
+                .iter()
+                .all(|&i| near_walls.may_reach(rebuilt[i as usize]))
+        );
+    }
+
+    /// The fastest particle breaks a bound only past it: at the bound itself the run
+    /// goes on, a relative 1e-12 past it stops at that particle, whichever bound is
+    /// the smaller; walls never count.
+    #[test]
+    fn the_speed_bounds_stop_the_fastest_particle_just_past_either_bound() {
+        use bevy_ecs::system::RunSystemOnce;
+        let check = |max_speed: Real, speeds: &[(Phase, Real)]| {
+            let mut world = World::new();
+            let mut p = ParticleBuffers::default();
+            p.resize(speeds.len());
+            for (i, &(phase, speed)) in speeds.iter().enumerate() {
+                p.phase[i] = phase;
+                p.id[i] = i as u32;
+                p.velocity[i] = Vector::new(0.6, -0.8) * speed;
+            }
+            world.insert_resource(p);
+            world.insert_resource(StepClock {
+                step: 0,
+                time_s: 0.0,
+                dt_s: 1e-4,
+            });
+            // Courant 0.2 at l0 = 1 mm, dt = 0.1 ms: 2 m/s.
+            world.insert_resource(StabilityLimits {
+                max_particle_courant: 0.2,
+                max_speed,
+                spacing: 1e-3,
+                max_wall_penetration: 0.0,
+                wall_thickness: 0.0,
+                min_pair_distance: 0.0,
+            });
+            world.insert_resource(Instability::default());
+            world.run_system_once(check_speed_bounds).unwrap();
+            let found = world.resource::<Instability>().0.clone();
+            found.map(|d| (d.criterion, d.particle_id))
+        };
+        let courant_speed = 0.2 * 1e-3 / 1e-4;
+        let just_past = |bound: Real| bound * (1.0 + 1e-12);
+        for (max_speed, bound, criterion) in [
+            (10.0, courant_speed, "courant_bound"),
+            (1.5, 1.5, "runaway_speed"),
+        ] {
+            let mut speeds = vec![(Phase::Fluid, 0.1 * bound); 3000];
+            speeds[1200] = (Phase::Solid, 0.999 * bound);
+            speeds[2100] = (Phase::Wall, 100.0);
+            speeds[2900] = (Phase::Fluid, bound);
+            assert_eq!(check(max_speed, &speeds), None, "{criterion} at the bound");
+            speeds[2900].1 = just_past(bound);
+            assert_eq!(
+                check(max_speed, &speeds),
+                Some((criterion.to_string(), 2900)),
+                "{criterion} just past the bound"
+            );
+        }
     }
 }

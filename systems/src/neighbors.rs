@@ -44,6 +44,7 @@
 //! [`CellGrid::for_each_neighbor`], which hands each visit the distance.
 
 use std::mem::MaybeUninit;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use bevy_ecs::prelude::*;
 
@@ -190,6 +191,9 @@ pub struct CellGrid {
     built_at: Vec<glam::Vec2>,
     /// Sort permutation of the last build: sorted slot `k` held old slot `order[k]`.
     order: Vec<u32>,
+    /// Names the last build ([`Self::build_id`]); fresh for a grid read back.
+    #[serde(skip, default = "fresh_build_id")]
+    build_id: u64,
     /// Verlet lists ([`Self::build_lists`]). Void until built for the current order
     /// (and after a checkpoint is read back): queries then scan the cells.
     #[serde(skip)]
@@ -537,6 +541,7 @@ impl CellGrid {
             cell_start: vec![0; cells_x * cells_y + 1],
             built_at: Vec::new(),
             order: Vec::new(),
+            build_id: fresh_build_id(),
             lists: VerletLists::default(),
             inner_radius: 0.0,
             contact_radius: 0.0,
@@ -652,6 +657,7 @@ impl CellGrid {
         }
         self.order.clear();
         self.order.resize(n, 0);
+        self.build_id = fresh_build_id();
         self.built_at.clear();
         self.built_at.resize(n, glam::Vec2::ZERO);
         // `cell_start[k]` is cell k's fill cursor (no separate array: the grid has
@@ -696,15 +702,32 @@ impl CellGrid {
     /// Whether some particle moved more than half the last build's skin since the
     /// build (positions in sorted order), or the particle count changed.
     pub fn is_stale(&self, positions: &[Vector]) -> bool {
-        if positions.len() != self.built_at.len() {
-            return true;
-        }
-        let limit = 0.25 * self.list_skin * self.list_skin;
+        positions.len() != self.built_at.len()
+            || self.moved_farther_than(positions, 0.5 * self.list_skin)
+    }
+
+    /// Whether some particle lies farther than `distance` (m) from where the last
+    /// build saw it (positions in sorted order, as many as at the build).
+    pub fn moved_farther_than(&self, positions: &[Vector], distance: Real) -> bool {
+        debug_assert_eq!(positions.len(), self.built_at.len());
+        let limit = distance * distance;
         // Several stages ask at every step: in parallel (a yes or no does not depend on
         // the order of the test).
         any_particle(positions.len(), |i| {
             (positions[i] - self.built_at[i].as_dvec2()).length_squared() > limit
         })
+    }
+
+    /// Names the last build: two grids with the same id hold the same build-time
+    /// positions ([`Self::positions_at_build`]) in the same order. A build takes an id
+    /// that no grid of the process had; so does a grid read back from a checkpoint.
+    pub fn build_id(&self) -> u64 {
+        self.build_id
+    }
+
+    /// The positions (m, single precision, sorted order) of the last build.
+    pub fn positions_at_build(&self) -> &[glam::Vec2] {
+        &self.built_at
     }
 
     /// Builds the Verlet lists of the current order from `positions` (sorted order,
@@ -963,6 +986,12 @@ impl CellGrid {
         }
         (runs, rows)
     }
+}
+
+/// A build id that no grid of the process has had ([`CellGrid::build_id`]).
+fn fresh_build_id() -> u64 {
+    static NEXT: AtomicU64 = AtomicU64::new(1);
+    NEXT.fetch_add(1, Ordering::Relaxed)
 }
 
 /// O(N²) reference search: the neighbours of `i` strictly within `radius`, ascending.
