@@ -214,20 +214,25 @@ impl WallBand {
 /// line within the band's depth: in the dam break they are a quarter of the
 /// particles, and the check's cost was the band's lookup for every one. Chosen anew
 /// after each build; a particle that moved farther makes the check measure every one.
+/// Where they are most of the particles (weir Case 2, whose bed lies along the
+/// floor), the test of the travel would cost more than it spares: none are used.
 #[derive(Clone, Debug, Default)]
 pub struct BandCandidates {
     /// The build they were chosen at ([`CellGrid::build_id`]); 0 for none.
     build_id: u64,
     slots: Vec<u32>,
+    /// Whether they are few enough to be worth their test.
+    worth_it: bool,
 }
 
 impl BandCandidates {
     /// The candidates at `position` (sorted order, the grid's), chosen anew if the grid
     /// was built since; `None` where some particle moved farther than the band's travel
-    /// since that build, or the grid does not hold the current particles.
+    /// since that build, where the grid does not hold the current particles, or where
+    /// the candidates are most of them.
     pub fn at(&mut self, grid: &CellGrid, position: &[Vector], band: &WallBand) -> Option<&[u32]> {
         let at_build = grid.positions_at_build();
-        if at_build.len() != position.len() || grid.moved_farther_than(position, band.travel()) {
+        if at_build.len() != position.len() {
             return None;
         }
         if self.build_id != grid.build_id() {
@@ -237,8 +242,12 @@ impl BandCandidates {
                     .filter(|&i| band.may_reach(at_build[i as usize].as_dvec2())),
             );
             self.build_id = grid.build_id();
+            // The travel's test reads two positions per particle, a candidate's lookup
+            // one and a phase.
+            self.worth_it = self.slots.len() < at_build.len() / 2;
         }
-        Some(&self.slots)
+        (self.worth_it && !grid.moved_farther_than(position, band.travel()))
+            .then_some(&self.slots[..])
     }
 }
 
