@@ -758,6 +758,13 @@ mod tests {
                 .iter()
                 .all(|&i| near_walls.may_reach(rebuilt[i as usize]))
         );
+        // Where most particles are candidates, the check measures every one instead.
+        let everywhere = WallBand::new(&walls, band, 1.0);
+        assert!(
+            BandCandidates::default()
+                .at(&grid, &rebuilt, &everywhere)
+                .is_none()
+        );
     }
 
     /// The fastest particle breaks a bound only past it: at the bound itself the run
