@@ -83,6 +83,17 @@ pub fn any_particle(n: usize, holds: impl Fn(usize) -> bool + Sync) -> bool {
     })
 }
 
+/// Whether `holds(x)` for some element of `values`: [`any_particle`] over one buffer,
+/// whose chunks carry no index to check, so that the test of a byte or a number
+/// vectorises. The pair passes ask it of whole buffers at every step (is any grain
+/// released, is any presence below 1), and one element at a time, on one core, the
+/// four such tests of the dam break's step took 58 µs of its 2.8 ms (20 k, 2 threads).
+pub fn any_of<T: Sync>(values: &[T], holds: impl Fn(&T) -> bool + Sync) -> bool {
+    values
+        .par_chunks(SCAN_CHUNK)
+        .any(|chunk| chunk.iter().fold(false, |found, x| found | holds(x)))
+}
+
 /// Largest `value(i)` for `i in 0..n` with its index (lowest index on ties), or `None`
 /// when `n == 0`. Order-independent, hence deterministic.
 pub fn arg_max(n: usize, value: impl Fn(usize) -> f64 + Sync) -> Option<(usize, f64)> {
@@ -135,6 +146,20 @@ mod tests {
         }
         assert!(!any_particle(n, |i| i >= n));
         assert!(!any_particle(0, |_| true));
+    }
+
+    #[test]
+    fn any_of_finds_a_single_element_anywhere() {
+        let n = 3 * SCAN_CHUNK + 7;
+        for hit in [0, SCAN_CHUNK - 1, SCAN_CHUNK, n - 1] {
+            let mut presence = vec![1.0; n];
+            presence[hit] = 0.5;
+            assert!(any_of(&presence, |&w| w != 1.0));
+            presence[hit] = f64::NAN;
+            assert!(any_of(&presence, |&w| w != 1.0));
+        }
+        assert!(!any_of(&vec![1.0; n], |&w| w != 1.0));
+        assert!(!any_of(&[] as &[f64], |_| true));
     }
 
     #[test]

@@ -60,7 +60,7 @@ impl FluidRole {
     /// water's neighbours that finds none (water alone, or all the sand on the bed)
     /// needs no filter.
     pub fn any_ignored(roles: &[FluidRole]) -> bool {
-        roles.contains(&FluidRole::Ignored)
+        crate::parallel::any_of(roles, |&role| role == FluidRole::Ignored)
     }
 
     /// Whether the particle carries pressure (eq. 9) and enters the gradient (eq. 11).

@@ -22,7 +22,7 @@ use rayon::prelude::*;
 use crate::components::Phase;
 use crate::kernels::{NumberDensityWeight, Weight, in_bulk};
 use crate::neighbors::CellGrid;
-use crate::parallel::MIN_PARTICLES_PER_TASK;
+use crate::parallel::{MIN_PARTICLES_PER_TASK, any_of};
 use crate::particles::FluidRole;
 use crate::real::{Real, Vector};
 
@@ -95,7 +95,7 @@ pub fn number_density(
     // otherwise the released grains (in the lists until their next build) are left
     // out.
     let factor = contribution_factors(bed_density_scale);
-    if !phase.contains(&Phase::Solid) && wall_presence.iter().all(|&presence| presence == 1.0) {
+    if !any_of(phase, |&phase| phase == Phase::Solid) && !any_of(wall_presence, |&w| w != 1.0) {
         densities(&inputs, |_| Seen::FULL, skip, number_density)
     } else if !FluidRole::any_ignored(role) {
         let seen = |j: usize| Seen {

@@ -18,7 +18,7 @@ use rayon::prelude::*;
 use crate::emps::DIMENSIONS;
 use crate::kernels::{GradientWeight, in_bulk};
 use crate::neighbors::CellGrid;
-use crate::parallel::MIN_PARTICLES_PER_TASK;
+use crate::parallel::{MIN_PARTICLES_PER_TASK, any_of};
 use crate::particles::FluidRole;
 use crate::real::{Real, Vector};
 
@@ -144,7 +144,7 @@ pub fn pressure_acceleration<N: GradientNormalisation>(
 ) {
     // Where every presence is 1 (no re-deposited grain is growing into the bed), its
     // product is exact without it: a load less per neighbour.
-    if wall_presence.iter().all(|&presence| presence == 1.0) {
+    if !any_of(wall_presence, |&presence| presence != 1.0) {
         let full = |_| 1.0;
         add_pressure_acceleration(
             grid,
