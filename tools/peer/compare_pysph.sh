@@ -2,8 +2,12 @@
 # Peer comparison: scour's dam break against PySPH 1.0b2's (WCSPH, OpenMP), at matched
 # fluid particle counts, on the same machine in the same run.
 #
-#   tools/peer/compare_pysph.sh [FLUID_PARTICLES] [STEPS] [THREADS] [T_STAR]
-#                                                              (25000 200 2 0)
+#   tools/peer/compare_pysph.sh [FLUID_PARTICLES] [STEPS] [THREADS] [T_STAR] [PAIRS]
+#                                                            (25000 200 2 0 3)
+#
+# PAIRS runs of both codes, one after the other, each pair giving a ratio; the
+# median ratio is the result. A shared VM's speed drifts by tens of per cent within
+# minutes, and a single pair's ratio with it: the pairs show the spread.
 #
 # T_STAR > 0 times the steps after both columns have collapsed for the same
 # dimensionless time t sqrt(g/H) (H: the column's height, 2 m in PySPH's example,
@@ -22,6 +26,7 @@ fluid=${1:-25000}
 steps=${2:-200}
 threads=${3:-2}
 tstar=${4:-0}
+pairs=${5:-3}
 venv="$root/target/peer/pysph-venv"
 work="$root/target/peer/pysph-run"
 
@@ -47,31 +52,41 @@ import math
 dt = 0.125 * 1.3 * $dx / (10 * math.sqrt(2 * 9.81 * 2.0))
 print(math.ceil($tstar * math.sqrt(2.0 / 9.81) / dt))")
 loop_seconds() { echo "$1" | sed -n 's/^Run took: \([0-9.e+-]*\) secs.*/\1/p'; }
-log=$(pysph $((warm_up + steps)))
-pysph_fluid=$(echo "$log" | sed -n 's/.*fluid = \([0-9]*\),.*/\1/p')
-pysph_seconds=$(loop_seconds "$log")
-if [ "$warm_up" -gt 0 ]; then
-    echo "PySPH: $warm_up warm-up steps, then $steps timed ..."
-    warm_seconds=$(loop_seconds "$(pysph "$warm_up")")
-    pysph_seconds=$(python3 -c "print($pysph_seconds - $warm_seconds)")
-fi
-
 echo "scour: building the bench ..."
 cargo build --quiet --release -p scour-tools --bin bench --manifest-path "$root/Cargo.toml"
 scour_warm_up_s=$(python3 -c "import math; print($tstar * math.sqrt(2 * 0.146 / 9.81))")
-row=$("$root/target/release/bench" --case dam_break --sizes "$fluid" --threads "$threads" \
-    --steps "$steps" --warm-up-s "$scour_warm_up_s" | tail -n 1)
-scour_fluid=$(echo "$row" | awk -F'|' '{gsub(/ /, "", $2); print $2}')
-scour_rate=$(echo "$row" | awk -F'|' '{gsub(/ /, "", $8); print $8}')
 
-python3 - "$pysph_fluid" "$pysph_seconds" "$steps" "$scour_fluid" "$scour_rate" "$threads" "$tstar" <<'PY'
-import sys
-pysph_fluid, pysph_seconds, steps = int(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
-scour_fluid, scour_rate, threads = int(sys.argv[4]), float(sys.argv[5]), int(sys.argv[6])
-pysph_rate = pysph_fluid * steps / pysph_seconds
-print(f"\n| code | fluid particles | threads | steps | fluid particle-steps/s |")
-print("|---|---:|---:|---:|---:|")
-print(f"| PySPH 1.0b2 (WCSPH, OpenMP) | {pysph_fluid} | {threads} | {steps} | {pysph_rate:.3e} |")
-print(f"| scour (E-MPS) | {scour_fluid} | {threads} | {steps} | {scour_rate:.3e} |")
-print(f"\nscour / PySPH: {scour_rate / pysph_rate:.2f}x (timed from t sqrt(g/H) = {sys.argv[7]})")
+results=()
+for pair in $(seq "$pairs"); do
+    echo "pair $pair of $pairs: PySPH, then scour ..."
+    log=$(pysph $((warm_up + steps)))
+    pysph_fluid=$(echo "$log" | sed -n 's/.*fluid = \([0-9]*\),.*/\1/p')
+    pysph_seconds=$(loop_seconds "$log")
+    if [ "$warm_up" -gt 0 ]; then
+        warm_seconds=$(loop_seconds "$(pysph "$warm_up")")
+        pysph_seconds=$(python3 -c "print($pysph_seconds - $warm_seconds)")
+    fi
+    row=$("$root/target/release/bench" --case dam_break --sizes "$fluid" --threads "$threads" \
+        --steps "$steps" --warm-up-s "$scour_warm_up_s" | tail -n 1)
+    scour_fluid=$(echo "$row" | awk -F'|' '{gsub(/ /, "", $2); print $2}')
+    scour_rate=$(echo "$row" | awk -F'|' '{gsub(/ /, "", $8); print $8}')
+    results+=("$pysph_fluid $pysph_seconds $scour_fluid $scour_rate")
+done
+
+python3 - "$steps" "$threads" "$tstar" "${results[@]}" <<'PY'
+import statistics, sys
+steps, threads, tstar = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
+print("\n| pair | code | fluid particles | threads | steps | fluid particle-steps/s | ratio |")
+print("|---:|---|---:|---:|---:|---:|---:|")
+ratios = []
+for k, result in enumerate(sys.argv[4:], start=1):
+    pysph_fluid, pysph_seconds, scour_fluid, scour_rate = result.split()
+    pysph_rate = int(pysph_fluid) * steps / float(pysph_seconds)
+    ratio = float(scour_rate) / pysph_rate
+    ratios.append(ratio)
+    print(f"| {k} | PySPH 1.0b2 (WCSPH, OpenMP) | {pysph_fluid} | {threads} | {steps} | {pysph_rate:.3e} | |")
+    print(f"| {k} | scour (E-MPS) | {scour_fluid} | {threads} | {steps} | {float(scour_rate):.3e} | {ratio:.2f}x |")
+spread = f"{min(ratios):.2f}-{max(ratios):.2f}x over {len(ratios)} pairs"
+print(f"\nscour / PySPH: {statistics.median(ratios):.2f}x, the median ({spread}; "
+      f"timed from t sqrt(g/H) = {tstar})")
 PY
