@@ -26,11 +26,11 @@ use crate::real::{Real, Vector};
 /// density `rho0` (kg/m³) and reference number density `n0`.
 #[inline]
 pub fn equation_of_state(n: Real, n0: Real, sound_speed: Real, rest_density: Real) -> Real {
-    if n > n0 {
-        sound_speed * sound_speed * rest_density / n0 * (n - n0)
-    } else {
-        0.0
-    }
+    // A maximum, not a branch: near n0 (the whole interior of still or slow water)
+    // the sign of `n − n0` is a coin toss, and a branch on it mispredicted. The same
+    // numbers: `n − n0` is +0 where they are equal, and a NaN density gives 0 either
+    // way.
+    (sound_speed * sound_speed * rest_density / n0 * (n - n0)).max(0.0)
 }
 
 /// Writes eq. 9 for every pressure-carrying particle; others get 0.
@@ -217,6 +217,15 @@ mod tests {
         assert_eq!(equation_of_state(9.9, 10.0, 15.0, 1000.0), 0.0);
         // 1 % compression at c = 15 m/s: c² ρ0 · 0.01 = 2250 Pa.
         assert!((equation_of_state(10.1, 10.0, 15.0, 1000.0) - 2250.0).abs() < 1e-9);
+        // At the reference exactly, and for a NaN density: a positive zero, as the
+        // printed clamp gives (the maximum must not pass on a −0 or the NaN).
+        for n in [10.0, Real::NAN, Real::NEG_INFINITY] {
+            assert_eq!(equation_of_state(n, 10.0, 15.0, 1000.0).to_bits(), 0);
+        }
+        assert_eq!(
+            equation_of_state(Real::INFINITY, 10.0, 15.0, 1000.0),
+            Real::INFINITY
+        );
     }
 
     /// On a full lattice, eq. 11 applied to a linear field `P = P_c + a·r` returns `a`
