@@ -215,7 +215,10 @@ impl WallBand {
 /// particles, and the check's cost was the band's lookup for every one. Chosen anew
 /// after each build; a particle that moved farther makes the check measure every one.
 /// Where they are most of the particles (weir Case 2, whose bed lies along the
-/// floor), the test of the travel would cost more than it spares: none are used.
+/// floor: three fifths of them), the test of the travel would cost more than it
+/// spares: none are used, and the choice is retried only every
+/// [`BUILDS_BEFORE_RETRY`] builds, since choosing them at every build (every eight
+/// steps in Case 2's jet) cost the check 8 %.
 #[derive(Clone, Debug, Default)]
 pub struct BandCandidates {
     /// The build they were chosen at ([`CellGrid::build_id`]); 0 for none.
@@ -223,7 +226,13 @@ pub struct BandCandidates {
     slots: Vec<u32>,
     /// Whether they are few enough to be worth their test.
     worth_it: bool,
+    /// Builds to pass over before choosing again, where they were not worth it.
+    builds_to_pass: u32,
 }
+
+/// Builds that [`BandCandidates`] passes over once they were found not worth their
+/// test: where most particles lie near the walls, they do for a long while.
+pub const BUILDS_BEFORE_RETRY: u32 = 64;
 
 impl BandCandidates {
     /// The candidates at `position` (sorted order, the grid's), chosen anew if the grid
@@ -236,15 +245,23 @@ impl BandCandidates {
             return None;
         }
         if self.build_id != grid.build_id() {
+            self.build_id = grid.build_id();
+            if self.builds_to_pass > 0 {
+                self.builds_to_pass -= 1;
+                self.worth_it = false;
+                return None;
+            }
             self.slots.clear();
             self.slots.extend(
                 (0..at_build.len() as u32)
                     .filter(|&i| band.may_reach(at_build[i as usize].as_dvec2())),
             );
-            self.build_id = grid.build_id();
             // The travel's test reads two positions per particle, a candidate's lookup
             // one and a phase.
             self.worth_it = self.slots.len() < at_build.len() / 2;
+            if !self.worth_it {
+                self.builds_to_pass = BUILDS_BEFORE_RETRY;
+            }
         }
         (self.worth_it && !grid.moved_farther_than(position, band.travel()))
             .then_some(&self.slots[..])
