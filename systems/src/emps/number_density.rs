@@ -246,12 +246,22 @@ impl Inputs<'_> {
                 if seen.counts {
                     n += seen.factor * seen.presence * w;
                     // A re-deposited grain still growing into the bed is not yet a
-                    // wall: the water it displaces is moving aside. A comparison, not
-                    // `min`, whose care for a NaN took eight instructions per
-                    // neighbour: a NaN distance keeps the nearest in both.
-                    if seen.presence == 1.0 && distance_squared < nearest_squared {
-                        nearest_squared = distance_squared;
-                    }
+                    // wall: the water it displaces is moving aside. Two selects, not
+                    // a branch: in a flow, whether a neighbour is the nearest so far
+                    // is a coin toss, and the branch's mispredictions took a quarter
+                    // of the water's pass in weir Case 2. A comparison, not `min`,
+                    // whose care for a NaN took eight instructions per neighbour: a
+                    // NaN distance keeps the nearest in both.
+                    let candidate = if seen.presence == 1.0 {
+                        distance_squared
+                    } else {
+                        Real::INFINITY
+                    };
+                    nearest_squared = if candidate < nearest_squared {
+                        candidate
+                    } else {
+                        nearest_squared
+                    };
                 }
                 visited(j, distance_squared);
             },
