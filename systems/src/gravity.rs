@@ -3,7 +3,7 @@
 use bevy_ecs::prelude::*;
 use rayon::prelude::*;
 
-use crate::parallel::MIN_PARTICLES_PER_TASK;
+use crate::parallel::SCAN_CHUNK;
 use crate::particles::{FluidRole, ParticleBuffers};
 use crate::real::Vector;
 
@@ -15,7 +15,7 @@ pub struct Gravity(pub Vector);
 pub fn add_gravity(role: &[FluidRole], gravity: Vector, acceleration: &mut [Vector]) {
     acceleration
         .par_iter_mut()
-        .with_min_len(MIN_PARTICLES_PER_TASK)
+        .with_min_len(SCAN_CHUNK)
         .zip(role.par_iter())
         .for_each(|(a, r)| {
             if *r == FluidRole::Fluid {

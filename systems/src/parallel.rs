@@ -52,9 +52,13 @@ pub fn install_polling<T: Send>(pool: &rayon::ThreadPool, work: impl FnOnce() ->
 /// tasks of 512 left one core idle for a third of the viscosity pass.
 pub const MIN_PARTICLES_PER_TASK: usize = 64;
 
-/// Chunk length of the whole-state tests ([`any_particle`], [`arg_max`]): a test per
-/// particle is a few instructions, so that a chunk must be long to pay its task.
-const SCAN_CHUNK: usize = 512;
+/// Minimum number of particles per task of a pass with no neighbour loop: the
+/// whole-state tests ([`any_particle`], [`arg_max`]) and the per-slot updates (the
+/// predictor, the corrector, gravity, the equation of state). A slot is then a few
+/// instructions, so that a task must be long to pay for itself: in tasks of
+/// [`MIN_PARTICLES_PER_TASK`], the predictor of weir Case 2 ran no faster with two
+/// threads than with one.
+pub const SCAN_CHUNK: usize = 512;
 
 /// Chunk length of deterministic reductions; fixed, never derived from the thread count.
 pub const REDUCTION_CHUNK: usize = 4096;

@@ -8,10 +8,12 @@
 //! the last one has travelled `l0`.
 
 use bevy_ecs::prelude::*;
+use rayon::prelude::*;
 
 use crate::boundaries::ParticleIds;
 use crate::clock::StepClock;
 use crate::components::{ParticleBundle, Phase, Velocity};
+use crate::parallel::SCAN_CHUNK;
 use crate::particles::ParticleBuffers;
 use crate::real::{Real, Vector};
 
@@ -65,12 +67,20 @@ impl Inflow {
 /// Sets the velocity of the fluid in the buffer strip to `(u, 0)`.
 pub fn drive_buffer(particles: &mut ParticleBuffers, inflow: &Inflow) {
     let (x0, x1) = (inflow.x, inflow.x + inflow.buffer_length);
-    for i in 0..particles.len() {
-        let x = particles.position[i].x;
-        if particles.phase[i] == Phase::Fluid && x >= x0 && x < x1 {
-            particles.velocity[i] = Vector::new(inflow.velocity, 0.0);
-        }
-    }
+    let driven = Vector::new(inflow.velocity, 0.0);
+    let p = &mut *particles;
+    // Every slot at every step, a compare or two each: in parallel (serial, 1 % of
+    // weir Case 2's step).
+    p.velocity
+        .par_iter_mut()
+        .with_min_len(SCAN_CHUNK)
+        .zip(p.position.par_iter())
+        .zip(p.phase.par_iter())
+        .for_each(|((velocity, position), &phase)| {
+            if phase == Phase::Fluid && position.x >= x0 && position.x < x1 {
+                *velocity = driven;
+            }
+        });
 }
 
 /// System, integrate stage: drives the buffer strip and emits the columns that are due.

@@ -4,6 +4,7 @@
 use bevy_ecs::prelude::*;
 
 use crate::components::Phase;
+use crate::parallel::any_particle;
 use crate::particles::ParticleBuffers;
 use crate::real::{Real, Vector};
 
@@ -32,6 +33,16 @@ impl Outflow {
 
 /// System, integrate stage: removes the fluid particles and grains that have left.
 pub fn drain_outflow(mut particles: ResMut<ParticleBuffers>, mut outflow: ResMut<Outflow>) {
+    let leaves = |i: usize| {
+        matches!(particles.phase[i], Phase::Fluid | Phase::Solid)
+            & outflow.has_left(particles.position[i])
+    };
+    // A particle leaves every fifty steps or so (weir Case 2): a parallel test of
+    // every slot first, then the serial removal only where one does. Serial, the
+    // test was 1 % of Case 2's step.
+    if !any_particle(particles.len(), leaves) {
+        return;
+    }
     for i in 0..particles.len() {
         let phase = particles.phase[i];
         if !matches!(phase, Phase::Fluid | Phase::Solid) || !outflow.has_left(particles.position[i])

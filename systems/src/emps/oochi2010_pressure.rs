@@ -18,7 +18,7 @@ use rayon::prelude::*;
 use crate::emps::DIMENSIONS;
 use crate::kernels::{GradientWeight, in_bulk};
 use crate::neighbors::CellGrid;
-use crate::parallel::{MIN_PARTICLES_PER_TASK, any_of};
+use crate::parallel::{MIN_PARTICLES_PER_TASK, SCAN_CHUNK, any_of};
 use crate::particles::FluidRole;
 use crate::real::{Real, Vector};
 
@@ -44,7 +44,7 @@ pub fn pressure(
 ) {
     pressure
         .par_iter_mut()
-        .with_min_len(MIN_PARTICLES_PER_TASK)
+        .with_min_len(SCAN_CHUNK)
         .enumerate()
         .for_each(|(i, p)| {
             *p = if role[i].carries_pressure() {

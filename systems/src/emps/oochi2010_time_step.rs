@@ -8,7 +8,7 @@
 
 use rayon::prelude::*;
 
-use crate::parallel::MIN_PARTICLES_PER_TASK;
+use crate::parallel::SCAN_CHUNK;
 use crate::particles::FluidRole;
 use crate::real::{Real, Vector};
 
@@ -23,7 +23,7 @@ pub fn predict(
     velocity
         .par_iter_mut()
         .zip(position.par_iter_mut())
-        .with_min_len(MIN_PARTICLES_PER_TASK)
+        .with_min_len(SCAN_CHUNK)
         .enumerate()
         .for_each(|(i, (u, r))| {
             if role[i] == FluidRole::Fluid {
@@ -45,7 +45,7 @@ pub fn correct(
         .par_iter_mut()
         .zip(position.par_iter_mut())
         .zip(pressure_acceleration.par_iter())
-        .with_min_len(MIN_PARTICLES_PER_TASK)
+        .with_min_len(SCAN_CHUNK)
         .for_each(|((u, r), a)| {
             let du = *a * dt;
             *u += du;
