@@ -28,7 +28,7 @@ use crate::components::Phase;
 use crate::geometry::{SegmentCells, cross, distance_to_segment};
 use crate::gravity::Gravity;
 use crate::neighbors::{NeighborGrid, refresh_neighbor_grid};
-use crate::parallel::{MIN_PARTICLES_PER_TASK, deterministic_sum};
+use crate::parallel::{MIN_PARTICLES_PER_TASK, SCAN_CHUNK, deterministic_sum};
 use crate::particles::ParticleBuffers;
 use crate::real::{Real, Vector};
 use linear_spring_dashpot::{ContactConstants, contact_force};
@@ -465,6 +465,7 @@ pub fn contact_forces(
 )]
 pub fn integrate_grains(
     properties: &SandProperties,
+    grain_of_id: &[u32],
     slot_of_grain: &[u32],
     contact_force: &[Vector],
     external_force: &[Vector],
@@ -475,17 +476,32 @@ pub fn integrate_grains(
 ) {
     let inverse_mass = 1.0 / properties.mass;
     let inverse_inertia = 1.0 / properties.inertia;
-    // Grains are few next to the fluid and scattered over the slots: a plain loop.
-    for (grain, &slot) in slot_of_grain.iter().enumerate() {
-        if slot == NO_SLOT {
-            continue;
-        }
-        let i = slot as usize;
-        let acceleration = (contact_force[grain] + external_force[grain]) * inverse_mass + gravity;
-        particles.velocity[i] += acceleration * dt;
-        particles.position[i] += particles.velocity[i] * dt;
-        particles.angular_velocity[i] += torque[grain] * inverse_inertia * dt;
-    }
+    let p = &mut *particles;
+    // In gather form over the slots, each grain's slot finding its grain: the grains
+    // are scattered over the slots, and one by one, on one core, the update was 5 %
+    // of weir Case 2's DEM stage.
+    p.velocity
+        .par_iter_mut()
+        .with_min_len(SCAN_CHUNK)
+        .zip(p.position.par_iter_mut())
+        .zip(p.angular_velocity.par_iter_mut())
+        .zip(p.phase.par_iter())
+        .zip(p.id.par_iter())
+        .enumerate()
+        .for_each(|(i, ((((velocity, position), spin), &phase), &id))| {
+            if phase != Phase::Solid {
+                return;
+            }
+            let grain = grain_of_id[id as usize] as usize;
+            if slot_of_grain[grain] as usize != i {
+                return;
+            }
+            let acceleration =
+                (contact_force[grain] + external_force[grain]) * inverse_mass + gravity;
+            *velocity += acceleration * dt;
+            *position += *velocity * dt;
+            *spin += torque[grain] * inverse_inertia * dt;
+        });
 }
 
 /// System, DEM contacts stage: `n_sub` sub-steps of contact search, contact forces and
@@ -519,6 +535,7 @@ pub fn step_sand(
         std::mem::swap(&mut dem.history, &mut dem.next_history);
         integrate_grains(
             &dem.properties,
+            &dem.grain_of_id,
             &dem.slot_of_grain,
             &dem.force,
             &dem.external_force,
