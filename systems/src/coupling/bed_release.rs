@@ -92,9 +92,15 @@ pub fn bed_contacts(
         .count();
     let mut grains = 0;
     let bed_grain = |j: usize| particles.phase[j] == Phase::Solid && particles.bed_bound[j];
-    grid.for_each_neighbor_among(&particles.position, i, reach, bed_grain, |_, _, _| {
-        grains += 1;
-    });
+    // A count: no distances, so no roots (the kernel leaves the squares).
+    grid.for_each_weighted_neighbor(
+        &particles.position,
+        i,
+        reach,
+        bed_grain,
+        |_| {},
+        |_, _, _| grains += 1,
+    );
     walls + grains
 }
 
