@@ -375,11 +375,11 @@ pub fn contact_forces(
         .with_min_len(MIN_PARTICLES_PER_TASK)
         .enumerate()
         .for_each(|(grain, (((next, f), tau), overlap_max))| {
-            *next = ContactHistory::default();
             *f = Vector::ZERO;
             *tau = 0.0;
             *overlap_max = 0.0;
             if slot_of_grain[grain] == NO_SLOT {
+                *next = ContactHistory::default();
                 return;
             }
             let i = slot_of_grain[grain] as usize;
@@ -454,6 +454,12 @@ pub fn contact_forces(
                     );
                 }
             }
+            // Only the slots past the contacts are emptied: a default history built
+            // first and copied in (240 bytes a grain) cost half a per cent of weir
+            // Case 2's step (perf: its copy's memmove 1.9 → 1.2 % of the samples,
+            // the fill's memset 0.05 → 0.2 %).
+            next.partner[count..].fill(NO_PARTNER);
+            next.displacement[count..].fill(Vector::ZERO);
         });
 }
 
