@@ -29,24 +29,26 @@ impl Outflow {
     pub fn has_left(&self, p: Vector) -> bool {
         !(p.x <= self.x && p.cmpge(self.domain_min).all() && p.cmple(self.domain_max).all())
     }
+
+    /// Whether a particle of `phase` at `p` leaves: water and grains that have left.
+    #[inline]
+    fn takes(&self, phase: Phase, p: Vector) -> bool {
+        matches!(phase, Phase::Fluid | Phase::Solid) & self.has_left(p)
+    }
 }
 
 /// System, integrate stage: removes the fluid particles and grains that have left.
 pub fn drain_outflow(mut particles: ResMut<ParticleBuffers>, mut outflow: ResMut<Outflow>) {
-    let leaves = |i: usize| {
-        matches!(particles.phase[i], Phase::Fluid | Phase::Solid)
-            & outflow.has_left(particles.position[i])
-    };
     // A particle leaves every fifty steps or so (weir Case 2): a parallel test of
     // every slot first, then the serial removal only where one does. Serial, the
     // test was 1 % of Case 2's step.
-    if !any_particle(particles.len(), leaves) {
+    let p = &*particles;
+    if !any_particle(p.len(), |i| outflow.takes(p.phase[i], p.position[i])) {
         return;
     }
     for i in 0..particles.len() {
         let phase = particles.phase[i];
-        if !matches!(phase, Phase::Fluid | Phase::Solid) || !outflow.has_left(particles.position[i])
-        {
+        if !outflow.takes(phase, particles.position[i]) {
             continue;
         }
         particles.remove_at_step_end(i);
