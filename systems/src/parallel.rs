@@ -56,8 +56,9 @@ pub const MIN_PARTICLES_PER_TASK: usize = 64;
 /// whole-state tests ([`any_particle`], [`arg_max`]) and the per-slot updates (the
 /// predictor, the corrector, gravity, the equation of state). A slot is then a few
 /// instructions, so that a task must be long to pay for itself: in tasks of
-/// [`MIN_PARTICLES_PER_TASK`], the predictor of weir Case 2 ran no faster with two
-/// threads than with one.
+/// [`MIN_PARTICLES_PER_TASK`] the predictor of weir Case 2 ran no faster with two
+/// threads than with one, and the dam break's took 27–31 µs per step in the flow
+/// (20 k, 2 threads) against 23–24 in tasks of 512.
 pub const SCAN_CHUNK: usize = 512;
 
 /// Chunk length of deterministic reductions; fixed, never derived from the thread count.
