@@ -54,7 +54,8 @@ pub const MIN_PARTICLES_PER_TASK: usize = 64;
 
 /// Minimum number of particles per task of a pass with no neighbour loop: the
 /// whole-state tests ([`any_particle`], [`arg_max`]) and the per-slot updates (the
-/// predictor, the corrector, gravity, the equation of state). A slot is then a few
+/// gather's roles, the predictor, the corrector, gravity, the equation of state, the
+/// grains' update). A slot is then a few
 /// instructions, so that a task must be long to pay for itself: in tasks of
 /// [`MIN_PARTICLES_PER_TASK`] the predictor of weir Case 2 ran no faster with two
 /// threads than with one, and the dam break's took 27–31 µs per step in the flow

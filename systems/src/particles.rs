@@ -286,7 +286,7 @@ fn derive_roles(p: &mut ParticleBuffers) -> bool {
     // A boolean or: the same whatever the split.
     p.role
         .par_iter_mut()
-        .with_min_len(DERIVE_CHUNK)
+        .with_min_len(crate::parallel::SCAN_CHUNK)
         .zip(&mut p.wall_presence)
         .zip(&mut p.acceleration)
         .zip(&p.phase)
@@ -301,9 +301,6 @@ fn derive_roles(p: &mut ParticleBuffers) -> bool {
         })
         .reduce(|| false, |a, b| a | b)
 }
-
-/// Slots per task of [`derive_roles`]: a few instructions per slot.
-const DERIVE_CHUNK: usize = 2048;
 
 /// Rebuilds every slot from the World: particles that had a slot keep their relative
 /// order, new ones follow by id, so the layout never depends on table order.
