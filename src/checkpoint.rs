@@ -242,14 +242,14 @@ pub struct RunState {
     /// Outputs written so far (the initial one included).
     pub outputs: u64,
     /// Next output time index of an adaptive time step (see
-    /// [`crate::simulation::OutputClock`]).
+    /// the run loop's `OutputClock`).
     pub next_output: u64,
     /// Step at which the run started (after settling).
     pub first_step: u64,
     /// Wall-clock time of the step loop so far (s).
     pub wall_time_s: f64,
     /// The settling report of the start, for the summary.
-    pub settling: Option<crate::simulation::SettlingReport>,
+    pub settling: Option<crate::run_info::SettlingReport>,
 }
 
 /// Contents of `checkpoint.bin`.

@@ -29,6 +29,7 @@ pub mod plugin;
 pub mod profile;
 pub mod recorder;
 pub mod run;
+pub mod run_info;
 pub mod scene;
 pub mod schedule;
 pub mod scour_outputs;
@@ -36,7 +37,6 @@ pub mod series;
 pub mod setup;
 pub mod simulation;
 pub mod study;
-mod study_plots;
 
 pub use scour_systems as physics;
 

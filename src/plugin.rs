@@ -182,7 +182,7 @@ impl SimulationBuilder<'_> {
     }
 
     /// Adds systems to the finish schedule, which runs once when the run ends, however
-    /// it ends ([`crate::recorder::RunOutcome`] says how): outputs are finished there.
+    /// it ends ([`crate::run_info::RunOutcome`] says how): outputs are finished there.
     pub fn add_finish_systems<M>(
         &mut self,
         systems: impl IntoScheduleConfigs<ScheduleSystem, M>,
@@ -411,13 +411,6 @@ impl Registry {
             core: Vec::new(),
             effects: Vec::new(),
         }
-    }
-
-    /// The engine core and every built-in effect.
-    pub fn with_builtin_effects() -> Self {
-        let mut registry = Self::empty();
-        crate::effects::register_builtin(&mut registry);
-        registry
     }
 
     /// Adds a plug-in that every simulation runs (engine core).

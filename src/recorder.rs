@@ -42,6 +42,7 @@ use foxglove::schemas::{
 
 use crate::metrics::Metrics;
 use crate::plugin::{Plugin, SimulationBuilder};
+use crate::run_info::{OutputDirectory, RunOutcome, SceneResource};
 use crate::scene::{Scene, vector};
 use crate::schedule::Stage;
 use crate::scour_outputs::Scour;
@@ -54,24 +55,6 @@ pub const FRAME_ID: &str = "scour";
 
 /// Bytes per point of `/particles`: four float32 and two uint8.
 pub const POINT_STRIDE: usize = 18;
-
-/// Where the run writes its outputs; inserted by the run loop. Without it the recorder
-/// records nothing (a simulation driven from a test or a study).
-#[derive(Resource, Clone, Debug)]
-pub struct OutputDirectory(pub PathBuf);
-
-/// How the run ended, set before the finish schedule runs.
-#[derive(Resource, Clone, Debug, Default)]
-pub struct RunOutcome {
-    /// `completed`, `unstable` or `interrupted`.
-    pub status: String,
-    /// Steps run.
-    pub steps: u64,
-    /// Simulated time reached (s).
-    pub time_s: f64,
-    /// The diagnosis as JSON, when not completed.
-    pub diagnosis: Option<String>,
-}
 
 enum Record {
     Particles {
@@ -326,18 +309,6 @@ pub fn finish_recording(recorder: Res<Recorder>, outcome: Res<RunOutcome>) {
             Err(_) => eprintln!("warning: recording: the writer thread panicked"),
         }
     }
-}
-
-/// The scene, for recorders and other outputs.
-#[derive(Resource, Clone, Debug)]
-pub struct SceneResource {
-    /// The scene, overrides applied. Boxed: bevy keeps each resource in a column of
-    /// 64 slots of its size, and a scene is 680 bytes.
-    pub scene: Box<Scene>,
-    /// Its file name.
-    pub file_name: String,
-    /// Its text.
-    pub text: String,
 }
 
 /// Packs every particle as `x, y, speed, pressure` (f32) and `phase, bed_bound` (u8).

@@ -15,8 +15,8 @@ use serde::Serialize;
 use crate::checkpoint::{self, Checkpoint, RunState};
 use crate::outputs::TextOutputs;
 use crate::plugin::Registry;
-use crate::recorder::RunOutcome;
-use crate::simulation::{OutputClock, SettlingReport, Simulation};
+use crate::run_info::{RunOutcome, SettlingReport};
+use crate::simulation::{OutputClock, Simulation};
 use scour_systems::components::Phase;
 use scour_systems::health::Diagnosis;
 

@@ -10,7 +10,7 @@ use bevy_ecs::prelude::*;
 use crate::metrics::Metrics;
 use crate::outputs::TextOutputs;
 use crate::plugin::{Plugin, SceneContext, SimulationBuilder};
-use crate::recorder::OutputDirectory;
+use crate::run_info::OutputDirectory;
 use crate::scene::vector;
 use crate::schedule::Stage;
 use scour_systems::clock::StepClock;

@@ -5,7 +5,7 @@ use bevy_ecs::prelude::*;
 use crate::error::SceneError;
 use crate::metrics::Metrics;
 use crate::plugin::{Registry, SceneContext, SimulationBuilder, check_effects};
-use crate::recorder::{OutputDirectory, RunOutcome, SceneResource};
+use crate::run_info::{OutputDirectory, RunOutcome, SceneResource, SettlingReport};
 use crate::scene::SceneSource;
 use crate::schedule::{ScheduleKind, new_schedule};
 use crate::setup::{
@@ -45,21 +45,6 @@ impl Drop for Simulation {
         };
         self.finish(outcome);
     }
-}
-
-/// How the settling went.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct SettlingReport {
-    /// Settling time (s).
-    pub time_s: f64,
-    /// Settling steps.
-    pub steps: u64,
-    /// Largest grain speed at the end (m/s).
-    pub max_grain_speed_m_s: f64,
-    /// Whether the grains came to rest before the time was up.
-    pub at_rest: bool,
-    /// Water particles removed because the grains had settled into them.
-    pub displaced_water: usize,
 }
 
 /// A scene turned into particles and systems, ready to step.

@@ -46,6 +46,15 @@ pub use stability::{AdaptiveTimeStepEffect, AdaptiveTimeStepParameters, Stabilit
 use crate::plugin::{Registry, SceneContext};
 use scour_systems::components::Phase;
 
+impl Registry {
+    /// The engine core and every built-in effect.
+    pub fn with_builtin_effects() -> Self {
+        let mut registry = Self::empty();
+        register_builtin(&mut registry);
+        registry
+    }
+}
+
 /// Registers the core and every built-in effect.
 pub fn register_builtin(registry: &mut Registry) {
     registry

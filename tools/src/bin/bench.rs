@@ -142,7 +142,7 @@ fn recording(args: &Args) -> anyhow::Result<()> {
                             simulation.observe();
                         }
                     }
-                    simulation.finish(scour::recorder::RunOutcome {
+                    simulation.finish(scour::run_info::RunOutcome {
                         status: "completed".into(),
                         ..Default::default()
                     });

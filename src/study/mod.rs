@@ -37,9 +37,10 @@ use crate::plugin::Registry;
 use crate::scene::{Probe, SceneSource};
 use crate::simulation::Simulation;
 
+mod plots;
+
 /// The Koshizuka & Oka (1996) surge front, `(T, x/L)`, shipped with the project.
-pub const KOSHIZUKA_OKA_1996: &str =
-    include_str!("../tools/studies/dam_break_koshizuka_oka_1996.csv");
+pub const KOSHIZUKA_OKA_1996: &str = include_str!("../../tools/studies/dam_break_koshizuka_oka_1996.csv");
 
 /// A study file.
 #[derive(Clone, Debug, Deserialize)]
@@ -454,7 +455,7 @@ pub fn run_study(
     write_csv(&options.out_dir.join("study.csv"), &results)?;
     let markdown = markdown(&study, &results);
     std::fs::write(options.out_dir.join("study.md"), &markdown)?;
-    crate::study_plots::plot(&options.out_dir, &study.name, &results)?;
+    plots::plot(&options.out_dir, &study.name, &results)?;
     Ok(results)
 }
 

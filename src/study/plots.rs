@@ -6,7 +6,7 @@ use std::path::Path;
 use anyhow::{Result, anyhow};
 use plotters::prelude::*;
 
-use crate::study::{PointResult, convergence_order};
+use super::{PointResult, convergence_order};
 
 /// Range of `values` widened by a factor on each side (for a log axis).
 fn log_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
