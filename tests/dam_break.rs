@@ -1,7 +1,7 @@
 //! Dam break of Koshizuka & Oka (1996), scenes/dam_break.ron at its default
 //! resolution L/20: the surge front x/L against T = t √(2g/L).
 //!
-//! Reference data: ../shared/data/dam_break_koshizuka_oka_1996.csv, embedded as
+//! Reference data: `data/dam_break_koshizuka_oka_1996.csv`, embedded as
 //! `scour::study::KOSHIZUKA_OKA_1996` (Koshizuka, S. and
 //! Oka, Y. (1996), Nuclear Science and Engineering 123: 421–434, as digitised in the
 //! PySPH examples). Tolerance: the median of an ensemble within 15 % for T ≤ 3
@@ -20,13 +20,24 @@ use scour::study::{KOSHIZUKA_OKA_1996, koshizuka_oka};
 const COLUMN_WIDTH_M: f64 = 0.146;
 
 #[test]
-fn the_embedded_reference_data_is_the_shared_file() {
-    let path = repo_path("../shared/data/dam_break_koshizuka_oka_1996.csv");
-    let shared = std::fs::read_to_string(&path)
+fn the_embedded_reference_data_is_the_repository_file_and_names_its_source() {
+    let path = repo_path("data/dam_break_koshizuka_oka_1996.csv");
+    let file = std::fs::read_to_string(&path)
         .unwrap_or_else(|e| panic!("reference data {} missing: {e}", path.display()));
     assert_eq!(
-        KOSHIZUKA_OKA_1996, shared,
-        "tools/studies/ copy differs from shared/"
+        KOSHIZUKA_OKA_1996, file,
+        "the embedded table differs from data/"
+    );
+    let source = file.lines().next().unwrap_or_default();
+    assert!(
+        source.starts_with('#') && source.contains("Koshizuka & Oka (1996)"),
+        "the file's first line must name its source, found {source:?}"
+    );
+    let points = koshizuka_oka();
+    assert!(
+        points.len() >= 8 && points.windows(2).all(|w| w[0].0 < w[1].0),
+        "{} points, times not ascending",
+        points.len()
     );
 }
 

@@ -40,7 +40,7 @@ use crate::simulation::Simulation;
 mod plots;
 
 /// The Koshizuka & Oka (1996) surge front, `(T, x/L)`, shipped with the project.
-pub const KOSHIZUKA_OKA_1996: &str = include_str!("../../tools/studies/dam_break_koshizuka_oka_1996.csv");
+pub const KOSHIZUKA_OKA_1996: &str = include_str!("../../data/dam_break_koshizuka_oka_1996.csv");
 
 /// A study file.
 #[derive(Clone, Debug, Deserialize)]
