@@ -46,7 +46,11 @@ pub const FILE_NAME: &str = "checkpoint.bin";
 /// buffers without their own pressure acceleration and number-density factor, the
 /// grid without its sort keys; 4: the closest pair instead of a distance per
 /// particle; 5: the grid's contact radius, the cells of the grains' walls).
-const FORMAT: &str = "scour-checkpoint/5";
+const FORMAT: &str = "scour-checkpoint/6";
+
+/// The file's first bytes; a CRC-32 of the encoded checkpoint follows (little-endian),
+/// then the checkpoint, so that a damaged file is told from one of another version.
+const MAGIC: &[u8; 8] = b"SCOURCKP";
 
 type SaveFn = fn(&World) -> Result<Vec<u8>, postcard::Error>;
 type LoadFn = fn(&mut World, &[u8]) -> Result<(), postcard::Error>;
@@ -299,7 +303,11 @@ impl Checkpoint {
     pub fn write(&self, directory: &Path) -> Result<()> {
         let path = directory.join(FILE_NAME);
         let partial = directory.join(format!("{FILE_NAME}.partial"));
-        let bytes = postcard::to_stdvec(self).context("cannot encode the checkpoint")?;
+        let payload = postcard::to_stdvec(self).context("cannot encode the checkpoint")?;
+        let mut bytes = Vec::with_capacity(MAGIC.len() + 4 + payload.len());
+        bytes.extend_from_slice(MAGIC);
+        bytes.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
+        bytes.extend_from_slice(&payload);
         let mut file = std::fs::File::create(&partial)
             .with_context(|| format!("cannot create {}", partial.display()))?;
         file.write_all(&bytes)
@@ -319,7 +327,21 @@ impl Checkpoint {
                 path.display()
             )
         })?;
-        let checkpoint: Self = postcard::from_bytes(&bytes)
+        let payload = bytes
+            .strip_prefix(MAGIC)
+            .with_context(|| format!("{} is not a scour checkpoint", path.display()))?;
+        let (checksum, payload) = payload
+            .split_at_checked(4)
+            .with_context(|| format!("{} is corrupt or truncated (no checksum)", path.display()))?;
+        let checksum = u32::from_le_bytes(checksum.try_into().expect("four bytes"));
+        if crc32fast::hash(payload) != checksum {
+            bail!(
+                "{} is corrupt or truncated (checksum mismatch): resume from an intact \
+                 copy, or run the scene again",
+                path.display()
+            );
+        }
+        let checkpoint: Self = postcard::from_bytes(payload)
             .ok()
             .filter(|c: &Self| c.format == FORMAT)
             .with_context(|| {

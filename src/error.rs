@@ -7,12 +7,14 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
     /// The file could not be read.
-    #[error("{file}: cannot read the scene: {source}")]
+    // The OS error is this error's message, not its `source`: a caller printing the
+    // chain (`{:#}`) would show it twice.
+    #[error("{file}: cannot read the scene: {error}")]
     Io {
         /// The scene file.
         file: PathBuf,
         /// The I/O error.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// RON syntax error, unknown field, wrong type, missing field.
     #[error("{file}:{line}:{column}: {message}")]

@@ -546,9 +546,9 @@ pub struct SceneSource {
 impl SceneSource {
     /// Reads and parses a scene file (no validation yet).
     pub fn load(path: &Path) -> Result<Self, SceneError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+        let text = std::fs::read_to_string(path).map_err(|error| SceneError::Io {
             file: path.to_owned(),
-            source,
+            error,
         })?;
         Self::parse(path, text)
     }

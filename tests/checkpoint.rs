@@ -263,6 +263,56 @@ fn resume_refuses_a_directory_without_a_checkpoint_and_a_cut_output() {
     );
 }
 
+/// Regression: a truncated or damaged checkpoint was reported as "not a checkpoint of
+/// this version"; it is now told apart by its checksum, and nothing is touched.
+#[test]
+fn a_truncated_or_corrupt_checkpoint_is_named_so_and_touches_nothing() {
+    let out = scratch_dir("checkpoint_corrupt");
+    run_to(weir_with_redeposition(), &out, 0.05);
+    let path = out.join("checkpoint.bin");
+    let intact = std::fs::read(&path).unwrap();
+    let metrics = std::fs::read(out.join("metrics.csv")).unwrap();
+    let mut flipped = intact.clone();
+    let middle = flipped.len() / 2;
+    flipped[middle] ^= 0x40;
+    for (what, bytes) in [
+        ("truncated", intact[..intact.len() - 100].to_vec()),
+        ("one bit flipped", flipped),
+    ] {
+        std::fs::write(&path, &bytes).unwrap();
+        let error = resume(
+            &Registry::with_builtin_effects(),
+            &options(out.clone(), END_S),
+        )
+        .expect_err(what);
+        let message = format!("{error:#}");
+        assert!(
+            message.contains("corrupt or truncated (checksum mismatch)"),
+            "{what}: {message}"
+        );
+        assert_eq!(
+            std::fs::read(&path).unwrap(),
+            bytes,
+            "{what}: checkpoint rewritten"
+        );
+        assert_eq!(
+            std::fs::read(out.join("metrics.csv")).unwrap(),
+            metrics,
+            "{what}: metrics.csv touched"
+        );
+    }
+    std::fs::write(&path, b"not a checkpoint at all").unwrap();
+    let error = resume(
+        &Registry::with_builtin_effects(),
+        &options(out.clone(), END_S),
+    )
+    .expect_err("another file");
+    assert!(
+        format!("{error:#}").contains("is not a scour checkpoint"),
+        "{error:#}"
+    );
+}
+
 /// A plug-in whose run state is `S`.
 struct Counting<S>(std::marker::PhantomData<S>);
 

@@ -50,6 +50,25 @@ fn assert_refused(path: &str, needles: &[&str]) {
     }
 }
 
+/// Regression: the OS error was printed twice (`… (os error 2): … (os error 2)`).
+#[test]
+fn a_missing_scene_file_is_named_with_the_os_error_once() {
+    for command in ["check", "run"] {
+        let output = scour(&[command, "scenes/no_such_scene.ron"]);
+        let message = stderr(&output);
+        assert_eq!(output.status.code(), Some(2), "{command}: {message}");
+        assert!(
+            message.contains("scenes/no_such_scene.ron: cannot read the scene"),
+            "{command}: {message}"
+        );
+        assert_eq!(
+            message.matches("os error 2").count(),
+            1,
+            "{command}: the OS error once: {message}"
+        );
+    }
+}
+
 #[test]
 fn syntax_error_names_file_line_and_column() {
     let dir = scratch_dir("cli_syntax");
