@@ -14,6 +14,7 @@ use crate::schedule::ScheduleKind;
 use crate::setup::{courant_number, diffusion_number};
 use scour_systems::components::Phase;
 use scour_systems::dem::DemState;
+use scour_systems::dem::ai2011_rolling_resistance::RollingResistance;
 use scour_systems::emps::EmpsParameters;
 
 /// E-MPS/DEM simulation of local scour below weirs and groundsills.
@@ -357,6 +358,23 @@ fn print_check(simulation: &Simulation, registry: &Registry) {
             "DEM: contact duration {:.4e} s (grain-grain), {:.4e} s (grain-wall); DEM step {:.4e} s; {} sub-steps per step",
             timing.grain_contact_s, timing.wall_contact_s, timing.dem_step_s, timing.substeps
         );
+        if let Some(rolling) = simulation.world().get_resource::<RollingResistance>() {
+            // The limit torque at a grain's own weight (submerged, with R < 1) shows
+            // its scale; in a pile the normal forces are larger.
+            let weight = p.mass * scene.gravity_m_s2.1.abs();
+            for (label, c) in [
+                ("grain-grain", &rolling.grain),
+                ("grain-wall", &rolling.wall),
+            ] {
+                println!(
+                    "rolling {label}: k_r = {:.4e} N m/rad, C_r = {:.4e} N m s/rad, limit torque mu_r R* |F_n| = {:.4e} m x |F_n| ({:.4e} N m at the grain's weight)",
+                    c.stiffness,
+                    c.damping,
+                    c.limit_arm,
+                    c.limit_arm * weight
+                );
+            }
+        }
     }
     println!("effects: {}", scene.effects.join(", "));
     for effect in &scene.effects {

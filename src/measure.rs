@@ -17,6 +17,7 @@ use scour_systems::parallel::{arg_max, deterministic_sum};
 use scour_systems::particles::{FluidRole, ParticleBuffers};
 use scour_systems::probes::{pressure_at, surge_front};
 use scour_systems::real::Vector;
+use scour_systems::repose::repose_angle;
 
 /// Link radius of the surge-front cluster, in particle spacings: the reference front
 /// of physics.md (neighbours within 1.5 `l0`).
@@ -128,6 +129,15 @@ pub fn measure_probes(
                         .map_or(Vector::ZERO, |s| s.velocity);
                     -(p.velocity[slot as usize] - water).y
                 }),
+            Probe::ReposeAngle { .. } => dem.as_ref().map_or(f64::NAN, |dem| {
+                let grains: Vec<Vector> = dem
+                    .slot_of_grain
+                    .iter()
+                    .filter(|&&slot| slot != NO_SLOT)
+                    .map(|&slot| p.position[slot as usize])
+                    .collect();
+                repose_angle(&grains, dem.properties.diameter)
+            }),
         };
         metrics.set(probe.name(), value);
     }

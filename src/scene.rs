@@ -250,7 +250,7 @@ pub enum ContactLaw {
     },
 }
 
-/// A region filled with bed-bound grains in hexagonal packing.
+/// A region filled with bed-bound grains.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct SandBed {
@@ -258,6 +258,28 @@ pub struct SandBed {
     pub name: String,
     /// Closed polygon (m); grains whose whole disc lies inside are kept.
     pub polygon: Vec<Point>,
+    /// How the grains are placed (default `Hexagonal`).
+    #[serde(default)]
+    pub packing: Packing,
+}
+
+/// How a sand bed's grains are placed.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub enum Packing {
+    /// Hexagonal close packing, rows `d √3/2` apart (solid fraction 0.91 in 2D): a
+    /// settled bed.
+    #[default]
+    Hexagonal,
+    /// Random sequential addition: uniformly random centres, each kept if it overlaps
+    /// no grain placed before, until `attempts_per_grain` candidates per grain of the
+    /// hexagonal packing have been tried (a loose, disordered heap, solid fraction
+    /// about 0.5 in 2D). The same `seed` gives the same grains.
+    Random {
+        /// Seed of the deterministic generator.
+        seed: u64,
+        /// Candidates tried per grain of the hexagonal packing of the same polygon.
+        attempts_per_grain: u32,
+    },
 }
 
 /// One grain.
@@ -519,6 +541,14 @@ pub enum Probe {
         /// The grain, by index in particle-id order (0: the first grain).
         grain: usize,
     },
+    /// Angle of repose (degrees) of the grains present, as a pile: the mean of its two
+    /// flanks' least-squares slopes, fitted to the surface grains between 20 % and
+    /// 80 % of the pile's height ([`scour_systems::repose`]); NaN while there is no
+    /// pile (lower than two diameters, or flanks of fewer than three points).
+    ReposeAngle {
+        /// Column name.
+        name: String,
+    },
 }
 
 impl Probe {
@@ -527,7 +557,8 @@ impl Probe {
         match self {
             Probe::Pressure { name, .. }
             | Probe::SurgeFront { name }
-            | Probe::GrainSlip { name, .. } => name,
+            | Probe::GrainSlip { name, .. }
+            | Probe::ReposeAngle { name } => name,
         }
     }
 }

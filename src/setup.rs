@@ -12,7 +12,7 @@ use scour_systems::geometry::{
 use scour_systems::real::{Real, Vector};
 
 use crate::error::SceneError;
-use crate::scene::{Probe, SceneSource, vector};
+use crate::scene::{Packing, Probe, SceneSource, vector};
 
 /// Column names written by the engine itself; probes may not reuse them.
 pub const STANDARD_COLUMNS: [&str; 10] = [
@@ -267,6 +267,12 @@ pub fn validate(source: &SceneSource) -> Result<(), SceneError> {
                     format!("probe `{name}` at {p:?} lies outside the domain"),
                 );
             }
+        }
+        if matches!(probe, Probe::ReposeAngle { .. }) && scene.materials.sand.is_none() {
+            return bad(
+                &field,
+                format!("probe `{name}` measures a pile of grains, and the scene has no sand"),
+            );
         }
         // (With sand beds the count is known only once they are packed; a grain
         // beyond it reads NaN.)
@@ -553,6 +559,18 @@ fn validate_sand(source: &SceneSource) -> Result<(), SceneError> {
         let polygon: Vec<Vector> = bed.polygon.iter().map(|&p| vector(p)).collect();
         let what = format!("sand bed `{}`", bed.name);
         validate_polygon(source, &format!("sand_beds.{k}.polygon"), &what, &polygon)?;
+        if let Packing::Random {
+            attempts_per_grain, ..
+        } = bed.packing
+            && !(1..=MAX_ATTEMPTS_PER_GRAIN).contains(&attempts_per_grain)
+        {
+            return bad(
+                &format!("sand_beds.{k}.packing.attempts_per_grain"),
+                format!(
+                    "must lie in 1..={MAX_ATTEMPTS_PER_GRAIN} (candidates per grain of the hexagonal packing), got {attempts_per_grain}"
+                ),
+            );
+        }
     }
     for (k, grain) in scene.grains.iter().enumerate() {
         let p = vector(grain.at);
@@ -569,6 +587,10 @@ fn validate_sand(source: &SceneSource) -> Result<(), SceneError> {
     }
     Ok(())
 }
+
+/// Most candidates per grain a random packing may try: beyond a few hundred RSA adds
+/// next to nothing, and the set-up's time grows with it.
+pub const MAX_ATTEMPTS_PER_GRAIN: u32 = 1000;
 
 /// An error about the `k`-th entry of the `effects` list, located on its line.
 pub fn effect_invalid(source: &SceneSource, k: usize, message: String) -> SceneError {
@@ -613,7 +635,19 @@ fn generate_grains(
     };
     for (k, bed) in scene.sand_beds.iter().enumerate() {
         let polygon: Vec<Vector> = bed.polygon.iter().map(|&p| vector(p)).collect();
-        for p in scour_systems::dem::hexagonal_packing(&polygon, sand.diameter_m) {
+        let centres = match bed.packing {
+            Packing::Hexagonal => scour_systems::dem::hexagonal_packing(&polygon, sand.diameter_m),
+            Packing::Random {
+                seed,
+                attempts_per_grain,
+            } => scour_systems::dem::random_packing(
+                &polygon,
+                sand.diameter_m,
+                seed,
+                attempts_per_grain,
+            ),
+        };
+        for p in centres {
             check(format!("sand_beds.{k}.polygon"), p)?;
             grains.push(InitialParticle {
                 bed_bound: true,

@@ -150,7 +150,7 @@ fn unknown_effect_lists_the_known_ones() {
             "effect.ron:",
             "effects.5",
             "unknown effect `warp_drive`",
-            "known effects: gravity, viscosity, emps_pressure, corrected_pressure_gradient, dem_contacts, recorder, stability_monitor",
+            "known effects: gravity, viscosity, emps_pressure, corrected_pressure_gradient, dem_contacts, rolling_resistance, recorder, stability_monitor",
         ],
     );
 }
@@ -457,7 +457,7 @@ fn check_shows_the_redeposition_systems_and_parameters_only_when_listed() {
     assert!(without.status.success(), "{}", stderr(&without));
     let stdout = String::from_utf8_lossy(&without.stdout);
     assert!(
-        !stdout.contains("redeposit") && !stdout.contains("parameters of"),
+        !stdout.contains("redeposit") && !stdout.contains("parameters of redeposition"),
         "{stdout}"
     );
     let dir = scratch_dir("cli_redeposition");

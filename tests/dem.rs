@@ -15,6 +15,9 @@ mod common;
 
 use std::f64::consts::PI;
 
+use common::grains::{
+    CONTACT_DURATION, DIAMETER, floor_scene, grain_mass, moving_grain, velocities,
+};
 use common::{scene, with_threads};
 use scour::prelude::*;
 use scour::scene::Grain;
@@ -22,14 +25,6 @@ use scour_systems::dem::DemState;
 use scour_systems::neighbors::NeighborGrid;
 use scour_systems::particles::ParticleBuffers;
 use scour_systems::real::Vector;
-
-const DIAMETER: f64 = 0.005;
-const DENSITY: f64 = 2650.0;
-const CONTACT_DURATION: f64 = 1.0e-3;
-
-fn grain_mass() -> f64 {
-    DENSITY * PI * DIAMETER.powi(3) / 6.0
-}
 
 /// Closed-form restitution and duration of a no-pull contact of effective mass `m`
 /// with the damping ratio of nominal restitution `e`, the stiffness set so that a
@@ -51,17 +46,6 @@ fn closed_form(nominal_e: f64, effective_mass: f64) -> (f64, f64) {
     (-velocity_ratio, duration)
 }
 
-/// A free grain at `at` (m) moving at `velocity` (m/s).
-fn moving_grain(at: (f64, f64), velocity: (f64, f64)) -> Grain {
-    Grain {
-        at,
-        velocity_m_s: velocity,
-        angular_velocity_rad_s: 0.0,
-        bed_bound: false,
-    }
-}
-
-/// The collision scene with one nominal restitution, resolved finely (1 µs steps).
 fn collision_scene(e: f64, grains: Vec<Grain>) -> SceneSource {
     let mut source = scene("scenes/dem_collision.ron");
     source
@@ -72,25 +56,6 @@ fn collision_scene(e: f64, grains: Vec<Grain>) -> SceneSource {
         .unwrap();
     source.scene.grains = grains;
     source
-}
-
-/// Steps until `done` or `max_steps`, recording the velocity of grain 0 (and of grain
-/// 1 when there is one) after every step.
-fn velocities(simulation: &mut Simulation, steps: usize) -> Vec<(Vector, Vector)> {
-    let mut out = Vec::with_capacity(steps);
-    for _ in 0..steps {
-        simulation.step();
-        let world = simulation.world();
-        let dem = world.resource::<DemState>();
-        let p = world.resource::<ParticleBuffers>();
-        let v = |g: usize| {
-            dem.slot_of_grain
-                .get(g)
-                .map_or(Vector::ZERO, |&s| p.velocity[s as usize])
-        };
-        out.push((v(0), v(1)));
-    }
-    out
 }
 
 /// Restitution (−v_out/v_in) and contact duration (steps with a velocity change × dt)
@@ -150,34 +115,6 @@ fn wall_impact_matches_the_no_pull_closed_form() {
         assert_within_one_percent("restitution", restitution, expected_e);
         assert_within_one_percent("contact duration", duration, expected_t);
     }
-}
-
-/// One grain resting on a floor (at its static overlap) under gravity `g` (m/s²,
-/// tilted to make an incline), with initial velocity `v0` along the floor.
-fn floor_scene(gravity: Vector, v0: f64) -> SceneSource {
-    let mut source = scene("scenes/dem_collision.ron");
-    source.scene.effects = vec!["gravity".into(), "dem_contacts".into()];
-    source.scene.gravity_m_s2 = (gravity.x, gravity.y);
-    source.scene.walls = vec![scour::scene::Wall {
-        name: "floor".into(),
-        points: vec![(-1.0, 0.0), (1.0, 0.0)],
-    }];
-    source.scene.domain.min_m = (-1.0, 0.0);
-    source.scene.domain.max_m = (1.0, 0.1);
-    source
-        .apply_overrides(&[
-            "numerics.time_step_s=2e-5".into(),
-            "materials.sand.steps_per_contact=50".into(),
-        ])
-        .unwrap();
-    // Static overlap m g_n / k_n of the wall contact (k_n as the library derives it).
-    let zeta = -(0.5f64).ln() / (PI * PI + 0.5f64.ln().powi(2)).sqrt();
-    let phase = PI - (2.0 * zeta * (1.0 - zeta * zeta).sqrt()).atan2(1.0 - 2.0 * zeta * zeta);
-    let omega = phase / (CONTACT_DURATION * (1.0 - zeta * zeta).sqrt());
-    let stiffness = 0.5 * grain_mass() * omega * omega;
-    let overlap = grain_mass() * -gravity.y / stiffness;
-    source.scene.grains = vec![moving_grain((0.0, 0.5 * DIAMETER - overlap), (v0, 0.0))];
-    source
 }
 
 fn speed_history(source: SceneSource, steps: usize) -> Vec<f64> {

@@ -19,6 +19,7 @@
 //! | `scour_metrics` | `measure_scour`, `write_bed_profile` (see [`crate::scour_outputs`]) | measure, record |
 //! | `recorder` | `record_frame`, `finish_recording` (see [`crate::recorder`]) | record, finish |
 //! | `dem_contacts` | `step_sand` (eqs. 3–4, 13–15), `measure_sand` | DEM contacts, measure |
+//! | `rolling_resistance` (`parameters`) | (`step_sand` with model C of Ai et al. 2011) | DEM contacts |
 
 mod boundaries;
 mod core;
@@ -39,7 +40,9 @@ pub use fluid::{
     GravityEffect, ViscosityEffect,
 };
 pub use sand::{
-    DemContactsEffect, DemTiming, SAND_COLUMNS, dem_timing, measure_sand, sand_properties,
+    DemContactsEffect, DemTiming, ROLLING_COEFFICIENT_FOR_REPOSE, RollingResistanceEffect,
+    RollingResistanceParameters, SAND_COLUMNS, dem_timing, measure_sand, rolling_resistance,
+    sand_properties,
 };
 pub use stability::{AdaptiveTimeStepEffect, AdaptiveTimeStepParameters, StabilityMonitorEffect};
 
@@ -64,6 +67,7 @@ pub fn register_builtin(registry: &mut Registry) {
         .register(EmpsPressureEffect)
         .register(CorrectedPressureGradientEffect)
         .register(DemContactsEffect)
+        .register(RollingResistanceEffect)
         .register(crate::recorder::RecorderEffect)
         .register(StabilityMonitorEffect)
         .register(AdaptiveTimeStepEffect)

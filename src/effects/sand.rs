@@ -1,15 +1,19 @@
-//! Effect `dem_contacts`: the DEM of the sand (eqs. 3–4, 13–15) and its constants.
+//! Effects `dem_contacts` (the DEM of the sand, eqs. 3–4, 13–15, and its constants)
+//! and `rolling_resistance` (model C of Ai et al. 2011).
 
 use bevy_ecs::prelude::*;
 
 use crate::metrics::Metrics;
-use crate::plugin::{Plugin, SceneContext, SimulationBuilder};
+use serde::{Deserialize, Serialize};
+
+use crate::plugin::{EffectParameters, ParameterSection, Plugin, SceneContext, SimulationBuilder};
 use crate::scene::vector;
 use crate::scene::{ContactLaw, Sand};
 use crate::schedule::Stage;
 use scour_systems::components::ParticleId;
 use scour_systems::components::Phase;
 use scour_systems::dem::AngularVelocity;
+use scour_systems::dem::ai2011_rolling_resistance::RollingResistance;
 use scour_systems::dem::linear_spring_dashpot::{
     ContactConstants, constants_from_damping_ratio, contact_duration, damping_ratio,
     no_pull_restitution, stiffness_for_duration,
@@ -249,4 +253,111 @@ pub fn measure_sand(
     );
     metrics.set("solid_kinetic_energy_j", translation);
     metrics.set("solid_rotational_energy_j", rotation);
+}
+
+/// `parameters: {"rolling_resistance": (coefficient: 1.0, damping_ratio: 0.3)}`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RollingResistanceParameters {
+    /// Rolling resistance coefficient `μ_r` (dimensionless): the limit torque is
+    /// `μ_r R* |F_n|`, and a grain on a wall rests on slopes up to `tan θ = μ_r`.
+    pub coefficient: f64,
+    /// Rolling damping ratio `η_r` (dimensionless, 0 to 1) of the dashpot
+    /// `C_r = 2 η_r √(I_r k_r)`.
+    pub damping_ratio: f64,
+}
+
+impl Default for RollingResistanceParameters {
+    fn default() -> Self {
+        // μ_r: the value at which scenes/angle_of_repose.ron's pile of the weir's 5 mm
+        // grains (μ = 0.5, restitution 0.1) stands at the angle of repose of sand,
+        // 30–35° (33.4° over three packings; 26° at 0.8, 5.5° at 0:
+        // tests/rolling_resistance.rs). It is the largest the model admits: the lever
+        // μ_r R* of the limit torque reaches the effective radius itself. Equal discs
+        // in a plane need it, where angular sand holds its slope by its shape. η_r: a
+        // resting grain's rolling oscillation dies within a few periods (the incline
+        // test) without slowing the rolling above the threshold, which the dashpot
+        // does not touch (Ai's f = 0).
+        Self {
+            coefficient: ROLLING_COEFFICIENT_FOR_REPOSE,
+            damping_ratio: 0.3,
+        }
+    }
+}
+
+/// The default `μ_r`, calibrated on `scenes/angle_of_repose.ron`.
+pub const ROLLING_COEFFICIENT_FOR_REPOSE: f64 = 1.0;
+
+impl EffectParameters for RollingResistanceParameters {
+    fn validate(&self) -> Result<(), (&'static str, String)> {
+        if !(self.coefficient.is_finite() && (0.0..=1.0).contains(&self.coefficient)) {
+            return Err((
+                "coefficient",
+                format!(
+                    "must lie in [0, 1] (dimensionless: the limit torque's lever mu_r R* cannot exceed the effective radius R*), got {}",
+                    self.coefficient
+                ),
+            ));
+        }
+        if !(self.damping_ratio.is_finite() && (0.0..=1.0).contains(&self.damping_ratio)) {
+            return Err((
+                "damping_ratio",
+                format!(
+                    "must lie in [0, 1] (dimensionless), got {}",
+                    self.damping_ratio
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// `rolling_resistance`: a rolling spring, limit and dashpot at every grain contact
+/// ([`scour_systems::dem::ai2011_rolling_resistance`]), so that the sand holds a slope.
+pub struct RollingResistanceEffect;
+
+/// The rolling resistance of a scene's sand for `parameters`.
+pub fn rolling_resistance(
+    properties: &SandProperties,
+    parameters: &RollingResistanceParameters,
+) -> RollingResistance {
+    RollingResistance::for_equal_spheres(
+        properties.diameter,
+        properties.mass,
+        properties.inertia,
+        properties.grain.normal_stiffness,
+        properties.wall.normal_stiffness,
+        parameters.coefficient,
+        parameters.damping_ratio,
+    )
+}
+
+impl Plugin for RollingResistanceEffect {
+    fn effect(&self) -> &'static str {
+        "rolling_resistance"
+    }
+    fn summary(&self) -> &'static str {
+        "rolling resistance at grain contacts: elastic-plastic spring-dashpot (Ai et al. 2011, model C)"
+    }
+    fn requires(&self) -> &'static [&'static str] {
+        &["dem_contacts"]
+    }
+    fn parameters(&self) -> Option<ParameterSection> {
+        Some(ParameterSection::of::<RollingResistanceParameters>())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        let parameters: RollingResistanceParameters = builder.parameters();
+        let scene = builder.scene;
+        let sand = scene
+            .materials
+            .sand
+            .as_ref()
+            .expect("checked by dem_contacts: the scene has grains");
+        let properties = sand_properties(sand, scene.materials.water.density_kg_m3);
+        // A constant of the scene; its run state (each contact's spring torque) lives
+        // in the DEM's contact histories, which dem_contacts checkpoints.
+        builder
+            .world
+            .insert_resource(rolling_resistance(&properties, &parameters));
+    }
 }

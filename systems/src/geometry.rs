@@ -323,6 +323,19 @@ pub fn bounding_box(points: &[Vector]) -> (Vector, Vector) {
     )
 }
 
+/// Least-squares intercept `a` and slope `b` of `y = a + b x` through `points` (at
+/// least two distinct x).
+pub fn least_squares_line(points: &[Vector]) -> (Real, Real) {
+    let n = points.len() as Real;
+    let mean = points.iter().fold(Vector::ZERO, |s, p| s + *p) / n;
+    let (sxy, sxx) = points.iter().fold((0.0, 0.0), |(sxy, sxx), p| {
+        let d = *p - mean;
+        (sxy + d.x * d.y, sxx + d.x * d.x)
+    });
+    let slope = sxy / sxx;
+    (mean.y - slope * mean.x, slope)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -23,6 +23,7 @@ pub mod parallel;
 pub mod particles;
 pub mod probes;
 pub mod real;
+pub mod repose;
 pub mod scour;
 pub mod time_step;
 

@@ -1,6 +1,8 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code, reason = "each test binary uses a subset")]
 
+pub mod grains;
+
 use std::path::PathBuf;
 
 use scour::prelude::*;

@@ -3,6 +3,7 @@
 //! | module | model | equations |
 //! |---|---|---|
 //! | [`linear_spring_dashpot`] | contact law with Coulomb slider and history | 13–15 |
+//! | [`ai2011_rolling_resistance`] | rolling resistance, model C of Ai et al. (2011) (effect `rolling_resistance`) | – |
 //! | this module | sphere properties, contact search, integration of eqs. 3–4 | 3, 4 |
 //!
 //! Grains are spheres for mass, inertia and projected area (`m = ρ π d³/6`,
@@ -18,6 +19,7 @@
 //! `n_sub` sub-steps per fluid step so that a contact lasts at least
 //! `steps_per_contact` DEM steps.
 
+pub mod ai2011_rolling_resistance;
 pub mod linear_spring_dashpot;
 
 use bevy_ecs::prelude::*;
@@ -31,6 +33,7 @@ use crate::neighbors::{NeighborGrid, refresh_neighbor_grid};
 use crate::parallel::{MIN_PARTICLES_PER_TASK, SCAN_CHUNK, deterministic_sum};
 use crate::particles::ParticleBuffers;
 use crate::real::{Real, Vector};
+use ai2011_rolling_resistance::{RollingConstants, RollingResistance, rolling_moment};
 use linear_spring_dashpot::{ContactConstants, contact_force};
 
 pub use crate::components::AngularVelocity;
@@ -152,13 +155,17 @@ pub fn damping_ratio_of(stiffness: Real, damping: Real, effective_mass: Real) ->
     damping / (2.0 * (effective_mass * stiffness).sqrt())
 }
 
-/// Tangential history of one grain's contacts.
+/// History of one grain's contacts: the tangential displacement and the rolling
+/// spring torque of each.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ContactHistory {
     /// Partner ids ([`NO_PARTNER`] where empty).
     pub partner: [u32; MAX_CONTACTS],
     /// Tangential displacement `δ_s` of each contact (m), from this grain's side.
     pub displacement: [Vector; MAX_CONTACTS],
+    /// Rolling spring torque `M_k` of each contact (N m), from this grain's side
+    /// ([`ai2011_rolling_resistance`]; zero without rolling resistance).
+    pub rolling: [Real; MAX_CONTACTS],
 }
 
 impl Default for ContactHistory {
@@ -166,18 +173,22 @@ impl Default for ContactHistory {
         Self {
             partner: [NO_PARTNER; MAX_CONTACTS],
             displacement: [Vector::ZERO; MAX_CONTACTS],
+            rolling: [0.0; MAX_CONTACTS],
         }
     }
 }
 
 impl ContactHistory {
-    /// The stored displacement of the contact with `partner`, zero for a new contact.
+    /// The stored tangential displacement (m) and rolling spring torque (N m) of the
+    /// contact with `partner`, zero for a new contact.
     #[inline]
-    pub fn displacement_with(&self, partner: u32) -> Vector {
+    pub fn kept_with(&self, partner: u32) -> (Vector, Real) {
         self.partner
             .iter()
             .position(|&p| p == partner)
-            .map_or(Vector::ZERO, |k| self.displacement[k])
+            .map_or((Vector::ZERO, 0.0), |k| {
+                (self.displacement[k], self.rolling[k])
+            })
     }
 
     /// Number of active contacts.
@@ -347,8 +358,9 @@ fn segment_contact(p: Vector, r: Real, k: usize, s: &WallSegment) -> Option<(Vec
     None
 }
 
-/// Contact forces and torques on every grain, eqs. 13–15, in gather form. Reads the
-/// history of the last sub-step and writes the new one.
+/// Contact forces and torques on every grain, eqs. 13–15, in gather form, with the
+/// rolling resistance of `rolling` where given. Reads the history of the last sub-step
+/// and writes the new one.
 #[allow(
     clippy::too_many_arguments,
     reason = "a model over slices names each input"
@@ -360,6 +372,7 @@ pub fn contact_forces(
     walls: &GrainWalls,
     slot_of_grain: &[u32],
     history: &[ContactHistory],
+    rolling: Option<&RollingResistance>,
     dt: Real,
     next_history: &mut [ContactHistory],
     force: &mut [Vector],
@@ -394,26 +407,36 @@ pub fn contact_forces(
                            normal: Vector,
                            overlap: Real,
                            partner_point_velocity: Vector,
+                           partner_spin: Real,
                            constants: &ContactConstants,
+                           rolling: Option<&RollingConstants>,
                            f: &mut Vector,
                            tau: &mut Real| {
                 // Velocity of i's contact point: v + ω × (r n), with ω × a = ω (−a_y, a_x).
                 let arm = normal * radius;
                 let own_point_velocity = vi + Vector::new(-arm.y, arm.x) * wi;
+                let (displacement, spring) = old.kept_with(partner);
                 let c = contact_force(
                     constants,
                     normal,
                     overlap,
                     partner_point_velocity - own_point_velocity,
-                    old.displacement_with(partner),
+                    displacement,
                     dt,
                 );
                 *f += c.force;
                 *tau += cross(arm, c.tangential);
+                let spring = rolling.map_or(0.0, |rolling| {
+                    let m =
+                        rolling_moment(rolling, c.normal_magnitude, wi - partner_spin, spring, dt);
+                    *tau += m.torque;
+                    m.spring
+                });
                 *overlap_max = overlap_max.max(overlap);
                 if count < MAX_CONTACTS {
                     next.partner[count] = partner;
                     next.displacement[count] = c.displacement;
+                    next.rolling[count] = spring;
                     count += 1;
                 }
             };
@@ -435,7 +458,9 @@ pub fn contact_forces(
                         normal,
                         properties.diameter - distance,
                         partner_velocity,
+                        wj,
                         &properties.grain,
+                        rolling.map(|r| &r.grain),
                         f,
                         tau,
                     );
@@ -448,7 +473,9 @@ pub fn contact_forces(
                         normal,
                         overlap,
                         Vector::ZERO,
+                        0.0,
                         &properties.wall,
+                        rolling.map(|r| &r.wall),
                         f,
                         tau,
                     );
@@ -460,6 +487,7 @@ pub fn contact_forces(
             // the fill's memset 0.05 → 0.2 %).
             next.partner[count..].fill(NO_PARTNER);
             next.displacement[count..].fill(Vector::ZERO);
+            next.rolling[count..].fill(0.0);
         });
 }
 
@@ -511,12 +539,13 @@ pub fn integrate_grains(
 }
 
 /// System, DEM contacts stage: `n_sub` sub-steps of contact search, contact forces and
-/// integration of the grains.
+/// integration of the grains; with the rolling resistance where the scene has it.
 pub fn step_sand(
     mut particles: ResMut<ParticleBuffers>,
     mut neighbors: ResMut<NeighborGrid>,
     mut dem: ResMut<DemState>,
     gravity: Option<Res<Gravity>>,
+    rolling: Option<Res<RollingResistance>>,
     clock: Res<StepClock>,
 ) {
     let gravity = gravity.map_or(Vector::ZERO, |g| g.0);
@@ -532,6 +561,7 @@ pub fn step_sand(
             &dem.walls,
             &dem.slot_of_grain,
             &dem.history,
+            rolling.as_deref(),
             dt,
             &mut dem.next_history,
             &mut dem.force,
@@ -643,6 +673,74 @@ pub fn hexagonal_packing(polygon: &[Vector], diameter: Real) -> Vec<Vector> {
     centres
 }
 
+/// Centres of a random sequential addition of grains of `diameter` (m) inside
+/// `polygon`: uniformly random candidates from a deterministic generator of `seed`,
+/// each kept when its whole disc lies inside the polygon (as in
+/// [`hexagonal_packing`]) and it overlaps no grain kept before, until
+/// `attempts_per_grain` times as many candidates as the hexagonal packing has grains
+/// have been tried. A loose, disordered heap (RSA jams at a solid fraction of about
+/// 0.55 in 2D), for piles that must not remember a lattice.
+pub fn random_packing(
+    polygon: &[Vector],
+    diameter: Real,
+    seed: u64,
+    attempts_per_grain: u32,
+) -> Vec<Vector> {
+    let (lo, hi) = crate::geometry::bounding_box(polygon);
+    let lattice = hexagonal_packing(polygon, diameter).len();
+    let attempts = lattice.saturating_mul(attempts_per_grain as usize);
+    // xorshift64*, seeded through splitmix64 so that nearby seeds differ at once.
+    let mut state = seed.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    state = (state ^ (state >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    state = (state ^ (state >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    state ^= state >> 31;
+    state |= 1;
+    let mut uniform = move || {
+        state ^= state >> 12;
+        state ^= state << 25;
+        state ^= state >> 27;
+        (state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as Real / (1u64 << 53) as Real
+    };
+    // Kept centres in cells of one diameter: a candidate overlaps only grains of the
+    // 3 × 3 cells around it.
+    let cells_x = (((hi.x - lo.x) / diameter).ceil() as usize).max(1);
+    let cells_y = (((hi.y - lo.y) / diameter).ceil() as usize).max(1);
+    let mut cells: Vec<Vec<Vector>> = vec![Vec::new(); cells_x * cells_y];
+    let cell_of = |p: Vector| {
+        let cx = (((p.x - lo.x) / diameter) as usize).min(cells_x - 1);
+        let cy = (((p.y - lo.y) / diameter) as usize).min(cells_y - 1);
+        (cx, cy)
+    };
+    let mut centres = Vec::new();
+    for _ in 0..attempts {
+        let p = Vector::new(
+            lo.x + uniform() * (hi.x - lo.x),
+            lo.y + uniform() * (hi.y - lo.y),
+        );
+        let (cx, cy) = cell_of(p);
+        let overlaps = (cy.saturating_sub(1)..=(cy + 1).min(cells_y - 1)).any(|y| {
+            (cx.saturating_sub(1)..=(cx + 1).min(cells_x - 1)).any(|x| {
+                cells[y * cells_x + x]
+                    .iter()
+                    .any(|q| (*q - p).length_squared() < diameter * diameter)
+            })
+        });
+        if overlaps {
+            continue;
+        }
+        let clearance = (0..polygon.len())
+            .map(|k| distance_to_segment(p, polygon[k], polygon[(k + 1) % polygon.len()]))
+            .fold(Real::INFINITY, Real::min);
+        if crate::geometry::polygon_contains(polygon, p)
+            && clearance >= 0.5 * diameter * (1.0 - 1e-9)
+        {
+            cells[cy * cells_x + cx].push(p);
+            centres.push(p);
+        }
+    }
+    centres
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -750,6 +848,34 @@ mod tests {
         assert_eq!(partner, WALL_PARTNER + 1);
         assert!((overlap - (0.005 - 0.003 * 2f64.sqrt())).abs() < 1e-12);
         assert!((normal - Vector::new(1.0, -1.0).normalize()).length() < 1e-12);
+    }
+
+    #[test]
+    fn random_packing_is_loose_disjoint_inside_and_reproducible() {
+        let d = 0.005;
+        let boxed = [
+            Vector::ZERO,
+            Vector::new(0.08, 0.0),
+            Vector::new(0.08, 0.16),
+            Vector::new(0.0, 0.16),
+        ];
+        let grains = random_packing(&boxed, d, 7, 50);
+        assert_eq!(grains, random_packing(&boxed, d, 7, 50));
+        assert_ne!(grains, random_packing(&boxed, d, 8, 50));
+        for (a, p) in grains.iter().enumerate() {
+            assert!(p.x >= 0.5 * d * (1.0 - 1e-9) && p.x <= 0.08 - 0.5 * d * (1.0 - 1e-9));
+            assert!(p.y >= 0.5 * d * (1.0 - 1e-9) && p.y <= 0.16 - 0.5 * d * (1.0 - 1e-9));
+            for q in &grains[a + 1..] {
+                assert!((*p - *q).length() >= d);
+            }
+        }
+        // Solid fraction: RSA in 2D jams near 0.547; the walls and the finite number of
+        // attempts leave it somewhat below.
+        let fraction = grains.len() as Real * std::f64::consts::PI * d * d / 4.0 / (0.08 * 0.16);
+        assert!(
+            (0.40..0.56).contains(&fraction),
+            "solid fraction {fraction}"
+        );
     }
 
     #[test]
