@@ -189,7 +189,10 @@ fn water_that_settling_grains_moved_into_is_displaced() {
     use scour_systems::components::Phase;
     use scour_systems::dem::SETTLED_WATER_CLEARANCE;
     use scour_systems::particles::ParticleBuffers;
-    let source = scene("scenes/stability/submerged_pile.ron");
+    // Without rolling resistance: with it the packed pile holds its slope and does not
+    // slump while it settles, and this test needs grains that move into the water.
+    let mut source = scene("scenes/stability/submerged_pile.ron");
+    source.scene.effects.retain(|e| e != "rolling_resistance");
     let l0 = source.scene.numerics.particle_spacing_m;
     let d = source.scene.materials.sand.as_ref().unwrap().diameter_m;
     let mut simulation = Simulation::new(source, &Registry::with_builtin_effects()).unwrap();
