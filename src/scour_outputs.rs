@@ -18,7 +18,7 @@ use scour_systems::clock::StepClock;
 use scour_systems::geometry::bounding_box;
 use scour_systems::particles::ParticleBuffers;
 use scour_systems::real::{Real, Vector};
-use scour_systems::scour::{BedProfile, bed_surface, scour_size};
+use scour_systems::scour::{BedProfile, bed_surface, hole_flank_angles, scour_size};
 
 /// The bins of the bed and its initial and current surfaces.
 #[derive(Resource, Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -75,7 +75,9 @@ impl Plugin for ScourMetricsEffect {
         builder
             .checkpoint::<Scour>()
             .add_metric("scour_depth_m")
-            .add_metric("scour_length_m");
+            .add_metric("scour_length_m")
+            .add_metric("scour_upstream_flank_deg")
+            .add_metric("scour_downstream_flank_deg");
         builder
             .add_systems(Stage::Measure, measure_scour)
             .add_systems(Stage::Record, write_bed_profile);
@@ -101,6 +103,10 @@ pub fn measure_scour(
     let (depth, length) = scour_size(initial, &current, threshold);
     metrics.set("scour_depth_m", depth);
     metrics.set("scour_length_m", length);
+    // NaN while a flank is too short to fit (no hole, or one a few bins deep).
+    let (upstream, downstream) = hole_flank_angles(initial, &current, threshold);
+    metrics.set("scour_upstream_flank_deg", upstream.unwrap_or(f64::NAN));
+    metrics.set("scour_downstream_flank_deg", downstream.unwrap_or(f64::NAN));
     scour.current = Some(current);
 }
 

@@ -6,11 +6,15 @@
 //! - scour depth `z_d`: the largest depth of the surface below the initial surface;
 //! - scour length `L`: the length of the region around the deepest point that lies
 //!   below the initial surface by more than half a grain (grain-scale roughness of a
-//!   packed surface does not count).
+//!   packed surface does not count);
+//! - flank angles of the hole: on each side of the deepest point, within the hole, the
+//!   least-squares slope of the surface over the bins whose depth lies between 20 %
+//!   and 80 % of `z_d` (the rim and the rounded bottom left out).
 
 use crate::components::Phase;
+use crate::geometry::least_squares_line;
 use crate::particles::ParticleBuffers;
-use crate::real::Real;
+use crate::real::{Real, Vector};
 
 /// Bins of the bed surface.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -65,18 +69,43 @@ pub fn bed_surface(
 /// Scour depth `z_d` and length `L` (m) of `current` against `initial`, with the
 /// half-grain threshold `threshold` (m) for the length.
 pub fn scour_size(initial: &BedProfile, current: &BedProfile, threshold: Real) -> (Real, Real) {
+    match hole(initial, current, threshold) {
+        Some((deficit, deepest, first, last)) => (
+            deficit[deepest],
+            (last - first + 1) as Real * current.bin_width,
+        ),
+        // No hole deeper than the threshold: its depth (if any), and no length.
+        None => (
+            initial
+                .surface
+                .iter()
+                .zip(&current.surface)
+                .map(|(a, b)| (a - b).max(0.0))
+                .fold(0.0, Real::max),
+            0.0,
+        ),
+    }
+}
+
+/// The hole's region: the deficits of `current` below `initial`, the deepest bin, and
+/// the first and last bins around it deeper than `threshold`; `None` without a hole.
+fn hole(
+    initial: &BedProfile,
+    current: &BedProfile,
+    threshold: Real,
+) -> Option<(Vec<Real>, usize, usize, usize)> {
     let deficit: Vec<Real> = initial
         .surface
         .iter()
         .zip(&current.surface)
         .map(|(a, b)| (a - b).max(0.0))
         .collect();
-    let Some((deepest, &depth)) = deficit.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))
-    else {
-        return (0.0, 0.0);
-    };
+    let (deepest, &depth) = deficit
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(b.1))?;
     if depth <= threshold {
-        return (depth, 0.0);
+        return None;
     }
     let below = |k: usize| deficit[k] > threshold;
     let mut first = deepest;
@@ -87,7 +116,30 @@ pub fn scour_size(initial: &BedProfile, current: &BedProfile, threshold: Real) -
     while last + 1 < deficit.len() && below(last + 1) {
         last += 1;
     }
-    (depth, (last - first + 1) as Real * current.bin_width)
+    Some((deficit, deepest, first, last))
+}
+
+/// Angles (degrees) of the upstream and downstream flanks of the hole of `current`
+/// against `initial` (see the module doc); `None` for a flank with fewer than three
+/// bins in its band, or without a hole.
+pub fn hole_flank_angles(
+    initial: &BedProfile,
+    current: &BedProfile,
+    threshold: Real,
+) -> (Option<Real>, Option<Real>) {
+    let Some((deficit, deepest, first, last)) = hole(initial, current, threshold) else {
+        return (None, None);
+    };
+    let depth = deficit[deepest];
+    let centres: Vec<Real> = current.centres().collect();
+    let angle = |bins: std::ops::RangeInclusive<usize>| {
+        let points: Vec<Vector> = bins
+            .filter(|&k| deficit[k] >= 0.2 * depth && deficit[k] <= 0.8 * depth)
+            .map(|k| Vector::new(centres[k], current.surface[k]))
+            .collect();
+        (points.len() >= 3).then(|| least_squares_line(&points).1.abs().atan().to_degrees())
+    };
+    (angle(first..=deepest), angle(deepest..=last))
 }
 
 #[cfg(test)]
@@ -114,6 +166,30 @@ mod tests {
         // Bins 2..=6 lie more than 2.5 mm below: 5 bins of 5 mm.
         assert!((length - 0.025).abs() < 1e-15);
         assert_eq!(scour_size(&initial, &initial, 0.0025), (0.0, 0.0));
+    }
+
+    #[test]
+    fn flank_angles_of_a_v_shaped_hole() {
+        // Upstream flank at 30°, downstream at 15°, 5 cm deep, in bins of 5 mm.
+        let bins = 80;
+        let centre = |k: usize| (k as Real + 0.5) * 0.005;
+        let bottom = centre(30);
+        let surface = (0..bins)
+            .map(|k| {
+                let x = centre(k);
+                let drop = if x < bottom {
+                    (bottom - x) * 30f64.to_radians().tan()
+                } else {
+                    (x - bottom) * 15f64.to_radians().tan()
+                };
+                (drop - 0.05).min(0.0)
+            })
+            .collect();
+        let (up, down) = hole_flank_angles(&profile(vec![0.0; bins]), &profile(surface), 0.0025);
+        assert!((up.unwrap() - 30.0).abs() < 1e-9, "{up:?}");
+        assert!((down.unwrap() - 15.0).abs() < 1e-9, "{down:?}");
+        let flat = profile(vec![0.0; bins]);
+        assert_eq!(hole_flank_angles(&flat, &flat, 0.0025), (None, None));
     }
 
     #[test]
