@@ -76,6 +76,10 @@ struct Args {
     /// collapse (0.1 s) the water is disordered, as in a real run.
     #[arg(long, default_value_t = 0.0)]
     warm_up_s: f64,
+    /// Sand pile with the `rolling_resistance` effect (its default parameters) off,
+    /// on, or both.
+    #[arg(long, value_delimiter = ',', default_value = "false")]
+    rolling_resistance: Vec<bool>,
 }
 
 const COLUMN_WIDTH_M: f64 = 0.146;
@@ -354,12 +358,16 @@ fn sand_pile(args: &Args) -> anyhow::Result<()> {
     // The shipped pile holds 323 grains of 5 mm; the diameter sets the count.
     const PILE_GRAINS: f64 = 323.0;
     println!(
-        "\n| grains | all particles | threads | DEM sub-steps | ms/step | grain-steps/s | contact evaluations/s | peak bytes/particle |"
+        "\n| grains | all particles | rolling resistance | threads | DEM sub-steps | ms/step | grain-steps/s | contact evaluations/s | peak bytes/particle |"
     );
-    println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("|---:|---:|---|---:|---:|---:|---:|---:|---:|");
     for &target in &args.grains {
         let diameter = 0.005 * (PILE_GRAINS / target as f64).sqrt();
-        for &threads in &args.threads {
+        for (&threads, &rolling) in args
+            .threads
+            .iter()
+            .flat_map(|t| args.rolling_resistance.iter().map(move |r| (t, r)))
+        {
             let overrides = vec![
                 format!("materials.sand.diameter_m={diameter}"),
                 format!("numerics.particle_spacing_m={diameter}"),
@@ -370,7 +378,11 @@ fn sand_pile(args: &Args) -> anyhow::Result<()> {
                 threads,
                 "sand_pile.ron",
                 overrides,
-                |_| {},
+                |scene| {
+                    if rolling {
+                        scene.effects.push("rolling_resistance".into());
+                    }
+                },
                 |simulation| {
                     // Warm up into the collapse, when grains press on each other.
                     for _ in 0..200 {
@@ -398,7 +410,8 @@ fn sand_pile(args: &Args) -> anyhow::Result<()> {
                 },
             )?;
             println!(
-                "| {grains} | {all} | {threads} | {substeps} | {:.3} | {:.3e} | {:.3e} | {:.0} |",
+                "| {grains} | {all} | {} | {threads} | {substeps} | {:.3} | {:.3e} | {:.3e} | {:.0} |",
+                if rolling { "on" } else { "off" },
                 seconds * 1e3 / steps as f64,
                 (grains * steps * substeps) as f64 / seconds,
                 evaluations as f64 / seconds,
