@@ -130,13 +130,7 @@ pub fn measure_probes(
                     -(p.velocity[slot as usize] - water).y
                 }),
             Probe::ReposeAngle { .. } => dem.as_ref().map_or(f64::NAN, |dem| {
-                let grains: Vec<Vector> = dem
-                    .slot_of_grain
-                    .iter()
-                    .filter(|&&slot| slot != NO_SLOT)
-                    .map(|&slot| p.position[slot as usize])
-                    .collect();
-                repose_angle(&grains, dem.properties.diameter)
+                repose_angle(&dem.grain_positions(p), dem.properties.diameter)
             }),
         };
         metrics.set(probe.name(), value);

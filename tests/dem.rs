@@ -16,7 +16,8 @@ mod common;
 use std::f64::consts::PI;
 
 use common::grains::{
-    CONTACT_DURATION, DIAMETER, floor_scene, grain_mass, moving_grain, velocities,
+    CONTACT_DURATION, DIAMETER, assert_histories_survive_resorting, floor_scene, grain_mass,
+    moving_grain, two_grains_on_an_incline, velocities,
 };
 use common::{scene, with_threads};
 use scour::prelude::*;
@@ -243,50 +244,15 @@ fn sand_pile_comes_to_rest_without_sinking_into_the_floor() {
 #[test]
 fn tangential_history_survives_neighbour_rebuilds_and_resorting() {
     let gravity = Vector::new(9.81 * 0.4f64.sin(), -9.81 * 0.4f64.cos());
-    let make = || {
-        let mut source = floor_scene(gravity, 0.0);
-        let mut second = source.scene.grains[0].clone();
-        second.at.0 += DIAMETER * 0.999;
-        second.angular_velocity_rad_s = 40.0;
-        source.scene.grains.push(second);
-        Simulation::new(source, &Registry::default()).unwrap()
-    };
-    let (mut plain, mut shuffled) = (make(), make());
-    let mut saw_history = false;
-    for step in 0..3000 {
-        {
-            let world = shuffled.world_mut();
-            let n = world.resource::<ParticleBuffers>().len();
-            let reverse: Vec<u32> = (0..n as u32).rev().collect();
-            world.resource_mut::<ParticleBuffers>().permute(&reverse);
-            world.resource_mut::<NeighborGrid>().force_rebuild = true;
-        }
-        plain.step();
-        shuffled.step();
-        let grain_state = |s: &Simulation| {
-            let p = s.world().resource::<ParticleBuffers>();
-            let dem = s.world().resource::<DemState>();
-            let state: Vec<(Vector, Vector, f64)> = dem
-                .slot_of_grain
+    let saw_history = assert_histories_survive_resorting(
+        || two_grains_on_an_incline(floor_scene(gravity, 0.0)),
+        3000,
+        |histories| {
+            histories
                 .iter()
-                .map(|&k| {
-                    (
-                        p.position[k as usize],
-                        p.velocity[k as usize],
-                        p.angular_velocity[k as usize],
-                    )
-                })
-                .collect();
-            (state, dem.history.clone())
-        };
-        let (a, ha) = grain_state(&plain);
-        let (b, hb) = grain_state(&shuffled);
-        assert_eq!(a, b, "trajectories differ at step {step}");
-        assert_eq!(ha, hb, "contact histories differ at step {step}");
-        saw_history |= ha
-            .iter()
-            .any(|h| h.displacement.iter().any(|d| d.length() > 1e-9));
-    }
+                .any(|h| h.displacement.iter().any(|d| d.length() > 1e-9))
+        },
+    );
     assert!(
         saw_history,
         "the test never exercised a tangential displacement"

@@ -15,11 +15,12 @@
 
 mod common;
 
-use common::grains::{DIAMETER, floor_scene, velocities};
+use common::grains::{
+    DIAMETER, assert_histories_survive_resorting, floor_scene, two_grains_on_an_incline, velocities,
+};
 use common::{repo_path, scene, with_threads};
 use scour::prelude::*;
 use scour_systems::dem::DemState;
-use scour_systems::neighbors::NeighborGrid;
 use scour_systems::particles::ParticleBuffers;
 use scour_systems::real::Vector;
 
@@ -135,42 +136,15 @@ fn on_an_incline_it_rests_below_atan_mu_r_and_rolls_above() {
 #[test]
 fn rolling_history_survives_neighbour_rebuilds_and_resorting() {
     let gravity = Vector::new(G * 0.3f64.sin(), -G * 0.3f64.cos());
-    let make = || {
-        let mut source = rolling_floor(gravity, 0.0, 0.3);
-        let mut second = source.scene.grains[0].clone();
-        second.at.0 += DIAMETER * 0.999;
-        second.angular_velocity_rad_s = 40.0;
-        source.scene.grains.push(second);
-        Simulation::new(source, &Registry::default()).unwrap()
-    };
-    let (mut plain, mut shuffled) = (make(), make());
-    let mut saw_rolling = false;
-    for step in 0..3000 {
-        {
-            let world = shuffled.world_mut();
-            let n = world.resource::<ParticleBuffers>().len();
-            let reverse: Vec<u32> = (0..n as u32).rev().collect();
-            world.resource_mut::<ParticleBuffers>().permute(&reverse);
-            world.resource_mut::<NeighborGrid>().force_rebuild = true;
-        }
-        plain.step();
-        shuffled.step();
-        let state = |s: &Simulation| {
-            let p = s.world().resource::<ParticleBuffers>();
-            let dem = s.world().resource::<DemState>();
-            let grains: Vec<(Vector, f64)> = dem
-                .slot_of_grain
+    let saw_rolling = assert_histories_survive_resorting(
+        || two_grains_on_an_incline(rolling_floor(gravity, 0.0, 0.3)),
+        3000,
+        |histories| {
+            histories
                 .iter()
-                .map(|&k| (p.position[k as usize], p.angular_velocity[k as usize]))
-                .collect();
-            (grains, dem.history.clone())
-        };
-        let (a, ha) = state(&plain);
-        let (b, hb) = state(&shuffled);
-        assert_eq!(a, b, "trajectories differ at step {step}");
-        assert_eq!(ha, hb, "contact histories differ at step {step}");
-        saw_rolling |= ha.iter().any(|h| h.rolling.iter().any(|m| m.abs() > 0.0));
-    }
+                .any(|h| h.rolling.iter().any(|m| m.abs() > 0.0))
+        },
+    );
     assert!(saw_rolling, "the test never exercised a rolling spring");
 }
 
@@ -290,4 +264,27 @@ fn out_of_range_parameters_are_refused_with_file_line_and_field() {
     assert_eq!(rolling.grain.limit_arm, 1.0 * 0.5 * r);
     assert!((rolling.grain.stiffness - 2.25 * kn * (0.5 * r).powi(2)).abs() < 1e-15);
     assert_eq!(rolling.wall.limit_arm, 1.0 * r);
+}
+
+#[test]
+fn scour_check_prints_the_rolling_constants_per_contact_type() {
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_scour"))
+        .args(["check", "scenes/angle_of_repose.ron"])
+        .current_dir(repo_path(""))
+        .output()
+        .unwrap();
+    assert!(output.status.success());
+    let printed = String::from_utf8(output.stdout).unwrap();
+    for needle in [
+        "rolling grain-grain: k_r = ",
+        "rolling grain-wall: k_r = ",
+        "limit torque mu_r R* |F_n| = 1.2500e-3 m x |F_n|",
+        "limit torque mu_r R* |F_n| = 2.5000e-3 m x |F_n|",
+        "parameters of rolling_resistance: (coefficient:1.0,damping_ratio:0.3)",
+    ] {
+        assert!(
+            printed.contains(needle),
+            "`{needle}` missing from:\n{printed}"
+        );
+    }
 }

@@ -31,6 +31,20 @@ use scour_systems::real::Vector;
 /// `dem_contacts`: the sand's DEM (eqs. 3–4, 13–15), sub-stepped inside the fluid step.
 pub struct DemContactsEffect;
 
+/// The scene's sand material and its properties; the `dem_contacts` check has made
+/// sure there is one.
+fn scene_sand(scene: &crate::scene::Scene) -> (&Sand, SandProperties) {
+    let sand = scene
+        .materials
+        .sand
+        .as_ref()
+        .expect("checked by dem_contacts: the scene has grains");
+    (
+        sand,
+        sand_properties(sand, scene.materials.water.density_kg_m3),
+    )
+}
+
 /// Sand properties and contact constants of a scene's sand material.
 pub fn sand_properties(sand: &Sand, water_density: f64) -> SandProperties {
     // Validated: exactly one of the two is given.
@@ -163,12 +177,7 @@ impl Plugin for DemContactsEffect {
     }
     fn build(&self, builder: &mut SimulationBuilder) {
         let scene = builder.scene;
-        let sand = scene
-            .materials
-            .sand
-            .as_ref()
-            .expect("checked: the scene has grains");
-        let properties = sand_properties(sand, scene.materials.water.density_kg_m3);
+        let (sand, properties) = scene_sand(scene);
         let timing = dem_timing(
             &properties,
             sand.steps_per_contact,
@@ -347,13 +356,7 @@ impl Plugin for RollingResistanceEffect {
     }
     fn build(&self, builder: &mut SimulationBuilder) {
         let parameters: RollingResistanceParameters = builder.parameters();
-        let scene = builder.scene;
-        let sand = scene
-            .materials
-            .sand
-            .as_ref()
-            .expect("checked by dem_contacts: the scene has grains");
-        let properties = sand_properties(sand, scene.materials.water.density_kg_m3);
+        let (_, properties) = scene_sand(builder.scene);
         // A constant of the scene; its run state (each contact's spring torque) lives
         // in the DEM's contact histories, which dem_contacts checkpoints.
         builder

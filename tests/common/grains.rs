@@ -5,7 +5,8 @@ use std::f64::consts::PI;
 
 use scour::prelude::*;
 use scour::scene::Grain;
-use scour_systems::dem::DemState;
+use scour_systems::dem::{ContactHistory, DemState};
+use scour_systems::neighbors::NeighborGrid;
 use scour_systems::particles::ParticleBuffers;
 use scour_systems::real::Vector;
 
@@ -75,4 +76,58 @@ pub fn floor_scene(gravity: Vector, v0: f64) -> SceneSource {
     let overlap = grain_mass() * -gravity.y / stiffness;
     source.scene.grains = vec![moving_grain((0.0, 0.5 * DIAMETER - overlap), (v0, 0.0))];
     source
+}
+
+/// Steps `make()`'s simulation twice, once as it is and once with the buffers reversed
+/// and the neighbour grid rebuilt before every step, and requires the same grain
+/// trajectories (positions, velocities, spins) and contact histories bit for bit at
+/// every step: a history keyed by slot, or reset by a rebuild, would differ. Returns
+/// whether `exercised` held for some step's histories (so that the test is not void).
+pub fn assert_histories_survive_resorting(
+    make: impl Fn() -> Simulation,
+    steps: usize,
+    exercised: impl Fn(&[ContactHistory]) -> bool,
+) -> bool {
+    let (mut plain, mut shuffled) = (make(), make());
+    let mut saw = false;
+    for step in 0..steps {
+        {
+            let world = shuffled.world_mut();
+            let n = world.resource::<ParticleBuffers>().len();
+            let reverse: Vec<u32> = (0..n as u32).rev().collect();
+            world.resource_mut::<ParticleBuffers>().permute(&reverse);
+            world.resource_mut::<NeighborGrid>().force_rebuild = true;
+        }
+        plain.step();
+        shuffled.step();
+        let state = |s: &Simulation| {
+            let p = s.world().resource::<ParticleBuffers>();
+            let dem = s.world().resource::<DemState>();
+            let grains: Vec<(Vector, Vector, f64)> = dem
+                .slot_of_grain
+                .iter()
+                .map(|&k| {
+                    let k = k as usize;
+                    (p.position[k], p.velocity[k], p.angular_velocity[k])
+                })
+                .collect();
+            (grains, dem.history.clone())
+        };
+        let (a, ha) = state(&plain);
+        let (b, hb) = state(&shuffled);
+        assert_eq!(a, b, "trajectories differ at step {step}");
+        assert_eq!(ha, hb, "contact histories differ at step {step}");
+        saw |= exercised(&ha);
+    }
+    saw
+}
+
+/// Two grains rolling and rubbing down an incline of `angle` (rad), the second
+/// spinning at 40 rad/s: the set-up of the history tests, on `source`'s floor.
+pub fn two_grains_on_an_incline(mut source: SceneSource) -> Simulation {
+    let mut second = source.scene.grains[0].clone();
+    second.at.0 += DIAMETER * 0.999;
+    second.angular_velocity_rad_s = 40.0;
+    source.scene.grains.push(second);
+    Simulation::new(source, &Registry::default()).unwrap()
 }

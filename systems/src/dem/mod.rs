@@ -295,6 +295,15 @@ impl DemState {
         }
     }
 
+    /// The centres (m) of the grains present, in grain order.
+    pub fn grain_positions(&self, particles: &ParticleBuffers) -> Vec<Vector> {
+        self.slot_of_grain
+            .iter()
+            .filter(|&&slot| slot != NO_SLOT)
+            .map(|&slot| particles.position[slot as usize])
+            .collect()
+    }
+
     /// Number of active contacts, each pair counted once.
     pub fn contact_count(&self) -> usize {
         let mut grain_pairs = 0;

@@ -16,7 +16,7 @@ use clap::Parser;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use scour::prelude::*;
-use scour_systems::dem::{DemState, NO_SLOT};
+use scour_systems::dem::DemState;
 use scour_systems::particles::ParticleBuffers;
 use scour_systems::real::Vector;
 use scour_systems::repose::{Flank, flanks};
@@ -47,12 +47,7 @@ fn main() -> Result<()> {
     let world = simulation.world();
     let dem = world.resource::<DemState>();
     let particles = world.resource::<ParticleBuffers>();
-    let grains: Vec<Vector> = dem
-        .slot_of_grain
-        .iter()
-        .filter(|&&s| s != NO_SLOT)
-        .map(|&s| particles.position[s as usize])
-        .collect();
+    let grains = dem.grain_positions(particles);
     let diameter = dem.properties.diameter;
     let (left, right) = flanks(&grains, diameter);
     let angle = series.column("repose_angle_deg").last().copied();
