@@ -7,7 +7,10 @@
 //!   `output.recording.particles_interval_s`;
 //! - `/geometry` — `foxglove.SceneUpdate`, the walls as line strips, at t = 0;
 //! - `/metrics` — JSON with a JSON schema, one message per `metrics.csv` row, every
-//!   column;
+//!   column that has a value (a NaN, such as a probe with nothing to measure, is left
+//!   out of the message rather than written as `null`); the schema gives each column
+//!   one type, `number`, since Foxglove's JSON-schema parser takes one type per field
+//!   and drops a whole channel on a union such as `["number", "null"]`;
 //! - `/bed` — `foxglove.SceneUpdate`, the current and the initial bed surface as line
 //!   strips, with every metrics row (when the scene has `scour_metrics`);
 //! - the scene file as an attachment, the resolved parameters as metadata
@@ -326,16 +329,13 @@ pub fn pack_particles(p: &ParticleBuffers) -> Vec<u8> {
 }
 
 fn metrics_json(metrics: &Metrics) -> String {
+    // A value that JSON cannot hold (NaN, infinite) is left out: the schema's one type
+    // per field has no room for `null`.
     let row: serde_json::Map<String, serde_json::Value> = metrics
         .columns()
         .iter()
         .zip(metrics.values())
-        .map(|(c, v)| {
-            (
-                c.clone(),
-                serde_json::Number::from_f64(*v).map_or(serde_json::Value::Null, Into::into),
-            )
-        })
+        .filter_map(|(c, v)| serde_json::Number::from_f64(*v).map(|n| (c.clone(), n.into())))
         .collect();
     serde_json::Value::Object(row).to_string()
 }
@@ -439,7 +439,7 @@ fn write_recording(
     };
     let properties: serde_json::Map<String, serde_json::Value> = columns
         .iter()
-        .map(|c| (c.clone(), serde_json::json!({ "type": ["number", "null"] })))
+        .map(|c| (c.clone(), serde_json::json!({ "type": "number" })))
         .collect();
     let json_schema = serde_json::json!({ "type": "object", "properties": properties }).to_string();
     let metrics_schema =

@@ -83,6 +83,22 @@ fn check_recording(run_dir: &Path, status: &str) -> String {
     report.into_owned()
 }
 
+/// The viewer-subset check can fail: it refuses a `["number", "null"]` union (what
+/// the viewer rejected in `/metrics`), a `null` type and a nested `anyOf`, and accepts
+/// one type per field.
+#[test]
+fn the_schema_check_refuses_what_the_viewer_cannot_parse() {
+    let output = Command::new(python())
+        .arg(repo_path("tools/python/check_recording.py"))
+        .arg("--self-test")
+        .output()
+        .unwrap();
+    let report = String::from_utf8_lossy(&output.stdout);
+    println!("{report}");
+    assert!(output.status.success(), "{report}");
+    assert_eq!(report.matches("refused, ").count(), 3, "{report}");
+}
+
 fn scour() -> Command {
     Command::new(env!("CARGO_BIN_EXE_scour"))
 }

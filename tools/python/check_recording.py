@@ -7,7 +7,14 @@ RUN_DIR holds recording.mcap, metrics.csv and summary.json. Checks that:
 - the file has its summary, statistics and chunk indexes, and reads back by index;
 - every channel decodes: /particles, /geometry and /bed (when present) with the official
   foxglove-schemas-protobuf classes (and with the schema stored in the file), /metrics
-  as JSON against its JSON schema's columns;
+  as JSON against its JSON schema;
+- every JSON schema keeps to the subset that Foxglove's viewer (and its open-source
+  fork) parses: an object of named properties, each with exactly one `type` string
+  among number, integer, string, boolean, object and array; no type unions, no
+  `null`, no `oneOf`/`anyOf`/`allOf`/`$ref` (the viewer takes one type per field and
+  drops a channel whose schema has a union, e.g. `Unsupported type ["number","null"]`);
+- every /metrics message validates against its schema: known fields only, each of its
+  schema's type, and a field is absent exactly where metrics.csv has NaN;
 - log time equals publish time, timestamps never decrease per channel, and /metrics
   times and values equal metrics.csv rows;
 - the /particles point count equals the particle count of metrics.csv at that time;
@@ -46,11 +53,54 @@ def ok(message):
     print(f"ok: {message}")
 
 
+VIEWER_TYPES = {"number", "integer", "string", "boolean", "object", "array"}
+VIEWER_KEYWORDS = {"type", "properties", "items", "description", "title", "required", "$schema"}
+
+
+def viewer_subset_errors(schema, where="schema"):
+    """What of `schema` lies outside the JSON-schema subset the viewer parses."""
+    if not isinstance(schema, dict):
+        return [f"{where} is not an object"]
+    errors = [f"{where} uses {key!r}" for key in schema if key not in VIEWER_KEYWORDS]
+    kind = schema.get("type")
+    if not isinstance(kind, str) or kind not in VIEWER_TYPES:
+        errors.append(f"{where} has type {json.dumps(kind)}: one of {sorted(VIEWER_TYPES)} expected")
+    for name, sub in (schema.get("properties") or {}).items():
+        errors += viewer_subset_errors(sub, f"{where}.{name}")
+    if "items" in schema:
+        errors += viewer_subset_errors(schema["items"], f"{where}.items")
+    return errors
+
+
+def json_type_matches(value, kind):
+    if kind == "number":
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if kind == "integer":
+        return isinstance(value, int) and not isinstance(value, bool)
+    return {"string": str, "boolean": bool, "object": dict, "array": list}[kind] is type(value)
+
+
 def main():
     parser = argparse.ArgumentParser()
-    parser.add_argument("run_dir", type=pathlib.Path)
+    parser.add_argument("run_dir", type=pathlib.Path, nargs="?")
     parser.add_argument("--status")
+    parser.add_argument("--self-test", action="store_true", help="check the schema check itself")
     args = parser.parse_args()
+    if args.self_test:
+        union = {"type": "object", "properties": {"contact_count": {"type": ["number", "null"]}}}
+        nullable = {"type": "object", "properties": {"x": {"type": "null"}}}
+        nested = {"type": "object", "properties": {"p": {"type": "object", "properties": {"q": {"anyOf": []}}}}}
+        good = {"type": "object", "properties": {"x": {"type": "number"}, "v": {"type": "array", "items": {"type": "number"}}}}
+        for name, schema in [("union", union), ("null", nullable), ("nested anyOf", nested)]:
+            if not viewer_subset_errors(schema):
+                fail(f"the schema check accepts a {name} schema")
+            ok(f"refused, {name}: {'; '.join(viewer_subset_errors(schema))}")
+        if viewer_subset_errors(good):
+            fail(f"the schema check refuses a good schema: {viewer_subset_errors(good)}")
+        ok("accepted: one type per field")
+        return
+    if args.run_dir is None:
+        parser.error("RUN_DIR is required")
     path = args.run_dir / "recording.mcap"
     rows = list(csv.DictReader(open(args.run_dir / "metrics.csv")))
     summary_json = json.loads((args.run_dir / "summary.json").read_text())
@@ -77,7 +127,14 @@ def main():
         last_time = {}
         particle_frames = metrics_messages = bed_messages = 0
         metrics_by_time = {}
-        columns = json.loads(summary.schemas[topics["/metrics"].schema_id].data)["properties"].keys()
+        for schema in summary.schemas.values():
+            if schema.encoding == "jsonschema":
+                errors = viewer_subset_errors(json.loads(schema.data), schema.name)
+                if errors:
+                    fail(f"JSON schema {schema.name} is outside what the viewer parses: {'; '.join(errors)}")
+        ok("every JSON schema keeps to the viewer's subset (one type per field, no unions or null)")
+        metrics_properties = json.loads(summary.schemas[topics["/metrics"].schema_id].data)["properties"]
+        columns = metrics_properties.keys()
         # Read by index (as Foxglove seeks), decoding each message.
         for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=True):
             if message.log_time != message.publish_time:
@@ -122,8 +179,12 @@ def main():
                     fail("geometry has no wall lines")
             elif channel.topic == "/metrics":
                 values = json.loads(message.data)
-                if set(values) != set(columns):
-                    fail(f"metrics message columns {sorted(values)} != schema {sorted(columns)}")
+                unknown = set(values) - set(columns)
+                if unknown:
+                    fail(f"metrics message fields {sorted(unknown)} are not in the schema")
+                for name, value in values.items():
+                    if not json_type_matches(value, metrics_properties[name]["type"]):
+                        fail(f"metrics field {name} = {value!r} is not of type {metrics_properties[name]['type']}")
                 metrics_by_time[message.log_time] = values
                 metrics_messages += 1
         if particle_frames == 0:
@@ -141,7 +202,7 @@ def main():
             if message is None:
                 fail(f"no /metrics message at {t} ns")
             for column, text in row.items():
-                value, recorded = float(text), message[column]
+                value, recorded = float(text), message.get(column)
                 if math.isnan(value):
                     if recorded is not None:
                         fail(f"{column} at {t} ns: NaN recorded as {recorded}")
