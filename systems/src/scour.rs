@@ -69,31 +69,34 @@ pub fn bed_surface(
 /// Scour depth `z_d` and length `L` (m) of `current` against `initial`, with the
 /// half-grain threshold `threshold` (m) for the length.
 pub fn scour_size(initial: &BedProfile, current: &BedProfile, threshold: Real) -> (Real, Real) {
-    match hole(initial, current, threshold) {
-        Some((deficit, deepest, first, last)) => (
-            deficit[deepest],
-            (last - first + 1) as Real * current.bin_width,
-        ),
-        // No hole deeper than the threshold: its depth (if any), and no length.
-        None => (
-            initial
-                .surface
-                .iter()
-                .zip(&current.surface)
-                .map(|(a, b)| (a - b).max(0.0))
-                .fold(0.0, Real::max),
-            0.0,
-        ),
+    hole(initial, current, threshold).map_or((0.0, 0.0), |h| {
+        let length = h.region.map_or(0.0, |(first, last)| {
+            (last - first + 1) as Real * current.bin_width
+        });
+        (h.depth(), length)
+    })
+}
+
+/// The deficit of a bed surface below its initial one, around its deepest bin.
+struct Hole {
+    /// Depth of each bin below the initial surface (m, ≥ 0).
+    deficit: Vec<Real>,
+    /// The deepest bin (the first of equals).
+    deepest: usize,
+    /// First and last bins around it deeper than the threshold; `None` where the
+    /// deepest is no deeper.
+    region: Option<(usize, usize)>,
+}
+
+impl Hole {
+    fn depth(&self) -> Real {
+        self.deficit[self.deepest]
     }
 }
 
-/// The hole's region: the deficits of `current` below `initial`, the deepest bin, and
-/// the first and last bins around it deeper than `threshold`; `None` without a hole.
-fn hole(
-    initial: &BedProfile,
-    current: &BedProfile,
-    threshold: Real,
-) -> Option<(Vec<Real>, usize, usize, usize)> {
+/// The hole of `current` against `initial` for the threshold `threshold` (m); `None`
+/// for a profile without bins.
+fn hole(initial: &BedProfile, current: &BedProfile, threshold: Real) -> Option<Hole> {
     let deficit: Vec<Real> = initial
         .surface
         .iter()
@@ -104,19 +107,23 @@ fn hole(
         .iter()
         .enumerate()
         .max_by(|a, b| a.1.total_cmp(b.1))?;
-    if depth <= threshold {
-        return None;
-    }
-    let below = |k: usize| deficit[k] > threshold;
-    let mut first = deepest;
-    while first > 0 && below(first - 1) {
-        first -= 1;
-    }
-    let mut last = deepest;
-    while last + 1 < deficit.len() && below(last + 1) {
-        last += 1;
-    }
-    Some((deficit, deepest, first, last))
+    let region = (depth > threshold).then(|| {
+        let below = |k: usize| deficit[k] > threshold;
+        let mut first = deepest;
+        while first > 0 && below(first - 1) {
+            first -= 1;
+        }
+        let mut last = deepest;
+        while last + 1 < deficit.len() && below(last + 1) {
+            last += 1;
+        }
+        (first, last)
+    });
+    Some(Hole {
+        deficit,
+        deepest,
+        region,
+    })
 }
 
 /// Angles (degrees) of the upstream and downstream flanks of the hole of `current`
@@ -127,7 +134,12 @@ pub fn hole_flank_angles(
     current: &BedProfile,
     threshold: Real,
 ) -> (Option<Real>, Option<Real>) {
-    let Some((deficit, deepest, first, last)) = hole(initial, current, threshold) else {
+    let Some(Hole {
+        deficit,
+        deepest,
+        region: Some((first, last)),
+    }) = hole(initial, current, threshold)
+    else {
         return (None, None);
     };
     let depth = deficit[deepest];

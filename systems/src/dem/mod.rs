@@ -667,12 +667,7 @@ pub fn hexagonal_packing(polygon: &[Vector], diameter: Real) -> Vec<Vector> {
         let mut x = lo.x + 0.5 * diameter + shift;
         while x <= hi.x {
             let p = Vector::new(x, y);
-            let clearance = (0..polygon.len())
-                .map(|k| distance_to_segment(p, polygon[k], polygon[(k + 1) % polygon.len()]))
-                .fold(Real::INFINITY, Real::min);
-            if crate::geometry::polygon_contains(polygon, p)
-                && clearance >= 0.5 * diameter * (1.0 - 1e-9)
-            {
+            if disc_inside(polygon, p, diameter) {
                 centres.push(p);
             }
             x += diameter;
@@ -680,6 +675,15 @@ pub fn hexagonal_packing(polygon: &[Vector], diameter: Real) -> Vec<Vector> {
         row += 1;
     }
     centres
+}
+
+/// Whether the whole disc of `diameter` (m) centred at `p` lies inside `polygon` (to
+/// a relative 1e-9): the test of both packings.
+fn disc_inside(polygon: &[Vector], p: Vector, diameter: Real) -> bool {
+    let clearance = (0..polygon.len())
+        .map(|k| distance_to_segment(p, polygon[k], polygon[(k + 1) % polygon.len()]))
+        .fold(Real::INFINITY, Real::min);
+    crate::geometry::polygon_contains(polygon, p) && clearance >= 0.5 * diameter * (1.0 - 1e-9)
 }
 
 /// Centres of a random sequential addition of grains of `diameter` (m) inside
@@ -737,12 +741,7 @@ pub fn random_packing(
         if overlaps {
             continue;
         }
-        let clearance = (0..polygon.len())
-            .map(|k| distance_to_segment(p, polygon[k], polygon[(k + 1) % polygon.len()]))
-            .fold(Real::INFINITY, Real::min);
-        if crate::geometry::polygon_contains(polygon, p)
-            && clearance >= 0.5 * diameter * (1.0 - 1e-9)
-        {
+        if disc_inside(polygon, p, diameter) {
             cells[cy * cells_x + cx].push(p);
             centres.push(p);
         }
