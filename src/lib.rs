@@ -25,6 +25,7 @@ pub mod error;
 pub mod measure;
 pub mod metrics;
 pub mod outputs;
+pub mod periodic;
 pub mod plugin;
 pub mod profile;
 pub mod recorder;

@@ -242,6 +242,7 @@ pub fn validate(source: &SceneSource) -> Result<(), SceneError> {
         }
     }
     validate_sand(source)?;
+    crate::periodic::validate(source)?;
     let mut names: Vec<&str> = Vec::new();
     for (k, probe) in scene.probes.iter().enumerate() {
         let name = probe.name();
@@ -374,6 +375,9 @@ fn validate_polygon(
 ) -> Result<(), SceneError> {
     let domain = &source.scene.domain;
     let (lo, hi) = (vector(domain.min_m), vector(domain.max_m));
+    // A periodic domain's regions may reach past its ends (a bed across the seam must,
+    // by a grain's radius); one period of them is laid.
+    let periodic = crate::periodic::period_of(&source.scene).is_some();
     let message = if polygon.len() < 3 {
         Some(format!("{what} needs at least three points"))
     } else if !polygon.iter().all(|p| p.is_finite()) {
@@ -385,7 +389,7 @@ fn validate_polygon(
     } else {
         polygon
             .iter()
-            .find(|p| p.x < lo.x || p.y < lo.y || p.x > hi.x || p.y > hi.y)
+            .find(|p| (!periodic && (p.x < lo.x || p.x > hi.x)) || p.y < lo.y || p.y > hi.y)
             .map(|p| format!("{what} reaches outside the domain at {p:?}"))
     };
     message.map_or(Ok(()), |m| Err(source.invalid(field, m)))
@@ -572,9 +576,12 @@ fn validate_sand(source: &SceneSource) -> Result<(), SceneError> {
             );
         }
     }
+    // A periodic domain has no ends: what lies past one lies inside the other.
+    let periodic = crate::periodic::period_of(scene).is_some();
     for (k, grain) in scene.grains.iter().enumerate() {
         let p = vector(grain.at);
-        if !(p.is_finite() && p.x >= lo.x && p.y >= lo.y && p.x <= hi.x && p.y <= hi.y) {
+        let inside_x = periodic || (p.x >= lo.x && p.x <= hi.x);
+        if !(p.is_finite() && inside_x && p.y >= lo.y && p.y <= hi.y) {
             return bad(
                 &format!("grains.{k}.at"),
                 format!("grain at {p:?} lies outside the domain"),
@@ -619,6 +626,7 @@ fn generate_grains(
         return Ok(Vec::new());
     };
     let mut grains = Vec::new();
+    let period = crate::periodic::period_of(scene);
     // A disc that merely overlaps a wall line starts in contact with it; a centre
     // behind the wall is a scene error.
     let check = |field: String, p: Vector| -> Result<(), SceneError> {
@@ -635,12 +643,20 @@ fn generate_grains(
     };
     for (k, bed) in scene.sand_beds.iter().enumerate() {
         let polygon: Vec<Vector> = bed.polygon.iter().map(|&p| vector(p)).collect();
-        let centres = match bed.packing {
-            Packing::Hexagonal => scour_systems::dem::hexagonal_packing(&polygon, sand.diameter_m),
-            Packing::Random {
-                seed,
-                attempts_per_grain,
-            } => scour_systems::dem::random_packing(
+        let centres = match (bed.packing, period) {
+            (Packing::Hexagonal, Some(period)) => {
+                crate::periodic::hexagonal_packing(&polygon, sand.diameter_m, period)
+            }
+            (Packing::Hexagonal, None) => {
+                scour_systems::dem::hexagonal_packing(&polygon, sand.diameter_m)
+            }
+            (
+                Packing::Random {
+                    seed,
+                    attempts_per_grain,
+                },
+                _,
+            ) => scour_systems::dem::random_packing(
                 &polygon,
                 sand.diameter_m,
                 seed,
@@ -656,7 +672,10 @@ fn generate_grains(
         }
     }
     for (k, grain) in scene.grains.iter().enumerate() {
-        let p = vector(grain.at);
+        let mut p = vector(grain.at);
+        if let Some((min, length)) = period {
+            p = scour_systems::neighbors::PeriodicX { min, length }.wrap(p);
+        }
         check(format!("grains.{k}.at"), p)?;
         grains.push(InitialParticle {
             phase: Phase::Solid,
@@ -701,6 +720,10 @@ pub fn generate_particles(source: &SceneSource) -> Result<InitialParticles, Scen
             .min_by(|a, b| a.0.total_cmp(&b.0))
     };
 
+    // A periodic domain holds one period of everything (`crate::periodic`).
+    let period = crate::periodic::period_of(scene);
+    let in_period =
+        |p: Vector| period.is_none_or(|period| crate::periodic::in_period(period, p.x));
     // Fluid, deduplicated across regions by lattice index (BTreeMap: deterministic
     // order); where regions overlap, the later one's velocity holds.
     let mut fluid: BTreeMap<(i64, i64), (Vector, Vector)> = BTreeMap::new();
@@ -715,7 +738,10 @@ pub fn generate_particles(source: &SceneSource) -> Result<InitialParticles, Scen
         let velocity = vector(region.velocity_m_s);
         let (lo, hi) = bounding_box(&polygon);
         for p in lattice.points_in_box(lo, hi) {
-            if !polygon_contains(&polygon, p) || beds.iter().any(|b| polygon_contains(b, p)) {
+            if !polygon_contains(&polygon, p)
+                || beds.iter().any(|b| polygon_contains(b, p))
+                || !in_period(p)
+            {
                 continue;
             }
             if let Some((depth, w)) = depth_at(p)
@@ -746,7 +772,10 @@ pub fn generate_particles(source: &SceneSource) -> Result<InitialParticles, Scen
     let (lo, hi) = (vector(scene.domain.min_m), vector(scene.domain.max_m));
     let grow = Vector::splat(total_depth + l0);
     let mut dummies = Vec::new();
-    for p in lattice.points_in_box(lo - grow, hi + grow) {
+    for p in lattice
+        .points_in_box(lo - grow, hi + grow)
+        .filter(|p| in_period(*p))
+    {
         match depth_at(p) {
             Some((depth, _)) if depth < wall_depth => particles
                 .particles

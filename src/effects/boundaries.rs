@@ -112,3 +112,28 @@ pub fn measure_outflow(outflow: Res<Outflow>, mut metrics: ResMut<Metrics>) {
     metrics.set("n_outflow_total", outflow.fluid_removed_total as f64);
     metrics.set("n_grains_out_total", outflow.grains_removed_total as f64);
 }
+
+/// `periodic_x`: the domain's two ends join (see [`crate::periodic`] for what the
+/// scene must satisfy, checked when it is validated).
+pub struct PeriodicXEffect;
+
+impl Plugin for PeriodicXEffect {
+    fn effect(&self) -> &'static str {
+        crate::periodic::EFFECT
+    }
+    fn summary(&self) -> &'static str {
+        "the domain repeats along x: neighbours, contacts and walls across the seam"
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        let (min, length) = crate::periodic::period_of(builder.scene).expect("listed");
+        let mut neighbors = builder
+            .world
+            .resource_mut::<scour_systems::neighbors::NeighborGrid>();
+        neighbors.grid = neighbors.grid.clone().with_periodic_x(min, length);
+        neighbors.force_rebuild = true;
+        builder
+            .world
+            .resource_mut::<scour_systems::boundaries::domain::DomainExits>()
+            .periodic_x = true;
+    }
+}

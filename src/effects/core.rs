@@ -107,6 +107,7 @@ impl Plugin for Core {
             max: vector(scene.domain.max_m),
             fluid_total: 0,
             grains_total: 0,
+            periodic_x: false,
         });
         builder
             .world

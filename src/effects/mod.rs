@@ -16,6 +16,7 @@
 //! | `redeposition` (plug-in, `parameters`) | `redeposit_grains`, `measure_redeposition` | bed release, measure |
 //! | `inflow` | `feed_inflow` | integrate |
 //! | `outflow` | `drain_outflow` | integrate |
+//! | `periodic_x` | (the neighbour grid wraps round the domain's ends; nothing leaves through them) | neighbour build |
 //! | `scour_metrics` | `measure_scour`, `write_bed_profile` (see [`crate::scour_outputs`]) | measure, record |
 //! | `recorder` | `record_frame`, `finish_recording` (see [`crate::recorder`]) | record, finish |
 //! | `dem_contacts` | `step_sand` (eqs. 3–4, 13–15), `measure_sand` | DEM contacts, measure |
@@ -28,7 +29,9 @@ mod fluid;
 mod sand;
 mod stability;
 
-pub use boundaries::{InflowEffect, OutflowEffect, measure_inflow, measure_outflow};
+pub use boundaries::{
+    InflowEffect, OutflowEffect, PeriodicXEffect, measure_inflow, measure_outflow,
+};
 pub use core::Core;
 pub use coupling::{
     BedAsWallEffect, BedReleaseEffect, DragEffect, LiftEffect, NearBedCorrectionEffect,
@@ -78,6 +81,7 @@ pub fn register_builtin(registry: &mut Registry) {
         .register(BedReleaseEffect)
         .register(RedepositionEffect)
         .register(InflowEffect)
+        .register(PeriodicXEffect)
         .register(OutflowEffect)
         .register(crate::scour_outputs::ScourMetricsEffect);
 }

@@ -21,6 +21,10 @@ pub struct DomainExits {
     pub fluid_total: u64,
     /// Grains that left so far.
     pub grains_total: u64,
+    /// Whether the domain is periodic along x (effect `periodic_x`): nothing leaves
+    /// through its ends, which the neighbour build wraps round.
+    #[serde(default)]
+    pub periodic_x: bool,
 }
 
 impl DomainExits {
@@ -29,8 +33,8 @@ impl DomainExits {
     #[inline]
     pub fn is_outside(&self, p: Vector) -> bool {
         // Branch-free: tested for every particle at every step.
-        let inside =
-            (p.x >= self.min.x) & (p.y >= self.min.y) & (p.x <= self.max.x) & (p.y <= self.max.y);
+        let inside_x = self.periodic_x | ((p.x >= self.min.x) & (p.x <= self.max.x));
+        let inside = inside_x & (p.y >= self.min.y) & (p.y <= self.max.y);
         p.is_finite() & !inside
     }
 }

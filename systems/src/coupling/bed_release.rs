@@ -16,7 +16,7 @@ use rayon::prelude::*;
 
 use crate::components::Phase;
 use crate::dem::{DemState, NO_SLOT, wall_contact};
-use crate::neighbors::{CellGrid, NeighborGrid, refresh_neighbor_grid};
+use crate::neighbors::{CellGrid, NeighborGrid, PeriodicX, refresh_neighbor_grid};
 use crate::parallel::MIN_PARTICLES_PER_TASK;
 use crate::particles::ParticleBuffers;
 use crate::real::{Real, Vector};
@@ -43,11 +43,13 @@ pub struct BedRelease {
 }
 
 /// Releases every bed-bound grain that has moved more than `limit` (m) from its rest
-/// position; returns how many it released.
+/// position (to the nearest image of it across a periodic seam, `period`); returns
+/// how many it released.
 pub fn release_displaced_grains(
     slot_of_grain: &[u32],
     rest_position: &[Vector],
     limit: Real,
+    period: Option<PeriodicX>,
     particles: &mut ParticleBuffers,
 ) -> u64 {
     let mut released = 0;
@@ -56,8 +58,9 @@ pub fn release_displaced_grains(
             continue;
         }
         let i = slot as usize;
-        if particles.bed_bound[i] && (particles.position[i] - rest_position[grain]).length() > limit
-        {
+        let moved = particles.position[i] - rest_position[grain];
+        let moved = period.map_or(moved, |period| period.nearest_image(moved));
+        if particles.bed_bound[i] && moved.length() > limit {
             particles.bed_bound[i] = false;
             released += 1;
         }
@@ -162,6 +165,7 @@ pub fn release_from_bed(
             &dem.slot_of_grain,
             &release.rest_position,
             fraction * dem.properties.diameter,
+            neighbors.grid.periodic_x(),
             &mut particles,
         ),
     };
@@ -180,10 +184,28 @@ mod tests {
         p.position = vec![Vector::new(0.0, 0.0), Vector::new(0.01, 0.0)];
         let rest = vec![Vector::new(0.0, 0.0), Vector::new(0.01, 0.0)];
         p.position[1].y += 0.003; // 0.6 d of a 5 mm grain
-        assert_eq!(release_displaced_grains(&[0, 1], &rest, 0.0025, &mut p), 1);
+        assert_eq!(release_displaced_grains(&[0, 1], &rest, 0.0025, None, &mut p), 1);
         assert_eq!(p.bed_bound, vec![true, false]);
         p.position[1] = rest[1];
-        assert_eq!(release_displaced_grains(&[0, 1], &rest, 0.0025, &mut p), 0);
+        assert_eq!(release_displaced_grains(&[0, 1], &rest, 0.0025, None, &mut p), 0);
         assert!(!p.bed_bound[1]);
+    }
+
+    #[test]
+    fn a_grain_that_crossed_a_periodic_seam_is_displaced_by_its_nearest_image() {
+        let mut p = ParticleBuffers::default();
+        p.resize(1);
+        p.phase = vec![Phase::Solid];
+        p.bed_bound = vec![true];
+        let period = PeriodicX {
+            min: 0.0,
+            length: 0.2,
+        };
+        // At rest just upstream of the seam, now 1 mm past it, wrapped to the start.
+        let rest = vec![Vector::new(0.1995, 0.0)];
+        p.position = vec![Vector::new(0.0005, 0.0)];
+        assert_eq!(release_displaced_grains(&[0], &rest, 0.0025, Some(period), &mut p), 0);
+        assert!(p.bed_bound[0]);
+        assert_eq!(release_displaced_grains(&[0], &rest, 0.0025, None, &mut p), 1);
     }
 }

@@ -679,7 +679,7 @@ pub fn hexagonal_packing(polygon: &[Vector], diameter: Real) -> Vec<Vector> {
 
 /// Whether the whole disc of `diameter` (m) centred at `p` lies inside `polygon` (to
 /// a relative 1e-9): the test of both packings.
-fn disc_inside(polygon: &[Vector], p: Vector, diameter: Real) -> bool {
+pub fn disc_inside(polygon: &[Vector], p: Vector, diameter: Real) -> bool {
     let clearance = (0..polygon.len())
         .map(|k| distance_to_segment(p, polygon[k], polygon[(k + 1) % polygon.len()]))
         .fold(Real::INFINITY, Real::min);

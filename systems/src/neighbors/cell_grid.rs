@@ -42,6 +42,41 @@ pub struct CellGrid {
     pub(super) inner_radius: Real,
     /// Radius (m) of the contact lists, 0 for none ([`Self::with_contact_radius`]).
     pub(super) contact_radius: Real,
+    /// Periodicity along x ([`Self::with_periodic_x`]), `None` for a bounded grid.
+    #[serde(default)]
+    pub(super) periodic: Option<PeriodicX>,
+}
+
+/// Periodicity along x: the domain `[min, min + length)` repeats itself, so that a
+/// particle near one end sees those near the other across the seam, at the nearest of
+/// their images.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PeriodicX {
+    /// Upstream end of the period (m).
+    pub min: Real,
+    /// Length of the period (m).
+    pub length: Real,
+}
+
+impl PeriodicX {
+    /// The nearest image of an offset `x_j − x_i` whose x lies within one and a half
+    /// periods (the positions of a grid lie within its period, give or take the skin):
+    /// the minimum-image convention. Branch-free: it runs for every pair of a query.
+    #[inline(always)]
+    pub fn nearest_image(&self, offset: Vector) -> Vector {
+        let half = 0.5 * self.length;
+        let shift = Real::from(u8::from(offset.x > half)) - Real::from(u8::from(offset.x < -half));
+        Vector::new(offset.x - shift * self.length, offset.y)
+    }
+
+    /// `p` moved by whole periods into `[min, min + length)`.
+    #[inline]
+    pub fn wrap(&self, p: Vector) -> Vector {
+        let x = self.min + (p.x - self.min).rem_euclid(self.length);
+        // `rem_euclid` may round up to the period itself for a tiny negative remainder.
+        let x = if x >= self.min + self.length { self.min } else { x };
+        Vector::new(x, p.y)
+    }
 }
 
 impl CellGrid {
@@ -71,7 +106,41 @@ impl CellGrid {
             lists: VerletLists::default(),
             inner_radius: 0.0,
             contact_radius: 0.0,
+            periodic: None,
         }
+    }
+
+    /// Makes the grid periodic along x with period `[min, min + length)` (m): its
+    /// columns span exactly the period (the last may be narrower than a cell), every
+    /// query finds the neighbours across the seam at their nearest image, and a build
+    /// sorts a position by its image in the period.
+    ///
+    /// # Panics
+    /// If the period is shorter than three query reaches (`re_max + skin`): a query
+    /// disc would then meet its own image.
+    pub fn with_periodic_x(mut self, min: Real, length: Real) -> Self {
+        assert!(
+            length >= Self::shortest_period(self.max_radius, self.skin),
+            "a period of {length} m is shorter than three query reaches"
+        );
+        self.origin.x = min;
+        self.cells_x = (length / self.cell_size).ceil().max(1.0) as usize;
+        self.cell_start = vec![0; self.cells_x * self.cells_y + 1];
+        self.periodic = Some(PeriodicX { min, length });
+        self.lists.clear();
+        self
+    }
+
+    /// The shortest period (m) that a grid of `max_radius` and `skin` takes (three
+    /// query reaches: the two ends of a disc's reach, a cell apart at least, never
+    /// meet in one row of cells).
+    pub fn shortest_period(max_radius: Real, skin: Real) -> Real {
+        3.0 * (max_radius + skin)
+    }
+
+    /// The grid's periodicity along x, if it has one.
+    pub fn periodic_x(&self) -> Option<PeriodicX> {
+        self.periodic
     }
 
     /// Also keeps inner lists at `radius` (m, below the largest) plus the skin, which
@@ -153,12 +222,30 @@ impl CellGrid {
 
     #[inline]
     pub(super) fn cell_coords(&self, p: Vector) -> (usize, usize) {
-        let rel = (p - self.origin) / self.cell_size;
+        let mut rel = (p - self.origin) / self.cell_size;
+        if let Some(period) = self.periodic {
+            rel.x = self.wrapped_column_coordinate(rel.x, period);
+        }
         // `as usize` truncates (the floor, for the non-negative) and saturates NaN and
         // negatives to 0; the min clamps the far side.
         let cx = (rel.x as usize).min(self.cells_x - 1);
         let cy = (rel.y as usize).min(self.cells_y - 1);
         (cx, cy)
+    }
+
+    /// A column coordinate (x in cells from the origin) of a periodic grid moved by
+    /// whole periods into `[0, length / cell)`: positions lie within a period of it,
+    /// give or take the skin, so one shift either way suffices.
+    #[inline(always)]
+    pub(super) fn wrapped_column_coordinate(&self, x: Real, period: PeriodicX) -> Real {
+        let cells = period.length / self.cell_size;
+        if x < 0.0 {
+            x + cells
+        } else if x >= cells {
+            x - cells
+        } else {
+            x
+        }
     }
 
     /// Sorts `positions` by cell and returns the permutation: sorted slot `k` is old

@@ -115,6 +115,16 @@ pub fn refresh_neighbor_grid(
         crate::parallel::arg_max(particles.len(), |i| particles.velocity[i].length_squared())
             .map_or(0.0, |(_, speed_squared)| speed_squared.sqrt());
     neighbors.grid.choose_skin(speed * neighbors.step_s);
+    if let Some(period) = neighbors.grid.periodic_x() {
+        // Across a periodic seam a particle takes its image in the period, at a build
+        // only: between builds the staleness test compares unwrapped positions, and
+        // the queries take the nearest image of every offset.
+        use rayon::prelude::*;
+        particles
+            .position
+            .par_chunks_mut(crate::parallel::SCAN_CHUNK)
+            .for_each(|chunk| chunk.iter_mut().for_each(|p| *p = period.wrap(*p)));
+    }
     let order = neighbors.grid.build(&particles.position);
     particles.permute(order);
     if neighbors.lists {
@@ -160,6 +170,10 @@ pub const CELLS_PER_REACH: usize = 2;
 /// `CELLS_PER_REACH` cells, one more for its rounding.
 const MAX_ROWS: usize = 2 * CELLS_PER_REACH + 2;
 
+/// Runs of cells that a scan visits: one per row, two in a row that a periodic seam
+/// cuts.
+const MAX_RUNS: usize = 2 * MAX_ROWS;
+
 /// `λ / re_max` of [`CellGrid::choose_skin`]: how much wider than the largest radius
 /// the skin would have to grow for the step's pair passes to cost one build more.
 const BUILD_COST_IN_LARGEST_RADII: Real = 1.3;
@@ -180,7 +194,7 @@ mod cell_grid;
 mod queries;
 mod verlet_lists;
 
-pub use cell_grid::CellGrid;
+pub use cell_grid::{CellGrid, PeriodicX};
 
 #[cfg(test)]
 mod tests;

@@ -3,7 +3,7 @@
 
 use std::mem::MaybeUninit;
 
-use super::{CellGrid, MAX_ROWS, VISIT_CHUNK, is_within};
+use super::{CellGrid, MAX_RUNS, VISIT_CHUNK, is_within};
 use crate::kernels::in_bulk;
 use crate::real::{Real, Vector};
 
@@ -24,6 +24,9 @@ impl ListedQuery<'_> {
     /// branch per entry mispredicted on many of them: in weir Case 2 the density and
     /// gradient passes took 20 % less this way. On a lattice the branch is predicted,
     /// and this costs a quarter more.
+    ///
+    /// `image` turns `x_j − x_i` into the offset of the nearest image of `j`: the
+    /// identity in a bounded grid, the minimum image across a periodic seam.
     #[inline(always)]
     pub(super) fn visit<E: Copy>(
         &self,
@@ -31,6 +34,7 @@ impl ListedQuery<'_> {
         offset_of: impl Fn(E) -> i16,
         among: impl Fn(usize) -> bool,
         kernel: impl Fn(&mut [Real]),
+        image: impl Fn(Vector) -> Vector,
         mut visit: impl FnMut(usize, Vector, Real),
     ) {
         let (positions, i) = (self.positions, self.i);
@@ -55,7 +59,7 @@ impl ListedQuery<'_> {
                 // instructions (callgrind).
                 (
                     j,
-                    (unsafe { *positions.get_unchecked(j) } - xi).length_squared(),
+                    image(unsafe { *positions.get_unchecked(j) } - xi).length_squared(),
                 )
             };
             let mut store = |count: &mut usize, (j, distance_squared): (usize, Real)| {
@@ -95,7 +99,7 @@ impl ListedQuery<'_> {
                 // SAFETY: as above, `j` is one of the entries' slots.
                 visit(
                     j as usize,
-                    unsafe { *positions.get_unchecked(j as usize) } - xi,
+                    image(unsafe { *positions.get_unchecked(j as usize) } - xi),
                     w,
                 );
             }
@@ -147,6 +151,9 @@ impl CellGrid {
     /// entries are computed in one call, whose loop the compiler vectorises:
     /// the root and the division of each pair, in one divider, bound the water's
     /// passes where each followed the other pair by pair.
+    ///
+    /// In a periodic grid ([`Self::with_periodic_x`]) the offset is that of `j`'s
+    /// nearest image, so that every model sees across the seam without knowing of it.
     #[inline]
     pub fn for_each_weighted_neighbor(
         &self,
@@ -155,6 +162,34 @@ impl CellGrid {
         radius: Real,
         among: impl Fn(usize) -> bool,
         kernel: impl Fn(&mut [Real]),
+        visit: impl FnMut(usize, Vector, Real),
+    ) {
+        // Two instances of the pass: a bounded grid pays nothing for the seam.
+        match self.periodic {
+            None => self.weighted_neighbors_of(positions, i, radius, among, kernel, |o| o, visit),
+            Some(period) => self.weighted_neighbors_of(
+                positions,
+                i,
+                radius,
+                among,
+                kernel,
+                move |o| period.nearest_image(o),
+                visit,
+            ),
+        }
+    }
+
+    /// [`Self::for_each_weighted_neighbor`] with the offsets' `image`.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn weighted_neighbors_of(
+        &self,
+        positions: &[Vector],
+        i: usize,
+        radius: Real,
+        among: impl Fn(usize) -> bool,
+        kernel: impl Fn(&mut [Real]),
+        image: impl Fn(Vector) -> Vector + Copy,
         mut visit: impl FnMut(usize, Vector, Real),
     ) {
         debug_assert!(radius <= self.max_radius() * (1.0 + 1e-12));
@@ -184,17 +219,17 @@ impl CellGrid {
             };
             match listed.contact {
                 Some(contact) if radius <= self.contact_radius => {
-                    entries.visit(contact, offset_at, among, kernel, visit);
+                    entries.visit(contact, offset_at, among, kernel, image, visit);
                 }
                 None if inner => {
-                    entries.visit(listed.inner, offset_at, among, kernel, visit);
+                    entries.visit(listed.inner, offset_at, among, kernel, image, visit);
                 }
                 // A grain's full list (it ends at the inner radius), or anyone's.
-                _ => entries.visit(full, |offset| offset, among, kernel, visit),
+                _ => entries.visit(full, |offset| offset, among, kernel, image, visit),
             }
         } else {
             self.scan_disc(xi, radius, |j| {
-                let offset = positions[j] - xi;
+                let offset = image(positions[j] - xi);
                 if j != i && among(j) && is_within(offset, radius) {
                     let mut weight = [offset.length_squared()];
                     kernel(&mut weight);
@@ -214,8 +249,9 @@ impl CellGrid {
         mut visit: impl FnMut(usize, Vector, Real),
     ) {
         debug_assert!(radius <= self.max_radius() * (1.0 + 1e-12));
+        let image = |o: Vector| self.periodic.map_or(o, |period| period.nearest_image(o));
         self.scan_disc(point, radius, |j| {
-            let offset = positions[j] - point;
+            let offset = image(positions[j] - point);
             if is_within(offset, radius) {
                 visit(j, offset, offset.length());
             }
@@ -223,24 +259,29 @@ impl CellGrid {
     }
 
     /// Visits, row by row, the slots of the cells that the disc of radius
-    /// `radius + skin / 2` around `point` covers: one contiguous range per row. Cells on
-    /// the grid's edge hold everything beyond it, so coordinates are clamped, never
-    /// dropped (a NaN point scans the first cell and finds nothing).
+    /// `radius + skin / 2` around `point` covers: one contiguous range per row (two
+    /// where a periodic seam cuts the row). Cells on the grid's edge hold everything
+    /// beyond it, so coordinates are clamped, never dropped (a NaN point scans the
+    /// first cell and finds nothing).
     #[inline(always)]
     pub(super) fn scan_disc(&self, point: Vector, radius: Real, mut visit: impl FnMut(usize)) {
-        let (runs, rows) = self.disc_runs(point, radius);
-        for &(start, end) in &runs[..rows] {
+        let (runs, count) = self.disc_runs(point, radius);
+        for &(start, end) in &runs[..count] {
             for j in start as usize..end as usize {
                 visit(j);
             }
         }
     }
 
-    /// The slot ranges of [`Self::scan_disc`], one per row: the first `rows` of them.
+    /// The slot ranges of [`Self::scan_disc`], row by row, ascending within a row:
+    /// the first `count` of them.
     #[inline(always)]
-    pub(super) fn disc_runs(&self, point: Vector, radius: Real) -> ([(u32, u32); MAX_ROWS], usize) {
+    pub(super) fn disc_runs(&self, point: Vector, radius: Real) -> ([(u32, u32); MAX_RUNS], usize) {
         let reach = radius + 0.5 * self.list_skin;
-        let rel = (point - self.origin) / self.cell_size;
+        let mut rel = (point - self.origin) / self.cell_size;
+        if let Some(period) = self.periodic {
+            rel.x = self.wrapped_column_coordinate(rel.x, period);
+        }
         let reach_cells = reach / self.cell_size;
         // `as usize` truncates, which is the floor for the non-negative, and saturates
         // negatives and NaN to 0, which is the clamp (no libm `floor` call).
@@ -252,14 +293,15 @@ impl CellGrid {
         // and two dependent loads each) then overlap, instead of each waiting for the
         // previous row's visits to end in a mispredicted loop exit (measured: a
         // quarter of a density pass).
-        let mut runs = [(0u32, 0u32); MAX_ROWS];
+        let mut runs = [(0u32, 0u32); MAX_RUNS];
         let rows = last_row - first_row + 1;
         debug_assert!(
-            rows <= MAX_ROWS,
+            2 * rows <= MAX_RUNS,
             "a query reaches past the grid's largest radius"
         );
-        let rows = rows.min(MAX_ROWS);
-        for (k, run) in runs[..rows].iter_mut().enumerate() {
+        let rows = rows.min(MAX_RUNS / 2);
+        let mut count = 0;
+        for k in 0..rows {
             let row = first_row + k;
             // Distance (in cells) from the point to the row's band; the home row also
             // holds whatever lies beyond the grid's edge, hence zero.
@@ -270,11 +312,34 @@ impl CellGrid {
             };
             let half_width = (reach_cells * reach_cells - gap * gap).max(0.0).sqrt();
             let base = row * self.cells_x;
-            *run = (
-                self.cell_start[base + column(rel.x - half_width)],
-                self.cell_start[base + column(rel.x + half_width) + 1],
-            );
+            let span = |first: usize, last: usize| {
+                (
+                    self.cell_start[base + first],
+                    self.cell_start[base + last + 1],
+                )
+            };
+            let (low, high) = (rel.x - half_width, rel.x + half_width);
+            match self.periodic {
+                // A seam cuts the row: the run from the first column, then the one to
+                // the last, slots ascending (the period is three reaches at least, so
+                // the two never meet).
+                Some(period) if low < 0.0 || high >= period.length / self.cell_size => {
+                    let cells = period.length / self.cell_size;
+                    let (end, start) = if low < 0.0 {
+                        (high, low + cells)
+                    } else {
+                        (high - cells, low)
+                    };
+                    runs[count] = span(0, column(end));
+                    runs[count + 1] = span(column(start), self.cells_x - 1);
+                    count += 2;
+                }
+                _ => {
+                    runs[count] = span(column(low), column(high));
+                    count += 1;
+                }
+            }
         }
-        (runs, rows)
+        (runs, count)
     }
 }

@@ -470,3 +470,110 @@ fn build_is_a_stable_permutation() {
         }
     }
 }
+
+/// O(N²) reference across a periodic seam: the neighbours of `i` whose nearest
+/// image lies strictly within `radius`, ascending.
+fn naive_periodic_neighbors(
+    period: PeriodicX,
+    positions: &[Vector],
+    i: usize,
+    radius: Real,
+) -> Vec<usize> {
+    (0..positions.len())
+        .filter(|&j| {
+            let dx = positions[j].x - positions[i].x;
+            // Every image within one period either way, not the grid's own rule.
+            let nearest = [dx - period.length, dx, dx + period.length]
+                .into_iter()
+                .map(|x| Vector::new(x, positions[j].y - positions[i].y))
+                .min_by(|a, b| a.length_squared().total_cmp(&b.length_squared()))
+                .unwrap();
+            j != i && is_within(nearest, radius)
+        })
+        .collect()
+}
+
+/// A periodic grid over a random cloud, from cell scans and from lists, within half
+/// the skin of the build (particles then stray past the seam), finds exactly the
+/// neighbours that the O(N²) search of every image finds, each at the offset of its
+/// nearest image, and the lists visit them in the scan's order.
+#[test]
+fn a_periodic_grid_finds_the_neighbours_across_the_seam_at_their_nearest_image() {
+    let (radius, skin) = (0.02, 0.004);
+    let period = PeriodicX {
+        min: 0.0,
+        // Not a whole number of cells: the last column is narrower.
+        length: 0.2513,
+    };
+    let pos: Vec<Vector> = cloud(2000, 0.25)
+        .into_iter()
+        .map(|p| Vector::new(p.x * period.length / 0.25, p.y))
+        .collect();
+    let mut grid = CellGrid::new(Vector::ZERO, Vector::splat(0.25), radius, skin)
+        .with_periodic_x(period.min, period.length)
+        .with_inner_radius(0.6 * radius);
+    let mut pos = sorted(&mut grid, &pos);
+    let scanned = grid.clone();
+    grid.build_lists(&pos, |_, _| true);
+    displace_within_half_the_skin(&mut pos, skin);
+    assert!(!grid.is_stale(&pos));
+    assert!(
+        pos.iter().any(|p| p.x < period.min) && pos.iter().any(|p| p.x >= period.length),
+        "some particles lie past the seam"
+    );
+    let mut across = 0;
+    for query in [radius, 0.5 * radius] {
+        for i in 0..pos.len() {
+            let listed = visited(&grid, &pos, i, query);
+            assert_eq!(listed, visited(&scanned, &pos, i, query), "lists = scan");
+            let mut slots: Vec<usize> = listed.iter().map(|v| v.0).collect();
+            slots.sort_unstable();
+            assert_eq!(slots, naive_periodic_neighbors(period, &pos, i, query));
+            for &(j, offset, r) in &listed {
+                assert!(offset.x.abs() <= 0.5 * period.length);
+                assert_eq!(offset.y, pos[j].y - pos[i].y);
+                assert_eq!(r, offset.length());
+                across += usize::from((pos[j].x - pos[i].x).abs() > 0.5 * period.length);
+            }
+        }
+    }
+    assert!(across > 100, "pairs across the seam: {across}");
+    // A point query near the seam finds across it too.
+    let point = Vector::new(period.length - 0.002, 0.1);
+    let mut found = Vec::new();
+    grid.for_each_near_point(&pos, point, radius, |j, offset, _| {
+        assert!(offset.x.abs() <= 0.5 * period.length);
+        found.push(j);
+    });
+    found.sort_unstable();
+    let expected: Vec<usize> = (0..pos.len())
+        .filter(|&j| is_within(period.nearest_image(pos[j] - point), radius))
+        .collect();
+    assert!(expected.iter().any(|&j| pos[j].x < 0.5 * period.length));
+    assert_eq!(found, expected);
+}
+
+#[test]
+fn a_wrapped_position_lies_in_the_period_and_the_nearest_image_is_the_shortest() {
+    let period = PeriodicX {
+        min: -0.1,
+        length: 0.3,
+    };
+    for x in [-0.4, -0.1, -1e-17 - 0.1, 0.0, 0.199_999, 0.2, 0.5, 1.3] {
+        let wrapped = period.wrap(Vector::new(x, 0.7));
+        assert!((-0.1..0.2).contains(&wrapped.x), "{x} → {}", wrapped.x);
+        let whole_periods = (wrapped.x - x) / period.length;
+        assert!((whole_periods - whole_periods.round()).abs() < 1e-9);
+        assert_eq!(wrapped.y, 0.7);
+    }
+    for dx in [-0.44, -0.16, -0.14, 0.0, 0.14, 0.16, 0.44] {
+        let image = period.nearest_image(Vector::new(dx, 0.01));
+        assert!(image.x.abs() <= 0.15 + 1e-15, "{dx} → {}", image.x);
+    }
+}
+
+#[test]
+#[should_panic(expected = "shorter than three query reaches")]
+fn a_period_shorter_than_three_reaches_is_refused() {
+    let _ = CellGrid::new(Vector::ZERO, Vector::splat(0.1), 0.01, 0.002).with_periodic_x(0.0, 0.03);
+}

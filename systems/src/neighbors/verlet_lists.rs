@@ -267,6 +267,7 @@ impl CellGrid {
         let contact_lists = self.contact_radius > 0.0;
         let (inner_squared, contact_squared) = (inner * inner, contact * contact);
         let contact_list_reach = self.contact_list_reach() + skin;
+        let periodic = self.periodic;
         let mut lists = std::mem::take(&mut self.lists);
         lists
             .blocks
@@ -288,8 +289,9 @@ impl CellGrid {
                     // The cells were sorted from these very positions: no
                     // displacement margin.
                     let (runs, rows) = self.disc_runs(xi, reach - 0.5 * skin);
+                    let image = |o: Vector| periodic.map_or(o, |period| period.nearest_image(o));
                     let classify = |j: usize| {
-                        let distance_squared = (positions[j] - xi).length_squared();
+                        let distance_squared = image(positions[j] - xi).length_squared();
                         let kept = (j != i) & (distance_squared < reach_squared) & keeps(i, j);
                         (
                             kept,
