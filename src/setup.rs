@@ -722,8 +722,7 @@ pub fn generate_particles(source: &SceneSource) -> Result<InitialParticles, Scen
 
     // A periodic domain holds one period of everything (`crate::periodic`).
     let period = crate::periodic::period_of(scene);
-    let in_period =
-        |p: Vector| period.is_none_or(|period| crate::periodic::in_period(period, p.x));
+    let in_period = |p: Vector| period.is_none_or(|period| crate::periodic::in_period(period, p.x));
     // Fluid, deduplicated across regions by lattice index (BTreeMap: deterministic
     // order); where regions overlap, the later one's velocity holds.
     let mut fluid: BTreeMap<(i64, i64), (Vector, Vector)> = BTreeMap::new();

@@ -19,14 +19,21 @@ use scour_systems::real::Vector;
 const PERIOD: f64 = 0.1;
 
 /// Grain positions, velocities and spins, by grain, and the contact histories.
-type GrainState = (Vec<(Vector, Vector, f64)>, Vec<([u32; 12], [Vector; 12], [f64; 12])>);
+type GrainState = (
+    Vec<(Vector, Vector, f64)>,
+    Vec<([u32; 12], [Vector; 12], [f64; 12])>,
+);
 
 fn grain_state(simulation: &Simulation) -> GrainState {
     let p = simulation.world().resource::<ParticleBuffers>();
     let dem = simulation.world().resource::<DemState>();
     // Partners by grain index (the two runs number their wall particles apart); wall
     // partners carry their segment's tag.
-    let ids: Vec<u32> = dem.slot_of_grain.iter().map(|&k| p.id[k as usize]).collect();
+    let ids: Vec<u32> = dem
+        .slot_of_grain
+        .iter()
+        .map(|&k| p.id[k as usize])
+        .collect();
     let partner = |id: u32| ids.iter().position(|&g| g == id).map_or(id, |g| g as u32);
     let grains = dem
         .slot_of_grain
@@ -81,14 +88,20 @@ fn a_grain_pair_across_the_seam_moves_as_the_same_pair_away_from_it() {
             let at = format!("grain {g}, step {step}");
             assert!((xa.x - xb.x - periods * PERIOD).abs() < 1e-12, "{at}: x");
             assert!((xa.y - xb.y).abs() < 1e-12, "{at}: y");
-            assert!((ua - ub).length() < 1e-9, "{at}: velocity {ua} against {ub}");
+            assert!(
+                (ua - ub).length() < 1e-9,
+                "{at}: velocity {ua} against {ub}"
+            );
             assert!((wa - wb).abs() < 1e-6 * wa.abs().max(1.0), "{at}: spin");
         }
         touched |= hb.iter().any(|h| h.0.iter().any(|&partner| partner < 2));
         for (g, ((pa, da, ra), (pb, db, rb))) in ha.iter().zip(&hb).enumerate() {
             assert_eq!(pa, pb, "grain {g}, step {step}: partners");
             for k in 0..12 {
-                assert!((da[k] - db[k]).length() < 1e-12, "grain {g}, step {step}: δ_s");
+                assert!(
+                    (da[k] - db[k]).length() < 1e-12,
+                    "grain {g}, step {step}: δ_s"
+                );
                 assert!((ra[k] - rb[k]).abs() < 1e-12, "grain {g}, step {step}: M_r");
             }
         }
@@ -138,14 +151,17 @@ fn water_motion(simulation: &Simulation) -> (Vector, f64) {
 fn still_water_over_an_endless_floor_stays_still_and_hydrostatic() {
     let source = scene("scenes/periodic_still_water.ron");
     with_threads(2, || {
-        let mut simulation =
-            Simulation::new(source, &Registry::with_builtin_effects()).unwrap();
+        let mut simulation = Simulation::new(source, &Registry::with_builtin_effects()).unwrap();
         let mut start_up: f64 = 0.0;
         while simulation.time_s() < 0.1 {
             simulation.step();
             let (mean, rms) = water_motion(&simulation);
             start_up = start_up.max(rms);
-            assert!(mean.x.abs() < 1e-9, "sideways at t = {}: {mean}", simulation.time_s());
+            assert!(
+                mean.x.abs() < 1e-9,
+                "sideways at t = {}: {mean}",
+                simulation.time_s()
+            );
         }
         assert!(start_up > 0.01, "the water did not settle: {start_up} m/s");
         let series = scour::series::simulate(&mut simulation, 3.0);
@@ -159,10 +175,14 @@ fn still_water_over_an_endless_floor_stays_still_and_hydrostatic() {
         assert!(last < 0.25 * peak, "the start-up oscillation did not decay");
         let peak_speed = (2.0 * peak / (600.0 * 0.1)).sqrt();
         let (mean, _) = water_motion(&simulation);
-        println!("mean velocity of the water at 3 s: {mean} m/s (start-up rms {peak_speed:.3} m/s)");
+        println!(
+            "mean velocity of the water at 3 s: {mean} m/s (start-up rms {peak_speed:.3} m/s)"
+        );
         assert!(mean.length() < 0.1 * peak_speed, "the water drifts: {mean}");
         let exact = 1000.0 * 9.81 * (0.30 - 0.02);
-        let middle = series.mean_between("bottom_pressure_pa", 2.0, 3.01).unwrap();
+        let middle = series
+            .mean_between("bottom_pressure_pa", 2.0, 3.01)
+            .unwrap();
         let seam = series.mean_between("seam_pressure_pa", 2.0, 3.01).unwrap();
         println!(
             "pressure 2 cm above the floor over 2-3 s: middle {middle:.1} Pa ({:+.2} %), seam {seam:.1} Pa ({:+.2} %), rho g (h - y) = {exact:.1} Pa",
@@ -215,7 +235,12 @@ fn a_free_block_crossing_the_seam_keeps_its_mass_and_momentum() {
     while simulation.time_s() < 0.5 {
         simulation.step();
         let (sum, magnitude, count) = momentum(&simulation);
-        assert_eq!(count, particles, "a particle was lost at t = {}", simulation.time_s());
+        assert_eq!(
+            count,
+            particles,
+            "a particle was lost at t = {}",
+            simulation.time_s()
+        );
         // Per particle and unit speed: a relative drift of the sum of the speeds.
         strayed = strayed.max((sum - start).length() / magnitude);
     }
@@ -279,8 +304,11 @@ fn scenes_whose_ends_cannot_join_are_refused_with_file_line_and_field() {
     let floor = "[(-0.05, 0.0), (0.25, 0.0)]";
     assert!(build(&periodic_scene(floor, 0.2, "")).is_ok());
     // A floor that steps down between the ends.
-    let (line, field, message) =
-        refusal(&periodic_scene("[(-0.05, 0.0), (0.1, 0.0), (0.1, -0.01), (0.25, -0.01)]", 0.2, ""));
+    let (line, field, message) = refusal(&periodic_scene(
+        "[(-0.05, 0.0), (0.1, 0.0), (0.1, -0.01), (0.25, -0.01)]",
+        0.2,
+        "",
+    ));
     assert_eq!((line, field.as_str()), (6, "walls.0.points"));
     assert!(message.contains("does not join"), "{message}");
     // A floor that stops short of the seam's wall layers.
@@ -290,10 +318,12 @@ fn scenes_whose_ends_cannot_join_are_refused_with_file_line_and_field() {
     // A period that is not a whole number of spacings.
     let (_, field, message) = refusal(&periodic_scene(floor, 0.205, ""));
     assert_eq!(field, "domain.max_m");
-    assert!(message.contains("whole number of particle spacings"), "{message}");
+    assert!(
+        message.contains("whole number of particle spacings"),
+        "{message}"
+    );
     // A period shorter than three neighbour reaches.
-    let (_, field, message) =
-        refusal(&periodic_scene("[(-0.05, 0.0), (0.15, 0.0)]", 0.1, ""));
+    let (_, field, message) = refusal(&periodic_scene("[(-0.05, 0.0), (0.15, 0.0)]", 0.1, ""));
     assert_eq!(field, "domain.max_m");
     assert!(message.contains("three neighbour reaches"), "{message}");
     // Ends through which water would enter or leave.
@@ -321,13 +351,20 @@ fn scenes_whose_ends_cannot_join_are_refused_with_file_line_and_field() {
     };
     let (_, field, message) = refusal(&periodic_scene(floor, 0.2, &bed("")));
     assert_eq!(field, "domain.max_m");
-    assert!(message.contains("whole number of grain diameters"), "{message}");
+    assert!(
+        message.contains("whole number of grain diameters"),
+        "{message}"
+    );
     let (_, field, _) = refusal(
-        &periodic_scene(floor, 0.21, &bed(", packing: Random(seed: 1, attempts_per_grain: 10)"))
-            .replace("(0.25, 0.0)", "(0.26, 0.0)")
-            .replace("0.006", "0.005")
-            .replace("particle_spacing_m: 0.01", "particle_spacing_m: 0.005")
-            .replace("time_step_s: 1.0e-4", "time_step_s: 5.0e-5"),
+        &periodic_scene(
+            floor,
+            0.21,
+            &bed(", packing: Random(seed: 1, attempts_per_grain: 10)"),
+        )
+        .replace("(0.25, 0.0)", "(0.26, 0.0)")
+        .replace("0.006", "0.005")
+        .replace("particle_spacing_m: 0.01", "particle_spacing_m: 0.005")
+        .replace("time_step_s: 1.0e-4", "time_step_s: 5.0e-5"),
     );
     assert_eq!(field, "sand_beds.0.packing");
 }
@@ -347,7 +384,9 @@ fn a_periodic_bed_packs_one_period_that_joins_at_the_seam() {
     let mut rows: std::collections::BTreeMap<i64, Vec<f64>> = Default::default();
     for p in &centres {
         assert!((0.0..PERIOD).contains(&p.x), "{p} lies outside the period");
-        rows.entry((p.y * 1e6).round() as i64).or_default().push(p.x);
+        rows.entry((p.y * 1e6).round() as i64)
+            .or_default()
+            .push(p.x);
     }
     assert!(rows.len() >= 4);
     for xs in rows.values_mut() {
@@ -360,4 +399,3 @@ fn a_periodic_bed_packs_one_period_that_joins_at_the_seam() {
         assert!((across - d).abs() < 1e-12, "gap across the seam {across}");
     }
 }
-

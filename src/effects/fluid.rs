@@ -1,5 +1,6 @@
 //! Effects of the water model: `gravity`, `viscosity` (eq. 12), `emps_pressure`
-//! (eqs. 8–11) and its variant `corrected_pressure_gradient`.
+//! (eqs. 8–11) and its variant `corrected_pressure_gradient`, and the turbulence
+//! closure `turbulence`.
 
 use bevy_ecs::prelude::*;
 
@@ -9,6 +10,7 @@ use crate::plugin::{EffectParameters, ParameterSection, Plugin, SceneContext, Si
 use crate::scene::vector;
 use crate::schedule::Stage;
 use scour_systems::clock::Discretisation;
+use scour_systems::emps::eddy_viscosity::{self, Closure, Columns, Turbulence};
 use scour_systems::emps::khayyer_gotoh2011_gradient::CorrectionForm;
 use scour_systems::emps::{self, CorrectedGradient, EmpsParameters};
 use scour_systems::gravity::{Gravity, apply_gravity};
@@ -170,4 +172,133 @@ pub fn measure_elastic_energy(
     let l0 = discretisation.particle_spacing;
     let energy = emps::elastic_energy(&mut particles, &mut neighbors, &parameters, l0 * l0);
     metrics.set("elastic_energy_j", energy);
+}
+
+/// `parameters: {"turbulence": (model: "mixing_length", karman: 0.41)}` or
+/// `(model: "smagorinsky", smagorinsky_coefficient: 0.173)`.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TurbulenceParameters {
+    /// `"mixing_length"` (default) or `"smagorinsky"`
+    /// ([`scour_systems::emps::eddy_viscosity`]).
+    #[serde(default = "default_model")]
+    pub model: String,
+    /// Von Kármán's κ of the mixing length (0.41).
+    #[serde(default = "default_karman")]
+    pub karman: f64,
+    /// Smagorinsky's `C_s` (0.173, Gotoh et al. 2001).
+    #[serde(default = "default_smagorinsky")]
+    pub smagorinsky_coefficient: f64,
+}
+
+fn default_model() -> String {
+    "mixing_length".into()
+}
+
+fn default_karman() -> f64 {
+    eddy_viscosity::KARMAN
+}
+
+fn default_smagorinsky() -> f64 {
+    0.173
+}
+
+impl Default for TurbulenceParameters {
+    fn default() -> Self {
+        Self {
+            model: default_model(),
+            karman: default_karman(),
+            smagorinsky_coefficient: default_smagorinsky(),
+        }
+    }
+}
+
+impl TurbulenceParameters {
+    /// The closure these parameters name (validated).
+    pub fn closure(&self) -> Closure {
+        if self.model == "smagorinsky" {
+            Closure::Smagorinsky {
+                coefficient: self.smagorinsky_coefficient,
+            }
+        } else {
+            Closure::MixingLength {
+                karman: self.karman,
+            }
+        }
+    }
+}
+
+impl EffectParameters for TurbulenceParameters {
+    fn validate(&self) -> Result<(), (&'static str, String)> {
+        if !matches!(self.model.as_str(), "mixing_length" | "smagorinsky") {
+            return Err((
+                "model",
+                format!(
+                    "must be \"mixing_length\" or \"smagorinsky\", got {:?}",
+                    self.model
+                ),
+            ));
+        }
+        if !(0.2..=0.6).contains(&self.karman) {
+            return Err((
+                "karman",
+                format!("must lie in [0.2, 0.6], got {}", self.karman),
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.smagorinsky_coefficient) {
+            return Err((
+                "smagorinsky_coefficient",
+                format!("must lie in [0, 1], got {}", self.smagorinsky_coefficient),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// `turbulence`: an eddy viscosity `ν_t` in eq. 12 (mixing length or Smagorinsky,
+/// [`scour_systems::emps::eddy_viscosity`]).
+pub struct TurbulenceEffect;
+
+impl Plugin for TurbulenceEffect {
+    fn effect(&self) -> &'static str {
+        "turbulence"
+    }
+    fn summary(&self) -> &'static str {
+        "eddy viscosity in eq. 12: Prandtl's mixing length or Smagorinsky's SPS model"
+    }
+    fn requires(&self) -> &'static [&'static str] {
+        &["viscosity"]
+    }
+    fn parameters(&self) -> Option<ParameterSection> {
+        Some(ParameterSection::of::<TurbulenceParameters>())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        let parameters: TurbulenceParameters = builder.parameters();
+        let scene = builder.scene;
+        let l0 = scene.numerics.particle_spacing_m;
+        let (lo, hi) = (scene.domain.min_m.0, scene.domain.max_m.0);
+        let columns = ((hi - lo) / l0).ceil().max(1.0) as usize;
+        builder.world.insert_resource(Turbulence {
+            closure: parameters.closure(),
+            spacing: l0,
+            grain_diameter: scene.materials.sand.as_ref().map_or(l0, |s| s.diameter_m),
+            columns: Columns {
+                x_min: lo,
+                width: l0,
+                periodic: crate::periodic::period_of(scene).is_some(),
+                bed: vec![0.0; columns],
+                surface: vec![0.0; columns],
+            },
+            gradient: Vec::new(),
+            eddy: Vec::new(),
+        });
+        builder.add_metric("max_eddy_viscosity_m2_s");
+        builder.add_systems(Stage::Measure, measure_eddy_viscosity);
+    }
+}
+
+/// System: the largest eddy viscosity of the last viscous pass.
+pub fn measure_eddy_viscosity(turbulence: Res<Turbulence>, mut metrics: ResMut<Metrics>) {
+    let largest = turbulence.eddy.iter().copied().fold(0.0, f64::max);
+    metrics.set("max_eddy_viscosity_m2_s", largest);
 }

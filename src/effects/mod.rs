@@ -6,6 +6,7 @@
 //! | (core) | `gather_particles`, `update_neighbor_grid`, `predict_fluid`, `check_finite_state`, `scatter_particles`, `measure_state`, `measure_probes` | every stage it names |
 //! | `gravity` | `apply_gravity` | body forces |
 //! | `viscosity` | `apply_viscosity` (eq. 12) | viscous forces |
+//! | `turbulence` (`parameters`) | (`apply_viscosity` with `ν + ν_t`: mixing length or Smagorinsky), `measure_eddy_viscosity` | viscous forces, measure |
 //! | `emps_pressure` | `solve_pressure` (eqs. 8–11) | pressure |
 //! | `corrected_pressure_gradient` (`parameters`) | (`solve_pressure` with the corrective matrix of Khayyer & Gotoh 2011) | pressure |
 //! | `stability_monitor` | `check_speed_bounds` (particle Courant bound, runaway speed), `check_particle_placement` (wall penetration, clustering) | check |
@@ -16,6 +17,7 @@
 //! | `redeposition` (plug-in, `parameters`) | `redeposit_grains`, `measure_redeposition` | bed release, measure |
 //! | `inflow` | `feed_inflow` | integrate |
 //! | `outflow` | `drain_outflow` | integrate |
+//! | `uniform_flow_metrics` (`parameters`) | `measure_uniform_flow`, `write_velocity_profile` | measure, record |
 //! | `periodic_x` | (the neighbour grid wraps round the domain's ends; nothing leaves through them) | neighbour build |
 //! | `scour_metrics` | `measure_scour`, `write_bed_profile` (see [`crate::scour_outputs`]) | measure, record |
 //! | `recorder` | `record_frame`, `finish_recording` (see [`crate::recorder`]) | record, finish |
@@ -28,6 +30,7 @@ mod coupling;
 mod fluid;
 mod sand;
 mod stability;
+mod uniform_flow;
 
 pub use boundaries::{
     InflowEffect, OutflowEffect, PeriodicXEffect, measure_inflow, measure_outflow,
@@ -40,7 +43,7 @@ pub use coupling::{
 };
 pub use fluid::{
     CorrectedGradientParameters, CorrectedPressureGradientEffect, EmpsPressureEffect,
-    GravityEffect, ViscosityEffect,
+    GravityEffect, TurbulenceEffect, TurbulenceParameters, ViscosityEffect, measure_eddy_viscosity,
 };
 pub use sand::{
     DemContactsEffect, DemTiming, ROLLING_COEFFICIENT_FOR_REPOSE, RollingResistanceEffect,
@@ -48,6 +51,10 @@ pub use sand::{
     sand_properties,
 };
 pub use stability::{AdaptiveTimeStepEffect, AdaptiveTimeStepParameters, StabilityMonitorEffect};
+pub use uniform_flow::{
+    UniformFlow, UniformFlowMetricsEffect, UniformFlowParameters, measure_uniform_flow,
+    write_velocity_profile,
+};
 
 use crate::plugin::{Registry, SceneContext};
 use scour_systems::components::Phase;
@@ -67,6 +74,7 @@ pub fn register_builtin(registry: &mut Registry) {
         .register_core(Core)
         .register(GravityEffect)
         .register(ViscosityEffect)
+        .register(TurbulenceEffect)
         .register(EmpsPressureEffect)
         .register(CorrectedPressureGradientEffect)
         .register(DemContactsEffect)
@@ -82,6 +90,7 @@ pub fn register_builtin(registry: &mut Registry) {
         .register(RedepositionEffect)
         .register(InflowEffect)
         .register(PeriodicXEffect)
+        .register(UniformFlowMetricsEffect)
         .register(OutflowEffect)
         .register(crate::scour_outputs::ScourMetricsEffect);
 }

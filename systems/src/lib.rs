@@ -26,6 +26,7 @@ pub mod real;
 pub mod repose;
 pub mod scour;
 pub mod time_step;
+pub mod uniform_flow;
 
 /// The common surface: `use scour_systems::prelude::*;`.
 pub mod prelude {

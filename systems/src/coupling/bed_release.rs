@@ -184,10 +184,16 @@ mod tests {
         p.position = vec![Vector::new(0.0, 0.0), Vector::new(0.01, 0.0)];
         let rest = vec![Vector::new(0.0, 0.0), Vector::new(0.01, 0.0)];
         p.position[1].y += 0.003; // 0.6 d of a 5 mm grain
-        assert_eq!(release_displaced_grains(&[0, 1], &rest, 0.0025, None, &mut p), 1);
+        assert_eq!(
+            release_displaced_grains(&[0, 1], &rest, 0.0025, None, &mut p),
+            1
+        );
         assert_eq!(p.bed_bound, vec![true, false]);
         p.position[1] = rest[1];
-        assert_eq!(release_displaced_grains(&[0, 1], &rest, 0.0025, None, &mut p), 0);
+        assert_eq!(
+            release_displaced_grains(&[0, 1], &rest, 0.0025, None, &mut p),
+            0
+        );
         assert!(!p.bed_bound[1]);
     }
 
@@ -204,8 +210,14 @@ mod tests {
         // At rest just upstream of the seam, now 1 mm past it, wrapped to the start.
         let rest = vec![Vector::new(0.1995, 0.0)];
         p.position = vec![Vector::new(0.0005, 0.0)];
-        assert_eq!(release_displaced_grains(&[0], &rest, 0.0025, Some(period), &mut p), 0);
+        assert_eq!(
+            release_displaced_grains(&[0], &rest, 0.0025, Some(period), &mut p),
+            0
+        );
         assert!(p.bed_bound[0]);
-        assert_eq!(release_displaced_grains(&[0], &rest, 0.0025, None, &mut p), 1);
+        assert_eq!(
+            release_displaced_grains(&[0], &rest, 0.0025, None, &mut p),
+            1
+        );
     }
 }

@@ -8,8 +8,10 @@
 //! | [`oochi2010_pressure`] | weakly compressible pressure and its gradient | 9, 10, 11 |
 //! | [`khayyer_gotoh2011_gradient`] | corrected pressure gradient (optional effect) | 11 with the corrective matrix |
 //! | [`laplacian_viscosity`] | Laplacian model of the viscous term | 12 |
+//! | [`eddy_viscosity`] | turbulence closures (mixing length, Smagorinsky) in the viscous term (optional effect) | 12 with `ν + ν_t` |
 //! | [`oochi2010_time_step`] | predictor–corrector of the E-MPS step | 2 |
 
+pub mod eddy_viscosity;
 pub mod khayyer_gotoh2011_gradient;
 pub mod laplacian_viscosity;
 pub mod number_density;
@@ -69,8 +71,22 @@ pub fn apply_viscosity(
     mut particles: ResMut<ParticleBuffers>,
     neighbors: Res<NeighborGrid>,
     emps: Res<EmpsParameters>,
+    turbulence: Option<ResMut<eddy_viscosity::Turbulence>>,
 ) {
     let p = &mut *particles;
+    // With a turbulence closure (effect `turbulence`): `ν + ν_t`.
+    if let Some(mut turbulence) = turbulence {
+        turbulence.add_viscous_acceleration(
+            &neighbors.grid,
+            &p.position,
+            &p.velocity,
+            &p.role,
+            &p.phase,
+            &emps,
+            &mut p.acceleration,
+        );
+        return;
+    }
     laplacian_viscosity::add_viscous_acceleration(
         &neighbors.grid,
         &p.position,

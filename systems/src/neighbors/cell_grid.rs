@@ -74,7 +74,11 @@ impl PeriodicX {
     pub fn wrap(&self, p: Vector) -> Vector {
         let x = self.min + (p.x - self.min).rem_euclid(self.length);
         // `rem_euclid` may round up to the period itself for a tiny negative remainder.
-        let x = if x >= self.min + self.length { self.min } else { x };
+        let x = if x >= self.min + self.length {
+            self.min
+        } else {
+            x
+        };
         Vector::new(x, p.y)
     }
 }

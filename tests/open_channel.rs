@@ -1,0 +1,123 @@
+//! The periodic open channel (`scenes/open_channel.ron`) and the measurements of
+//! effect `uniform_flow_metrics`: what they must satisfy whatever the flow does.
+//!
+//! The validation against the rough-wall laws (Keulegan's resistance law, the log
+//! law) is a documented run, not a test here: at the scene's slope the E-MPS water
+//! carries its shear stress elastically and slides over the bed as a plug
+//! (docs/validation.md, "Uniform open-channel flow"), so those comparisons fail by
+//! a factor, and a test that passed them would have been tuned.
+
+mod common;
+
+use common::{repo_path, scratch_dir};
+use scour::prelude::*;
+use scour_systems::components::Phase;
+use scour_systems::particles::ParticleBuffers;
+
+/// A free band of water under gravity along the channel only, without walls: nothing
+/// holds it, so the walls' force that `wall_shear_on_water_pa` infers from the
+/// momentum balance is zero to round-off (against the weight's 1 Pa per bed area),
+/// and the water accelerates at `g_x` exactly on the mean.
+#[test]
+fn the_wall_shear_of_a_band_that_nothing_holds_is_zero() {
+    let text = r#"Scene(
+        name: "free_band",
+        domain: Domain(min_m: (0.0, -0.30), max_m: (0.10, 0.35)),
+        numerics: Numerics(particle_spacing_m: 0.005, time_step_s: 5.0e-5, sound_speed_m_s: 15.0),
+        gravity_m_s2: (0.02, 0.0),
+        fluids: [
+            FluidRegion(name: "band", polygon: [(0.0, 0.0), (0.10, 0.0), (0.10, 0.05), (0.0, 0.05)],
+                velocity_m_s: (0.1, 0.0), position_jitter_factor: 0.05),
+        ],
+        end_time_s: 0.3,
+        output: Output(interval_s: 0.05),
+        effects: ["periodic_x", "gravity", "viscosity", "emps_pressure", "uniform_flow_metrics"],
+    )"#;
+    let source = SceneSource::parse(std::path::Path::new("free_band.ron"), text.into()).unwrap();
+    let (_, series) = common::simulate(source, 0.3);
+    let shear = series.column("wall_shear_on_water_pa");
+    let tau = series.column("bed_shear_stress_pa");
+    let velocity = series.column("depth_averaged_velocity_m_s");
+    let time = series.column("time_s");
+    // ρ g_x h with h the band's area per length, 5 cm.
+    assert!((tau[0] - 1000.0 * 0.02 * 0.05).abs() < 1e-9, "{}", tau[0]);
+    assert!(shear[0].is_nan(), "no interval before the first output");
+    for (k, s) in shear.iter().enumerate().skip(1) {
+        assert!(s.abs() < 1e-9, "row {k}: {s} Pa");
+        let expected = 0.1 + 0.02 * time[k];
+        assert!(
+            (velocity[k] - expected).abs() < 1e-12,
+            "row {k}: {}",
+            velocity[k]
+        );
+    }
+}
+
+/// The channel's measurements on its first second: the depth is the laid water's
+/// (5.08 cm over the grains' tops) less its settling, the bed shear is `ρ g_x h` of
+/// that depth, the Shields number `τ_b/(ρ R g d)` about 0.1, the bed stays bound
+/// (no bedload), the eddy viscosity is on, and the profile file is complete at every
+/// output. The channel then runs with 1 and 2 threads to the same bytes.
+#[test]
+fn the_channel_measures_its_depth_shear_and_profile_and_is_deterministic() {
+    let source = common::scene("scenes/open_channel.ron");
+    let gx = source.scene.gravity_m_s2.0;
+    let (simulation, series) = common::with_threads(2, || common::simulate(source, 1.0));
+    let depth = series.column("flow_depth_m");
+    assert!((depth[0] - 0.0507).abs() < 5e-4, "laid depth {}", depth[0]);
+    for (k, (&h, &tau)) in depth
+        .iter()
+        .zip(&series.column("bed_shear_stress_pa"))
+        .enumerate()
+    {
+        assert!((0.045..0.052).contains(&h), "row {k}: depth {h}");
+        assert!((tau - 1000.0 * gx * h).abs() < 1e-12, "row {k}");
+    }
+    let theta = *series.column("shields_number").last().unwrap();
+    assert!((0.09..0.11).contains(&theta), "Shields number {theta}");
+    assert!(series.column("bedload_number").iter().all(|&q| q == 0.0));
+    assert!(*series.column("max_eddy_viscosity_m2_s").last().unwrap() > 0.0);
+    let grains = simulation.world().resource::<ParticleBuffers>();
+    let bound = (0..grains.len())
+        .filter(|&k| grains.phase[k] == Phase::Solid && grains.bed_bound[k])
+        .count();
+    assert_eq!(bound, 80, "every grain of the bed stays bound");
+
+    // 1 and 2 threads, the profile averaged from 0.1 s (12 s in the scene).
+    let run = |threads: usize| {
+        let dir = scratch_dir(&format!("open_channel_{threads}"));
+        let status = std::process::Command::new(env!("CARGO_BIN_EXE_scour"))
+            .args([
+                "run",
+                "--quiet",
+                "--until",
+                "0.3",
+                "--threads",
+                &threads.to_string(),
+            ])
+            .args([
+                "--set",
+                "parameters.uniform_flow_metrics.averaging_from_s=0.1",
+                "--out",
+            ])
+            .arg(&dir)
+            .arg(repo_path("scenes/open_channel.ron"))
+            .status()
+            .expect("scour runs");
+        assert!(status.success());
+        ["metrics.csv", "velocity_profile.csv"].map(|f| std::fs::read(dir.join(f)).unwrap())
+    };
+    let (one, two) = (run(1), run(2));
+    assert!(one == two, "1 and 2 threads differ");
+    let profile = String::from_utf8(one[1].clone()).unwrap();
+    let mut lines = profile.lines();
+    assert_eq!(lines.next(), Some("y_above_bed_m,u_m_s,samples"));
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    // Ten rows of water over 5 outputs (0.1-0.3 s): every bin sampled, the top one
+    // holding what rose past the laid surface.
+    assert!(rows.len() >= 9, "{profile}");
+    let samples: f64 = rows.iter().map(|r| r[2]).sum();
+    assert_eq!(samples, 400.0 * 5.0, "every water particle once per output");
+}
