@@ -74,7 +74,6 @@ pub fn register_builtin(registry: &mut Registry) {
         .register_core(Core)
         .register(GravityEffect)
         .register(ViscosityEffect)
-        .register(TurbulenceEffect)
         .register(EmpsPressureEffect)
         .register(CorrectedPressureGradientEffect)
         .register(DemContactsEffect)
@@ -89,10 +88,11 @@ pub fn register_builtin(registry: &mut Registry) {
         .register(BedReleaseEffect)
         .register(RedepositionEffect)
         .register(InflowEffect)
-        .register(PeriodicXEffect)
-        .register(UniformFlowMetricsEffect)
         .register(OutflowEffect)
-        .register(crate::scour_outputs::ScourMetricsEffect);
+        .register(crate::scour_outputs::ScourMetricsEffect)
+        .register(PeriodicXEffect)
+        .register(TurbulenceEffect)
+        .register(UniformFlowMetricsEffect);
 }
 
 fn requires_moving_particles(scene: &SceneContext, effect: &str) -> Result<(), String> {

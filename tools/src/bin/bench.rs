@@ -80,6 +80,10 @@ struct Args {
     /// on, or both.
     #[arg(long, value_delimiter = ',', default_value = "false")]
     rolling_resistance: Vec<bool>,
+    /// Dam break with the `turbulence` effect: `none`, `mixing_length`,
+    /// `smagorinsky`, or several.
+    #[arg(long, value_delimiter = ',', default_value = "none")]
+    turbulence: Vec<String>,
 }
 
 const COLUMN_WIDTH_M: f64 = 0.146;
@@ -251,18 +255,19 @@ fn neighbor_builds(simulation: &Simulation) -> u64 {
 
 fn dam_break(args: &Args) -> anyhow::Result<()> {
     println!(
-        "| fluid particles | all particles | lists | threads | steps | ms/step | particle-steps/s (all) | fluid particle-steps/s | peak bytes/particle | live bytes/particle | neighbour builds in the steps | ms/build | stages (share of the step) | timed from t (s) |"
+        "| fluid particles | all particles | lists | turbulence | threads | steps | ms/step | particle-steps/s (all) | fluid particle-steps/s | peak bytes/particle | live bytes/particle | neighbour builds in the steps | ms/build | stages (share of the step) | timed from t (s) |"
     );
-    println!("|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|");
+    println!("|---:|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|");
     for &target in &args.sizes {
         // The column holds (L/l0) × (2L/l0) particles.
         let per_width = (target as f64 / 2.0).sqrt().round();
         let spacing = COLUMN_WIDTH_M / per_width;
         let dt = COURANT * spacing / SOUND_SPEED_M_S;
-        for (&lists, &threads) in args
+        for ((&lists, &threads), turbulence) in args
             .neighbor_lists
             .iter()
             .flat_map(|lists| args.threads.iter().map(move |threads| (lists, threads)))
+            .flat_map(|pair| args.turbulence.iter().map(move |t| (pair, t)))
         {
             let overrides = vec![
                 format!("numerics.particle_spacing_m={spacing}"),
@@ -274,7 +279,16 @@ fn dam_break(args: &Args) -> anyhow::Result<()> {
                 threads,
                 "dam_break.ron",
                 overrides,
-                |_| {},
+                |scene: &mut Scene| {
+                    if turbulence != "none" {
+                        scene.effects.push("turbulence".into());
+                        scene.parameters.insert(
+                            "turbulence".into(),
+                            ron::from_str(&format!("(model: {turbulence:?})"))
+                                .expect("a model name"),
+                        );
+                    }
+                },
                 |simulation| {
                     let warm_up_steps = ((args.warm_up_s / dt).ceil() as u64).max(10);
                     for _ in 0..warm_up_steps {
@@ -301,7 +315,7 @@ fn dam_break(args: &Args) -> anyhow::Result<()> {
             let (seconds, all, fluid, builds, stages, build_seconds, from_s) = measurement;
             let lists = if lists { "on" } else { "off" };
             println!(
-                "| {fluid} | {all} | {} | {threads} | {steps} | {:.3} | {:.3e} | {:.3e} | {:.0} | {:.0} | {builds} | {:.3} | {stages} | {from_s:.3} |",
+                "| {fluid} | {all} | {} | {turbulence} | {threads} | {steps} | {:.3} | {:.3e} | {:.3e} | {:.0} | {:.0} | {builds} | {:.3} | {stages} | {from_s:.3} |",
                 lists,
                 seconds * 1e3 / steps as f64,
                 all as f64 * steps as f64 / seconds,
