@@ -368,3 +368,36 @@ fn resume_refuses_a_checkpoint_of_other_plug_ins() {
         .expect_err("unknown effect");
     assert!(format!("{error:#}").contains("counting"), "{error:#}");
 }
+
+/// The periodic open channel (`scenes/open_channel.ron`: the seam, the turbulence
+/// closure, the uniform-flow measurements and their running profile), run to 0.2 s
+/// and resumed to 0.4 s, writes the bytes of one run to 0.4 s: `metrics.csv`,
+/// `velocity_profile.csv` and the recording.
+#[test]
+fn a_periodic_channel_resumed_across_its_checkpoint_equals_one_run() {
+    let channel = || {
+        let mut source = scene("scenes/open_channel.ron");
+        source
+            .apply_overrides(&[
+                "parameters.uniform_flow_metrics.averaging_from_s=0.1".into(),
+                "output.recording.particles_interval_s=0.1".into(),
+            ])
+            .unwrap();
+        source.scene.output.checkpoint_interval_s = Some(0.1);
+        source
+    };
+    let reference = scratch_dir("checkpoint_channel_reference");
+    run_to(channel(), &reference, 0.4);
+    let out = scratch_dir("checkpoint_channel_resumed");
+    run_to(channel(), &out, 0.2);
+    let summary = resume(&Registry::with_builtin_effects(), &options(out.clone(), 0.4))
+        .expect("the run resumes");
+    assert_eq!(summary.status, RunStatus::Completed);
+    for name in ["metrics.csv", "velocity_profile.csv", "recording.mcap"] {
+        let a = std::fs::read(reference.join(name)).unwrap();
+        let b = std::fs::read(out.join(name)).unwrap();
+        assert!(a == b, "{name} of the resumed channel differs");
+    }
+    let profile = std::fs::read_to_string(out.join("velocity_profile.csv")).unwrap();
+    assert!(profile.lines().count() > 5, "{profile}");
+}
