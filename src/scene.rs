@@ -126,6 +126,19 @@ pub struct Coupling {
     /// Effect `bed_release`: when a bed-bound grain leaves the bed.
     #[serde(default)]
     pub release: Release,
+    /// The drag on bed-bound grains: `Paper` (default; eqs. 16–21 on every grain) or
+    /// `WallReaction` (the reaction of their wall forces on the water along the bed,
+    /// which adds up to the bed shear).
+    #[serde(default)]
+    pub bed_forcing: scour_systems::coupling::BedForcing,
+    /// Time constant (s) of the filter on the `WallReaction` forcing: the per-step
+    /// reaction carries the pressure's acoustic noise.
+    #[serde(default = "default_bed_forcing_filter")]
+    pub bed_forcing_filter_s: Real,
+}
+
+fn default_bed_forcing_filter() -> Real {
+    0.02
 }
 
 /// Criterion of effect `bed_release`.
@@ -152,6 +165,8 @@ impl Default for Coupling {
             lift_coefficient: default_lift_coefficient(),
             fluid_velocity_radius_factor: default_re_small(),
             release: Release::default(),
+            bed_forcing: Default::default(),
+            bed_forcing_filter_s: default_bed_forcing_filter(),
         }
     }
 }

@@ -457,6 +457,12 @@ fn validate_sand(source: &SceneSource) -> Result<(), SceneError> {
             format!("must be positive, got {fraction}"),
         );
     }
+    if !(coupling.bed_forcing_filter_s.is_finite() && coupling.bed_forcing_filter_s >= 0.0) {
+        return bad(
+            "coupling.bed_forcing_filter_s",
+            format!("must be ≥ 0, got {}", coupling.bed_forcing_filter_s),
+        );
+    }
     if !(coupling.fluid_velocity_radius_factor > 1.0
         && coupling.fluid_velocity_radius_factor <= 6.0)
     {

@@ -390,8 +390,11 @@ fn a_periodic_channel_resumed_across_its_checkpoint_equals_one_run() {
     run_to(channel(), &reference, 0.4);
     let out = scratch_dir("checkpoint_channel_resumed");
     run_to(channel(), &out, 0.2);
-    let summary = resume(&Registry::with_builtin_effects(), &options(out.clone(), 0.4))
-        .expect("the run resumes");
+    let summary = resume(
+        &Registry::with_builtin_effects(),
+        &options(out.clone(), 0.4),
+    )
+    .expect("the run resumes");
     assert_eq!(summary.status, RunStatus::Completed);
     for name in ["metrics.csv", "velocity_profile.csv", "recording.mcap"] {
         let a = std::fs::read(reference.join(name)).unwrap();

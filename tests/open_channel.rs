@@ -121,3 +121,36 @@ fn the_channel_measures_its_depth_shear_and_profile_and_is_deterministic() {
     let samples: f64 = rows.iter().map(|r| r[2]).sum();
     assert_eq!(samples, 400.0 * 5.0, "every water particle once per output");
 }
+
+/// The bed forcing against the bed shear (`scenes/bedload.ron`: S = 0.04, θ ≈ 0.25,
+/// four rows of R = 1.65 grains), started near its steady velocity (0.95 m/s) and run
+/// 2 s: over the last second the coupling's force on the bed grains,
+/// `bed_grain_shear_pa`, must lie within 25 % of `ρ g_x h` with `WallReaction`
+/// (measured 0.96 of it), and the paper's forcing is printed beside it (measured:
+/// a fifth).
+#[test]
+fn the_wall_reaction_forcing_adds_up_to_the_bed_shear() {
+    let run = |forcing: scour_systems::coupling::BedForcing| {
+        let mut source = common::scene("scenes/bedload.ron");
+        source.scene.coupling.bed_forcing = forcing;
+        source.scene.fluids[0].velocity_m_s = (0.95, 0.0);
+        let (_, series) = common::with_threads(2, || common::simulate(source, 2.0));
+        let mean = |name: &str| series.mean_between(name, 1.0, 2.01).unwrap();
+        (
+            mean("bed_grain_shear_pa"),
+            mean("bed_shear_stress_pa"),
+            mean("wall_shear_on_water_pa"),
+        )
+    };
+    let (reaction, tau, walls) = run(scour_systems::coupling::BedForcing::WallReaction);
+    let (paper, tau_paper, _) = run(scour_systems::coupling::BedForcing::Paper);
+    println!(
+        "bed grains' share of the bed shear over 1-2 s: WallReaction {reaction:.2} Pa of {tau:.2} Pa ({:.2}; the walls' force on the water {walls:.2} Pa), Paper {paper:.2} Pa of {tau_paper:.2} Pa ({:.2})",
+        reaction / tau,
+        paper / tau_paper
+    );
+    assert!(
+        (reaction / tau - 1.0).abs() < 0.25,
+        "WallReaction: {reaction} Pa against {tau} Pa"
+    );
+}

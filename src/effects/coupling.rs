@@ -71,6 +71,25 @@ impl Plugin for BedAsWallEffect {
     }
 }
 
+/// Columns of one grain diameter over the domain, for the bed surface's slope of the
+/// `WallReaction` forcing.
+fn bed_columns(scene: &crate::scene::Scene) -> scour_systems::emps::eddy_viscosity::Columns {
+    let width = scene
+        .materials
+        .sand
+        .as_ref()
+        .map_or(scene.numerics.particle_spacing_m, |s| s.diameter_m);
+    let (lo, hi) = (scene.domain.min_m.0, scene.domain.max_m.0);
+    let count = ((hi - lo) / width).ceil().max(1.0) as usize;
+    scour_systems::emps::eddy_viscosity::Columns {
+        x_min: lo,
+        width,
+        periodic: crate::periodic::period_of(scene).is_some(),
+        bed: vec![0.0; count],
+        surface: vec![0.0; count],
+    }
+}
+
 /// Adds the fluid-force transfer once, for whichever of `drag`, `lift` and
 /// `near_bed_correction` is built first, and returns its parameters.
 fn coupling<'a>(builder: &'a mut SimulationBuilder) -> Mut<'a, CouplingParameters> {
@@ -92,9 +111,19 @@ fn coupling<'a>(builder: &'a mut SimulationBuilder) -> Mut<'a, CouplingParameter
                 re: scene.numerics.number_density_radius_factor * l0,
             },
             packed_number_density: packed_number_density(scene),
+            bed_forcing: scene.coupling.bed_forcing,
         });
         builder.world.insert_resource(LocalFluidSamples::default());
-        builder.checkpoint::<LocalFluidSamples>();
+        builder
+            .world
+            .insert_resource(scour_systems::coupling::BedReaction {
+                filter_s: scene.coupling.bed_forcing_filter_s,
+                filtered: Vec::new(),
+                columns: bed_columns(scene),
+            });
+        builder
+            .checkpoint::<LocalFluidSamples>()
+            .checkpoint::<scour_systems::coupling::BedReaction>();
         builder.add_systems(Stage::FluidForceTransfer, transfer_fluid_forces);
     }
     builder.world.resource_mut::<CouplingParameters>()

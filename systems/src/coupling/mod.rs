@@ -9,6 +9,7 @@
 //! | [`lift`] | lift, perpendicular to the relative velocity, away from the bed | 18 |
 //! | [`bed_release`] | a grain leaves the bed (criterion of physics.md) | — |
 //! | [`redeposition`] | a released grain at rest on the bed re-joins it (plug-in) | — |
+//! | [`wall_reaction`] | the bed forcing consistent with the bed shear: a bed-bound grain takes the reaction of its wall forces on the water | 11, 12 (reaction) |
 //!
 //! Buoyancy is the paper's: the grain density is its specific gravity in water,
 //! `ρ_s = R ρ_w`, so that `m g` is already the submerged weight (`F_P` of eq. 3).
@@ -18,6 +19,7 @@ pub mod lift;
 pub mod local_fluid_velocity;
 pub mod redeposition;
 pub mod schiller_naumann_drag;
+pub mod wall_reaction;
 
 use bevy_ecs::prelude::*;
 use rayon::prelude::*;
@@ -51,6 +53,68 @@ pub struct CouplingParameters {
     pub density_weight: NumberDensityWeight,
     /// `ns0`: number density of the packed bed (eq. 8) at the same radius.
     pub packed_number_density: Real,
+    /// The drag on bed-bound grains.
+    pub bed_forcing: BedForcing,
+}
+
+/// The bed-tangential wall reaction of every grain ([`BedForcing::WallReaction`]),
+/// filtered in time: the per-step reaction of a weakly compressible scheme carries
+/// the pressure's noise (in the periodic channel's steady flow at S = 0.03, a
+/// standard deviation 14 times its mean per exposed grain, 15 times the submerged
+/// weight of a grain of R = 0.25), which would kick grains out of the bed that the
+/// mean shear leaves in it.
+/// `F̄ ← F̄ + (F − F̄) min(1, Δt/T)`, `T` = `filter_s`; zero off the bed, so a grain
+/// that re-joins it takes the load over `T`. By grain index, checkpointed.
+///
+/// "Tangential" is along the bed surface: its columns (the top of the highest
+/// bed-bound grain in each, [`crate::emps::eddy_viscosity::Columns`]) give its slope, by central
+/// differences two columns either way, at every grain; the normal part of the
+/// reaction, the overlying water's pressure, is left out.
+#[derive(Resource, Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct BedReaction {
+    /// Time constant `T` of the filter (s).
+    pub filter_s: Real,
+    /// Filtered bed-tangential reaction of each grain (N, per grain: times `d`).
+    pub filtered: Vec<Vector>,
+    /// Columns of the bed surface (refreshed every step; saved for their extent).
+    pub columns: crate::emps::eddy_viscosity::Columns,
+}
+
+/// The unit normal of the bed surface (towards the water) of `columns` above
+/// abscissa `x`: vertical where the columns do not tell.
+pub fn bed_normal(columns: &crate::emps::eddy_viscosity::Columns, x: Real) -> Vector {
+    if columns.bed.len() < 5 {
+        return Vector::Y;
+    }
+    let k = columns.of(x) as i64;
+    let n = columns.bed.len() as i64;
+    let at = |k: i64| {
+        let k = if columns.periodic {
+            k.rem_euclid(n)
+        } else {
+            k.clamp(0, n - 1)
+        };
+        columns.bed[k as usize]
+    };
+    let (before, after) = (at(k - 2), at(k + 2));
+    if !(before.is_finite() && after.is_finite()) {
+        return Vector::Y;
+    }
+    let slope = (after - before) / (4.0 * columns.width);
+    Vector::new(-slope, 1.0).normalize()
+}
+
+/// The drag on a bed-bound grain.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum BedForcing {
+    /// The paper's drag (eqs. 16–21) on every grain (the default).
+    #[default]
+    Paper,
+    /// On bed-bound grains, the bed-tangential part of the reaction of their wall
+    /// forces on the water ([`wall_reaction`]), times the slab width `d`, with the
+    /// paper's lift; grains off the bed keep the paper's drag. Consistent with the
+    /// bed shear, and noisy at the grain scale: not the default (docs/validation.md).
+    WallReaction,
 }
 
 /// Per-grain samples of the fluid, refreshed every step (for outputs and plug-ins).
@@ -93,12 +157,21 @@ pub fn fluid_force(
 /// System, fluid-force transfer stage: samples the fluid at every grain (eqs. 19–21)
 /// and sets each grain's external force to drag plus lift, held over the next DEM
 /// sub-steps.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a system names each resource it reads"
+)]
 pub fn transfer_fluid_forces(
     mut particles: ResMut<ParticleBuffers>,
     mut neighbors: ResMut<NeighborGrid>,
     mut dem: ResMut<DemState>,
     parameters: Res<CouplingParameters>,
     mut samples: ResMut<LocalFluidSamples>,
+    emps: Option<Res<crate::emps::EmpsParameters>>,
+    turbulence: Option<Res<crate::emps::eddy_viscosity::Turbulence>>,
+    discretisation: Option<Res<crate::clock::Discretisation>>,
+    reaction_state: Option<ResMut<BedReaction>>,
+    clock: Res<crate::clock::StepClock>,
 ) {
     refresh_neighbor_grid(&mut particles, &mut neighbors);
     dem.follow_grid(&particles, &neighbors);
@@ -115,13 +188,58 @@ pub fn transfer_fluid_forces(
     let area = dem.properties.projected_area();
     let diameter = dem.properties.diameter;
     let p = &*particles;
+    // The reaction needs the water model's constants; without them (no pressure
+    // stage) the paper's drag applies.
+    let reaction = match (parameters.bed_forcing, &emps, &discretisation) {
+        (BedForcing::WallReaction, Some(emps), Some(discretisation)) if parameters.drag => {
+            Some((&**emps, discretisation.particle_spacing))
+        }
+        _ => None,
+    };
+    let turbulence = turbulence.as_deref();
+    let grid = &neighbors.grid;
+    let mut reaction_state = reaction_state;
+    let mut no_state = BedReaction::default();
+    let active = reaction.is_some() && reaction_state.is_some();
+    let state = reaction_state.as_deref_mut().unwrap_or(&mut no_state);
+    let relax = if state.filter_s > 0.0 {
+        (clock.dt_s / state.filter_s).min(1.0)
+    } else {
+        1.0
+    };
+    // Allocates only for a transfer without the state (a plug-in's own schedule).
+    state.filtered.resize(dem.grains(), Vector::ZERO);
+    if active {
+        // The bed's own surface: the tops of the bed-bound grains (a wall beside the
+        // bed, a tank's side, would be a cliff).
+        let columns = &mut state.columns;
+        columns.bed.fill(Real::NEG_INFINITY);
+        for i in 0..p.len() {
+            if p.phase[i] == crate::components::Phase::Solid
+                && p.role[i] == crate::particles::FluidRole::Wall
+            {
+                let k = columns.of(p.position[i].x);
+                columns.bed[k] = columns.bed[k].max(p.position[i].y + 0.5 * diameter);
+            }
+        }
+    }
+    let BedReaction {
+        filtered, columns, ..
+    } = state;
+    let columns = &*columns;
     dem.external_force
         .par_iter_mut()
         .with_min_len(MIN_PARTICLES_PER_TASK)
         .zip(samples.0.par_iter())
         .zip(dem.slot_of_grain.par_iter())
-        .for_each(|((force, sample), &slot)| {
+        .zip(filtered.par_iter_mut())
+        .for_each(|(((force, sample), &slot), mean)| {
             *force = Vector::ZERO;
+            let bound =
+                slot != NO_SLOT && p.role[slot as usize] == crate::particles::FluidRole::Wall;
+            if !bound {
+                *mean = Vector::ZERO;
+            }
             if slot == NO_SLOT || sample.velocity_weight_sum <= 0.0 {
                 return;
             }
@@ -130,12 +248,35 @@ pub fn transfer_fluid_forces(
             } else {
                 sample.velocity
             };
+            let slot = slot as usize;
+            if let Some((emps, spacing)) = reaction
+                && p.role[slot] == crate::particles::FluidRole::Wall
+            {
+                // A bed-bound grain: the reaction along the bed, the lift across.
+                let push = wall_reaction::wall_reaction(grid, p, emps, turbulence, spacing, slot);
+                let normal = bed_normal(columns, p.position[slot].x);
+                *mean += (wall_reaction::tangential_part(push, normal) * diameter - *mean) * relax;
+                let lift_only = CouplingParameters {
+                    drag: false,
+                    ..*parameters
+                };
+                *force = *mean
+                    + fluid_force(
+                        &lift_only,
+                        area,
+                        diameter,
+                        fluid_velocity,
+                        p.velocity[slot],
+                        sample.away_from_bed,
+                    );
+                return;
+            }
             *force = fluid_force(
                 &parameters,
                 area,
                 diameter,
                 fluid_velocity,
-                p.velocity[slot as usize],
+                p.velocity[slot],
                 sample.away_from_bed,
             );
         });

@@ -148,7 +148,7 @@ impl Turbulence {
 /// (m), for the mixing length: the top of the highest wall (wall or bed-bound grain)
 /// and of the highest water particle of the column. A column past the ends is the
 /// nearest end's, or across a periodic seam its image.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Columns {
     /// Left edge (m).
     pub x_min: Real,
@@ -244,50 +244,65 @@ pub fn velocity_gradients(
         .with_min_len(MIN_PARTICLES_PER_TASK)
         .enumerate()
         .for_each(|(i, g)| {
-            *g = [[0.0; 2]; 2];
-            if role[i] != FluidRole::Fluid {
-                return;
+            *g = if role[i] == FluidRole::Fluid {
+                velocity_gradient_of(grid, position, velocity, weight, &among, i)
+            } else {
+                [[0.0; 2]; 2]
+            };
+        });
+}
+
+/// The velocity gradient of particle `i` ([`velocity_gradients`]).
+#[inline]
+pub fn velocity_gradient_of(
+    grid: &CellGrid,
+    position: &[Vector],
+    velocity: &[Vector],
+    weight: GradientWeight,
+    among: impl Fn(usize) -> bool,
+    i: usize,
+) -> [[Real; 2]; 2] {
+    let ui = velocity[i];
+    // Σ w r⊗r/r² and Σ w (u_j − u_i)⊗r/r².
+    let (mut m, mut d) = ([[0.0; 2]; 2], [[0.0; 2]; 2]);
+    grid.for_each_weighted_neighbor(
+        position,
+        i,
+        weight.re,
+        &among,
+        |block: &mut [Real]| {
+            for w in block {
+                *w = weight.weight_over_squared(*w);
             }
-            let ui = velocity[i];
-            // Σ w r⊗r/r² and Σ w (u_j − u_i)⊗r/r².
-            let (mut m, mut d) = ([[0.0; 2]; 2], [[0.0; 2]; 2]);
-            grid.for_each_weighted_neighbor(
-                position,
-                i,
-                weight.re,
-                &among,
-                |block: &mut [Real]| {
-                    for w in block {
-                        *w = weight.weight_over_squared(*w);
-                    }
-                },
-                |j, r, w| {
-                    let du = velocity[j] - ui;
-                    let (r, du) = ([r.x, r.y], [du.x, du.y]);
-                    for a in 0..2 {
-                        for b in 0..2 {
-                            m[a][b] += w * r[a] * r[b];
-                            d[a][b] += w * du[a] * r[b];
-                        }
-                    }
-                },
-            );
-            let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
-            let trace = m[0][0] + m[1][1];
-            // A neighbourhood on a line (or none): no gradient rather than a wild one.
-            if !(det > 1e-3 * trace * trace) {
-                return;
-            }
-            let inverse = [
-                [m[1][1] / det, -m[0][1] / det],
-                [-m[1][0] / det, m[0][0] / det],
-            ];
+        },
+        |j, r, w| {
+            let du = velocity[j] - ui;
+            let (r, du) = ([r.x, r.y], [du.x, du.y]);
             for a in 0..2 {
                 for b in 0..2 {
-                    g[a][b] = d[a][0] * inverse[0][b] + d[a][1] * inverse[1][b];
+                    m[a][b] += w * r[a] * r[b];
+                    d[a][b] += w * du[a] * r[b];
                 }
             }
-        });
+        },
+    );
+    let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+    let trace = m[0][0] + m[1][1];
+    let mut g = [[0.0; 2]; 2];
+    // A neighbourhood on a line (or none): no gradient rather than a wild one.
+    if !(det > 1e-3 * trace * trace) {
+        return g;
+    }
+    let inverse = [
+        [m[1][1] / det, -m[0][1] / det],
+        [-m[1][0] / det, m[0][0] / det],
+    ];
+    for a in 0..2 {
+        for b in 0..2 {
+            g[a][b] = d[a][0] * inverse[0][b] + d[a][1] * inverse[1][b];
+        }
+    }
+    g
 }
 
 /// The eddy viscosity (m²/s) of every water particle from its velocity gradient:
@@ -305,19 +320,32 @@ pub fn eddy_viscosities(
         .with_min_len(MIN_PARTICLES_PER_TASK)
         .enumerate()
         .for_each(|(i, nu)| {
-            *nu = 0.0;
-            if role[i] != FluidRole::Fluid {
-                return;
-            }
-            let length = match closure {
-                Closure::Smagorinsky { coefficient } => coefficient * spacing,
-                Closure::MixingLength { karman } => {
-                    let (height, depth) = columns.height_and_depth(position[i]);
-                    mixing_length(karman, height, depth)
-                }
+            *nu = if role[i] == FluidRole::Fluid {
+                eddy_viscosity_of(closure, spacing, position[i], gradient[i], columns)
+            } else {
+                0.0
             };
-            *nu = length * length * strain_rate(gradient[i]);
         });
+}
+
+/// The closure's `ν_t` (m²/s) of a water particle at `p` with velocity gradient
+/// `gradient`.
+#[inline]
+pub fn eddy_viscosity_of(
+    closure: Closure,
+    spacing: Real,
+    p: Vector,
+    gradient: [[Real; 2]; 2],
+    columns: &Columns,
+) -> Real {
+    let length = match closure {
+        Closure::Smagorinsky { coefficient } => coefficient * spacing,
+        Closure::MixingLength { karman } => {
+            let (height, depth) = columns.height_and_depth(p);
+            mixing_length(karman, height, depth)
+        }
+    };
+    length * length * strain_rate(gradient)
 }
 
 /// Adds the viscous term with the eddy viscosity (m/s², see the module's table) to

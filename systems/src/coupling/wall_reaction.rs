@@ -1,0 +1,247 @@
+//! The fluid force on a bed-bound grain as the reaction of the wall forces it exerts
+//! on the water: the bed forcing that adds up to the flow's bed shear.
+//!
+//! A bed-bound grain is a wall for the water (eq. 8): it enters the pressure
+//! gradient (eq. 11) and the viscous term (eq. 12) of its water neighbours `i`. By
+//! Newton's third law the water pushes back on it with the opposite of those pair
+//! forces, per unit width (N/m, the water particles' mass `m = ρ0 l0²` per unit
+//! width):
+//!
+//! ```text
+//! F_g = Σ_i m (d/(ρ0 ng0)) φ_g (P_g + P_i) wg(r)/r² (r_g − r_i)              (eq. 11)
+//!     + Σ_i m (2d/(λ0 n0)) (ν + ν_t,i) (u_i − u_g) w(r)                       (eq. 12)
+//! ```
+//!
+//! (`φ_g` the grain's wall presence, `ν_t,i` the turbulence closure's eddy viscosity
+//! of `i`, zero without one; eq. 11 in the paper's normalisation by `ng0`). Summed
+//! over the bed it is the bed's share of the force that the walls exert on the water:
+//! in a uniform flow, `τ_b` times the bed's length.
+//!
+//! The grain model takes the **bed-tangential** part of this reaction, times the
+//! slab width `b = d` of the 2D convention, as its drag: the normal part is the
+//! overlying water's pressure on a grain of the bed surface, which the pore water
+//! (not modelled) carries in a real bed, and the grain's buoyancy is already in its
+//! submerged weight (`R` as the specific gravity in water). The normal force is the
+//! paper's lift (eq. 18). Grains off the bed, which the water does not see, keep the
+//! paper's drag (eqs. 16–21).
+
+use crate::emps::EmpsParameters;
+use crate::emps::eddy_viscosity::{self, Turbulence};
+use crate::neighbors::CellGrid;
+use crate::particles::{FluidRole, ParticleBuffers};
+use crate::real::{Real, Vector};
+
+/// The reaction (N per metre of width) of the wall forces that the wall particle in
+/// slot `g` exerts on its water neighbours, from eqs. 11 and 12 as the solver applies
+/// them (the module's formula).
+pub fn wall_reaction(
+    grid: &CellGrid,
+    particles: &ParticleBuffers,
+    emps: &EmpsParameters,
+    turbulence: Option<&Turbulence>,
+    spacing: Real,
+    g: usize,
+) -> Vector {
+    let (position, velocity) = (&particles.position, &particles.velocity);
+    let mass = emps.rest_density * spacing * spacing;
+    let gradient = emps.gradient_weight;
+    let pressure_factor = mass * crate::emps::DIMENSIONS / (emps.rest_density * emps.reference.ng0)
+        * particles.wall_presence[g];
+    let pg = particles.pressure[g];
+    let mut force = Vector::ZERO;
+    // Eq. 11: the offsets are r_i − r_g, so r_g − r_i is their opposite.
+    grid.for_each_neighbor(position, g, gradient.re, |i, offset, r| {
+        if particles.role[i] == FluidRole::Fluid {
+            let w_over_r2 = gradient.weight_over_r_squared(r);
+            force -= offset * (pressure_factor * (pg + particles.pressure[i]) * w_over_r2);
+        }
+    });
+    // Eq. 12, with the eddy viscosity of each water neighbour where a closure runs.
+    let laplacian = emps.laplacian_weight;
+    let viscous_factor = mass * 2.0 * crate::emps::DIMENSIONS
+        / (emps.reference.lambda0 * emps.reference.n0_laplacian);
+    let ug = velocity[g];
+    grid.for_each_neighbor(position, g, laplacian.re, |i, _, r| {
+        if particles.role[i] != FluidRole::Fluid {
+            return;
+        }
+        let eddy = turbulence.map_or(0.0, |t| eddy_viscosity_of(grid, particles, emps, t, i));
+        let w = crate::kernels::Weight::weight(&laplacian, r);
+        force += (velocity[i] - ug) * (viscous_factor * (emps.kinematic_viscosity + eddy) * w);
+    });
+    force
+}
+
+/// The eddy viscosity (m²/s) of water particle `i` from the closure, computed on the
+/// spot from its neighbours (the closure's own buffer follows the slot order of the
+/// viscous pass, which a later re-sort may have changed).
+fn eddy_viscosity_of(
+    grid: &CellGrid,
+    particles: &ParticleBuffers,
+    emps: &EmpsParameters,
+    turbulence: &Turbulence,
+    i: usize,
+) -> Real {
+    let gradient = eddy_viscosity::velocity_gradient_of(
+        grid,
+        &particles.position,
+        &particles.velocity,
+        emps.gradient_weight,
+        |j| particles.role[j].counts_in_number_density(),
+        i,
+    );
+    eddy_viscosity::eddy_viscosity_of(
+        turbulence.closure,
+        turbulence.spacing,
+        particles.position[i],
+        gradient,
+        &turbulence.columns,
+    )
+}
+
+/// The bed-tangential part of `force`: without its component along `normal`, the
+/// unit vector from the bed towards the water.
+#[inline]
+pub fn tangential_part(force: Vector, normal: Vector) -> Vector {
+    force - normal * force.dot(normal)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::emps::laplacian_viscosity::add_viscous_acceleration;
+    use crate::emps::oochi2010_pressure::{ReferenceNormalisation, pressure_acceleration};
+    use crate::emps::reference::ReferenceDensities;
+    use crate::kernels::{GradientWeight, NumberDensityWeight};
+
+    /// Newton's third law, as the solver applies eqs. 11 and 12: over a jittered
+    /// block of water on a strip of wall particles, with random pressures and a shear
+    /// flow, the walls' reactions sum to minus the water's total pressure and viscous
+    /// force (the water's internal pairs cancel), to the single precision of the
+    /// viscous weights.
+    #[test]
+    fn the_walls_reactions_are_the_opposite_of_their_forces_on_the_water() {
+        let l0 = 0.005;
+        let density = NumberDensityWeight { re: 2.1 * l0 };
+        let gradient = GradientWeight { re: 2.1 * l0 };
+        let laplacian = NumberDensityWeight { re: 3.1 * l0 };
+        let emps = EmpsParameters {
+            rest_density: 1000.0,
+            kinematic_viscosity: 1e-3,
+            sound_speed: 15.0,
+            density_weight: density,
+            gradient_weight: gradient,
+            laplacian_weight: laplacian,
+            reference: ReferenceDensities::square_lattice(l0, density, gradient, laplacian),
+        };
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as Real / (1u64 << 53) as Real
+        };
+        let mut p = ParticleBuffers::default();
+        let mut items = Vec::new();
+        for i in 0..20 {
+            for j in 0..3 {
+                items.push((FluidRole::Wall, Vector::new(i as Real, -(j as Real)) * l0));
+            }
+            for j in 1..8 {
+                let jitter = Vector::new(next() - 0.5, next() - 0.5) * (0.2 * l0);
+                items.push((
+                    FluidRole::Fluid,
+                    Vector::new(i as Real, j as Real) * l0 + jitter,
+                ));
+            }
+        }
+        p.resize(items.len());
+        let mut grid = CellGrid::new(Vector::splat(-0.03), Vector::splat(0.13), laplacian.re, 0.0);
+        let positions: Vec<Vector> = items.iter().map(|it| it.1).collect();
+        let order = grid.build(&positions).to_vec();
+        for (k, &old) in order.iter().enumerate() {
+            let (role, x) = items[old as usize];
+            p.role[k] = role;
+            p.position[k] = x;
+            p.pressure[k] = 500.0 + 400.0 * next();
+            p.wall_presence[k] = if role == FluidRole::Wall {
+                0.5 + 0.5 * next()
+            } else {
+                1.0
+            };
+            p.velocity[k] = if role == FluidRole::Fluid {
+                Vector::new(0.2 + 30.0 * x.y, 0.01 * (next() - 0.5))
+            } else {
+                Vector::new(0.01 * next(), 0.0)
+            };
+        }
+        let mass = emps.rest_density * l0 * l0;
+        let mut pressure = vec![Vector::ZERO; p.len()];
+        let norm = ReferenceNormalisation::new(emps.reference.ng0, emps.rest_density);
+        pressure_acceleration(
+            &grid,
+            &p.position,
+            &p.role,
+            &p.wall_presence,
+            &p.pressure,
+            gradient,
+            &norm,
+            &mut pressure,
+        );
+        let mut viscous = vec![Vector::ZERO; p.len()];
+        add_viscous_acceleration(
+            &grid,
+            &p.position,
+            &p.velocity,
+            &p.role,
+            laplacian,
+            emps.reference.n0_laplacian,
+            emps.reference.lambda0,
+            emps.kinematic_viscosity,
+            &mut viscous,
+        );
+        let (mut on_water, mut reactions, mut size) = (Vector::ZERO, Vector::ZERO, 0.0);
+        for k in 0..p.len() {
+            if p.role[k] == FluidRole::Fluid {
+                on_water += (pressure[k] + viscous[k]) * mass;
+                size += (pressure[k].length() + viscous[k].length()) * mass;
+            } else {
+                reactions += wall_reaction(&grid, &p, &emps, None, l0, k);
+            }
+        }
+        assert!(on_water.x.abs() > 1e-3 * size, "the shear acts: {on_water}");
+        let error = (on_water + reactions).length();
+        assert!(error < 1e-6 * size, "{on_water} against {reactions}");
+    }
+
+    #[test]
+    fn the_bed_normal_follows_the_columns_slope() {
+        use crate::coupling::bed_normal;
+        use crate::emps::eddy_viscosity::Columns;
+        let mut columns = Columns {
+            x_min: 0.0,
+            width: 0.01,
+            periodic: false,
+            // A 1/12.5 slope falling downstream.
+            bed: (0..10).map(|k| 0.1 - 0.08 * k as Real * 0.01).collect(),
+            surface: vec![0.2; 10],
+        };
+        let n = bed_normal(&columns, 0.045);
+        let expected = Vector::new(0.08, 1.0).normalize();
+        assert!((n - expected).length() < 1e-12, "{n}");
+        // A column without a bed: vertical.
+        columns.bed[6] = Real::NEG_INFINITY;
+        assert_eq!(bed_normal(&columns, 0.045), Vector::Y);
+        // Too few columns to tell.
+        columns.bed.truncate(3);
+        assert_eq!(bed_normal(&columns, 0.015), Vector::Y);
+    }
+
+    #[test]
+    fn the_tangential_part_drops_the_normal_one() {
+        let t = tangential_part(Vector::new(0.3, -2.0), Vector::Y);
+        assert_eq!(t, Vector::new(0.3, 0.0));
+        let n = Vector::new(0.6, 0.8);
+        assert!(tangential_part(Vector::new(3.0, 4.0), n).length() < 1e-15);
+    }
+}
