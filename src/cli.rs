@@ -376,6 +376,23 @@ fn print_check(simulation: &Simulation, registry: &Registry) {
             }
         }
     }
+    if let Some((min, length)) = crate::periodic::period_of(scene) {
+        println!(
+            "periodic along x: [{min}, {}) m, period {length} m",
+            min + length
+        );
+    }
+    if scene.effects.iter().any(|e| e == "drag") {
+        println!(
+            "bed forcing: {:?}{}",
+            scene.coupling.bed_forcing,
+            match scene.coupling.bed_forcing {
+                scour_systems::coupling::BedForcing::WallReaction =>
+                    format!(" (filtered over {} s)", scene.coupling.bed_forcing_filter_s),
+                scour_systems::coupling::BedForcing::Paper => String::new(),
+            }
+        );
+    }
     println!("effects: {}", scene.effects.join(", "));
     for effect in &scene.effects {
         if let Some(section) = registry.get(effect).and_then(|p| p.parameters()) {

@@ -9,12 +9,13 @@
 //! level), and reach past both by the depth of its wall and dummy layers: the lattice
 //! points behind it, and the grain contacts with it, are then those of an endless
 //! wall. A periodic domain has no ends through which water enters or leaves: no
-//! `inflow`, no `outflow`.
+//! `inflow`, no `outflow`. A random packing is placed in one period with its overlaps
+//! tested at the nearest image, so that it too joins at the seam.
 
 use scour_systems::real::{Real, Vector};
 
 use crate::error::SceneError;
-use crate::scene::{Packing, SceneSource, vector};
+use crate::scene::{SceneSource, vector};
 
 /// The name of the effect.
 pub const EFFECT: &str = "periodic_x";
@@ -100,7 +101,10 @@ pub fn validate(source: &SceneSource) -> Result<(), SceneError> {
         );
     }
     if let Some(sand) = &scene.materials.sand
-        && !scene.sand_beds.is_empty()
+        && scene
+            .sand_beds
+            .iter()
+            .any(|b| b.packing == crate::scene::Packing::Hexagonal)
         && !whole(length, sand.diameter_m)
     {
         return bad(
@@ -111,14 +115,6 @@ pub fn validate(source: &SceneSource) -> Result<(), SceneError> {
                 length / sand.diameter_m
             ),
         );
-    }
-    for (k, bed) in scene.sand_beds.iter().enumerate() {
-        if bed.packing != Packing::Hexagonal {
-            return bad(
-                &format!("sand_beds.{k}.packing"),
-                "a periodic domain takes hexagonal beds only (a random packing does not join at the seam)".into(),
-            );
-        }
     }
     let margin = (n.wall_layers + n.dummy_layers) as Real * l0;
     for (k, wall) in scene.walls.iter().enumerate() {
@@ -186,6 +182,35 @@ pub fn hexagonal_packing(
             if scour_systems::dem::disc_inside(polygon, p, diameter) {
                 centres.push(p);
             }
+        }
+    }
+    centres
+}
+
+/// Centres of a random sequential addition of grains of `diameter` (m) in `polygon`
+/// over one period `(min, length)`: as [`scour_systems::dem::random_packing`], with
+/// candidates drawn in the period and overlaps tested at the nearest image, so that
+/// no grain overlaps another across the seam. The same `seed` gives the same grains.
+pub fn random_packing(
+    polygon: &[Vector],
+    diameter: Real,
+    seed: u64,
+    attempts_per_grain: u32,
+    (min, length): (Real, Real),
+) -> Vec<Vector> {
+    let (lo, hi) = scour_systems::geometry::bounding_box(polygon);
+    let image = scour_systems::neighbors::PeriodicX { min, length };
+    let lattice = hexagonal_packing(polygon, diameter, (min, length)).len();
+    let attempts = lattice.saturating_mul(attempts_per_grain as usize);
+    let mut uniform = scour_systems::dem::uniform_sequence(seed);
+    let mut centres: Vec<Vector> = Vec::new();
+    for _ in 0..attempts {
+        let p = Vector::new(min + uniform() * length, lo.y + uniform() * (hi.y - lo.y));
+        let overlaps = centres
+            .iter()
+            .any(|q| image.nearest_image(*q - p).length_squared() < diameter * diameter);
+        if !overlaps && scour_systems::dem::disc_inside(polygon, p, diameter) {
+            centres.push(p);
         }
     }
     centres

@@ -661,7 +661,20 @@ fn generate_grains(
                     seed,
                     attempts_per_grain,
                 },
-                _,
+                Some(period),
+            ) => crate::periodic::random_packing(
+                &polygon,
+                sand.diameter_m,
+                seed,
+                attempts_per_grain,
+                period,
+            ),
+            (
+                Packing::Random {
+                    seed,
+                    attempts_per_grain,
+                },
+                None,
             ) => scour_systems::dem::random_packing(
                 &polygon,
                 sand.diameter_m,

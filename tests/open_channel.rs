@@ -122,18 +122,17 @@ fn the_channel_measures_its_depth_shear_and_profile_and_is_deterministic() {
     assert_eq!(samples, 400.0 * 5.0, "every water particle once per output");
 }
 
-/// The bed forcing against the bed shear (`scenes/bedload.ron`: S = 0.04, θ ≈ 0.25,
-/// four rows of R = 1.65 grains), started near its steady velocity (0.95 m/s) and run
-/// 2 s: over the last second the coupling's force on the bed grains,
-/// `bed_grain_shear_pa`, must lie within 25 % of `ρ g_x h` with `WallReaction`
-/// (measured 0.96 of it), and the paper's forcing is printed beside it (measured:
-/// a fifth).
+/// The bed forcing against the bed shear (`scenes/bedload.ron`: S = 0.04, θ ≈ 0.22,
+/// R = 1.65 grains), started near its steady velocity (0.85 m/s) and run 2 s: over
+/// the last second the coupling's force on the bed grains, `bed_grain_shear_pa`,
+/// must lie within 25 % of `ρ g_x h` with `WallReaction`, and the paper's forcing is
+/// printed beside it (measured: a fifth).
 #[test]
 fn the_wall_reaction_forcing_adds_up_to_the_bed_shear() {
     let run = |forcing: scour_systems::coupling::BedForcing| {
         let mut source = common::scene("scenes/bedload.ron");
         source.scene.coupling.bed_forcing = forcing;
-        source.scene.fluids[0].velocity_m_s = (0.95, 0.0);
+        source.scene.fluids[0].velocity_m_s = (0.85, 0.0);
         let (_, series) = common::with_threads(2, || common::simulate(source, 2.0));
         let mean = |name: &str| series.mean_between(name, 1.0, 2.01).unwrap();
         (
@@ -153,4 +152,26 @@ fn the_wall_reaction_forcing_adds_up_to_the_bed_shear() {
         (reaction / tau - 1.0).abs() < 0.25,
         "WallReaction: {reaction} Pa against {tau} Pa"
     );
+}
+
+/// `scour check` names the period, the bed forcing and the closure's parameters.
+#[test]
+fn scour_check_prints_the_period_the_bed_forcing_and_the_closure() {
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_scour"))
+        .args(["check", "scenes/bedload.ron"])
+        .current_dir(repo_path(""))
+        .output()
+        .unwrap();
+    assert!(output.status.success());
+    let printed = String::from_utf8(output.stdout).unwrap();
+    for needle in [
+        "periodic along x: [0, 0.2) m, period 0.2 m",
+        "bed forcing: WallReaction (filtered over 0.02 s)",
+        "parameters of turbulence: (model:\"smagorinsky\",karman:0.41,smagorinsky_coefficient:0.173)",
+    ] {
+        assert!(
+            printed.contains(needle),
+            "`{needle}` missing from:\n{printed}"
+        );
+    }
 }

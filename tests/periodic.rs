@@ -339,8 +339,7 @@ fn scenes_whose_ends_cannot_join_are_refused_with_file_line_and_field() {
         "    inflow: Some(InflowBoundary(x_m: 0.0, bottom_m: 0.0, depth_m: 0.02, unit_discharge_m2_s: 0.01)),",
     ));
     assert_eq!(field, "inflow");
-    // A bed that would not join: a random packing, a period not a whole number of
-    // grains.
+    // A hexagonal bed that would not join: a period not a whole number of grains.
     let sand = r#"    materials: Materials(sand: Some(Sand(diameter_m: 0.006, specific_gravity_in_water: Some(0.25),
         friction_coefficient: 0.5,
         contact: Restitution(restitution_coefficient: 0.1, contact_duration_s: 1.0e-3, poisson_ratio: 0.25)))),"#;
@@ -355,18 +354,6 @@ fn scenes_whose_ends_cannot_join_are_refused_with_file_line_and_field() {
         message.contains("whole number of grain diameters"),
         "{message}"
     );
-    let (_, field, _) = refusal(
-        &periodic_scene(
-            floor,
-            0.21,
-            &bed(", packing: Random(seed: 1, attempts_per_grain: 10)"),
-        )
-        .replace("(0.25, 0.0)", "(0.26, 0.0)")
-        .replace("0.006", "0.005")
-        .replace("particle_spacing_m: 0.01", "particle_spacing_m: 0.005")
-        .replace("time_step_s: 1.0e-4", "time_step_s: 5.0e-5"),
-    );
-    assert_eq!(field, "sand_beds.0.packing");
 }
 
 /// A periodic bed packs one period: as many grains in every row, none past the seam,
@@ -398,4 +385,38 @@ fn a_periodic_bed_packs_one_period_that_joins_at_the_seam() {
         let across = xs[0] + PERIOD - xs[xs.len() - 1];
         assert!((across - d).abs() < 1e-12, "gap across the seam {across}");
     }
+}
+
+/// A random packing in a periodic domain: every grain in the period, inside the
+/// polygon, and no two overlapping at their nearest image, across the seam too; the
+/// same seed gives the same grains.
+#[test]
+fn a_periodic_random_bed_overlaps_nowhere_across_the_seam() {
+    let d = 0.005;
+    let polygon = [
+        Vector::new(-0.01, 0.0),
+        Vector::new(0.11, 0.0),
+        Vector::new(0.11, 0.02),
+        Vector::new(-0.01, 0.02),
+    ];
+    let centres = scour::periodic::random_packing(&polygon, d, 7, 50, (0.0, PERIOD));
+    assert_eq!(
+        centres,
+        scour::periodic::random_packing(&polygon, d, 7, 50, (0.0, PERIOD))
+    );
+    assert!(centres.len() > 40, "{} grains", centres.len());
+    let image = scour_systems::neighbors::PeriodicX {
+        min: 0.0,
+        length: PERIOD,
+    };
+    let mut across = 0;
+    for (a, p) in centres.iter().enumerate() {
+        assert!((0.0..PERIOD).contains(&p.x) && (0.5 * d..=0.02 - 0.5 * d).contains(&p.y));
+        for q in &centres[a + 1..] {
+            let gap = image.nearest_image(*q - *p).length();
+            assert!(gap >= d, "{p} and {q} overlap across the seam: {gap}");
+            across += usize::from((q.x - p.x).abs() > 0.5 * PERIOD && gap < 1.5 * d);
+        }
+    }
+    assert!(across > 0, "no pair of neighbours across the seam");
 }

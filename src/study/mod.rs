@@ -22,6 +22,8 @@
 //!   `h` the top of the scene's water;
 //! - `SettlingVelocity`: a grain-slip probe's mean after `from_s` against the
 //!   Schiller–Naumann terminal velocity of the scene's grain;
+//! - `Bedload`: the mean Shields and bedload numbers after `from_s` against Wong &
+//!   Parker's (2006) law at that Shields number;
 //! - `WeirScour`: the scour depth and length at the end against measured values;
 //!   error = the larger of the two relative gaps.
 
@@ -105,6 +107,13 @@ pub enum Quantity {
     SettlingVelocity {
         /// The `GrainSlip` probe.
         probe: String,
+        /// Start of the average (s).
+        from_s: f64,
+    },
+    /// Time-averaged Shields number and bedload number of a periodic channel
+    /// (`uniform_flow_metrics`) against Wong & Parker (2006),
+    /// `q* = 3.97 (θ − 0.0495)^1.5` at the measured θ.
+    Bedload {
         /// Start of the average (s).
         from_s: f64,
     },
@@ -236,6 +245,13 @@ fn check_quantity(quantity: &Quantity, source: &SceneSource) -> Result<()> {
                 bail!("SettlingVelocity needs a GrainSlip probe named `{probe}` in the scene");
             }
         }
+        Quantity::Bedload { .. } => {
+            if !scene.effects.iter().any(|e| e == "uniform_flow_metrics")
+                || scene.materials.sand.is_none()
+            {
+                bail!("Bedload needs the effect `uniform_flow_metrics` and sand");
+            }
+        }
         Quantity::WeirScour { .. } => {
             if !scene.effects.iter().any(|e| e == "scour_metrics") {
                 bail!("WeirScour needs the effect `scour_metrics`");
@@ -254,6 +270,12 @@ pub fn koshizuka_oka() -> Vec<(f64, f64)> {
         .filter_map(|(t, z)| Some((t.trim().parse().ok()?, z.trim().parse().ok()?)))
         .filter(|&(t, _): &(f64, f64)| t <= 3.0)
         .collect()
+}
+
+/// Wong & Parker's (2006) bedload law, `q* = 3.97 (θ − 0.0495)^1.5` (zero below the
+/// threshold).
+pub fn wong_parker(theta: f64) -> f64 {
+    3.97 * (theta - 0.0495).max(0.0).powf(1.5)
 }
 
 /// Schiller–Naumann terminal velocity (m/s) of a grain of diameter `d` (m) and
@@ -339,6 +361,13 @@ pub fn measure(
                 g,
             );
             (vec![mean_after(probe, *from_s)?], vec![exact])
+        }
+        Quantity::Bedload { from_s } => {
+            let theta = mean_after("shields_number", *from_s)?;
+            (
+                vec![theta, mean_after("bedload_number", *from_s)?],
+                vec![theta, wong_parker(theta)],
+            )
         }
         Quantity::WeirScour { depth_m, length_m } => (
             vec![last("scour_depth_m")?, last("scour_length_m")?],

@@ -686,6 +686,22 @@ pub fn disc_inside(polygon: &[Vector], p: Vector, diameter: Real) -> bool {
     crate::geometry::polygon_contains(polygon, p) && clearance >= 0.5 * diameter * (1.0 - 1e-9)
 }
 
+/// A deterministic sequence of uniform numbers in [0, 1) from `seed`: xorshift64*,
+/// seeded through splitmix64 so that nearby seeds differ at once.
+pub fn uniform_sequence(seed: u64) -> impl FnMut() -> Real {
+    let mut state = seed.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    state = (state ^ (state >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    state = (state ^ (state >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    state ^= state >> 31;
+    state |= 1;
+    move || {
+        state ^= state >> 12;
+        state ^= state << 25;
+        state ^= state >> 27;
+        (state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as Real / (1u64 << 53) as Real
+    }
+}
+
 /// Centres of a random sequential addition of grains of `diameter` (m) inside
 /// `polygon`: uniformly random candidates from a deterministic generator of `seed`,
 /// each kept when its whole disc lies inside the polygon (as in
@@ -702,18 +718,7 @@ pub fn random_packing(
     let (lo, hi) = crate::geometry::bounding_box(polygon);
     let lattice = hexagonal_packing(polygon, diameter).len();
     let attempts = lattice.saturating_mul(attempts_per_grain as usize);
-    // xorshift64*, seeded through splitmix64 so that nearby seeds differ at once.
-    let mut state = seed.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    state = (state ^ (state >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    state = (state ^ (state >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    state ^= state >> 31;
-    state |= 1;
-    let mut uniform = move || {
-        state ^= state >> 12;
-        state ^= state << 25;
-        state ^= state >> 27;
-        (state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as Real / (1u64 << 53) as Real
-    };
+    let mut uniform = uniform_sequence(seed);
     // Kept centres in cells of one diameter: a candidate overlaps only grains of the
     // 3 × 3 cells around it.
     let cells_x = (((hi.x - lo.x) / diameter).ceil() as usize).max(1);
