@@ -157,21 +157,12 @@ fn the_wall_reaction_forcing_adds_up_to_the_bed_shear() {
 /// `scour check` names the period, the bed forcing and the closure's parameters.
 #[test]
 fn scour_check_prints_the_period_the_bed_forcing_and_the_closure() {
-    let output = std::process::Command::new(env!("CARGO_BIN_EXE_scour"))
-        .args(["check", "scenes/bedload.ron"])
-        .current_dir(repo_path(""))
-        .output()
-        .unwrap();
-    assert!(output.status.success());
-    let printed = String::from_utf8(output.stdout).unwrap();
-    for needle in [
-        "periodic along x: [0, 0.2) m, period 0.2 m",
-        "bed forcing: WallReaction (filtered over 0.02 s)",
-        "parameters of turbulence: (model:\"smagorinsky\",karman:0.41,smagorinsky_coefficient:0.173)",
-    ] {
-        assert!(
-            printed.contains(needle),
-            "`{needle}` missing from:\n{printed}"
-        );
-    }
+    common::assert_check_prints(
+        "scenes/bedload.ron",
+        &[
+            "periodic along x: [0, 0.2) m, period 0.2 m",
+            "bed forcing: WallReaction (filtered over 0.02 s)",
+            "parameters of turbulence: (model:\"smagorinsky\",karman:0.41,smagorinsky_coefficient:0.173)",
+        ],
+    );
 }

@@ -356,17 +356,21 @@ fn scenes_whose_ends_cannot_join_are_refused_with_file_line_and_field() {
     );
 }
 
+/// A bed polygon 2 cm deep across both ends of the period, by two diameters.
+fn bed_across_the_seam() -> [Vector; 4] {
+    [
+        Vector::new(-0.01, 0.0),
+        Vector::new(PERIOD + 0.01, 0.0),
+        Vector::new(PERIOD + 0.01, 0.02),
+        Vector::new(-0.01, 0.02),
+    ]
+}
+
 /// A periodic bed packs one period: as many grains in every row, none past the seam,
 /// and the last of each row a diameter from the first one's image.
 #[test]
 fn a_periodic_bed_packs_one_period_that_joins_at_the_seam() {
-    let d = 0.005;
-    let polygon = [
-        Vector::new(-0.01, 0.0),
-        Vector::new(0.11, 0.0),
-        Vector::new(0.11, 0.02),
-        Vector::new(-0.01, 0.02),
-    ];
+    let (d, polygon) = (0.005, bed_across_the_seam());
     let centres = scour::periodic::hexagonal_packing(&polygon, d, (0.0, PERIOD));
     let mut rows: std::collections::BTreeMap<i64, Vec<f64>> = Default::default();
     for p in &centres {
@@ -392,13 +396,7 @@ fn a_periodic_bed_packs_one_period_that_joins_at_the_seam() {
 /// same seed gives the same grains.
 #[test]
 fn a_periodic_random_bed_overlaps_nowhere_across_the_seam() {
-    let d = 0.005;
-    let polygon = [
-        Vector::new(-0.01, 0.0),
-        Vector::new(0.11, 0.0),
-        Vector::new(0.11, 0.02),
-        Vector::new(-0.01, 0.02),
-    ];
+    let (d, polygon) = (0.005, bed_across_the_seam());
     let centres = scour::periodic::random_packing(&polygon, d, 7, 50, (0.0, PERIOD));
     assert_eq!(
         centres,

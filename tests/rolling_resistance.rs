@@ -268,23 +268,14 @@ fn out_of_range_parameters_are_refused_with_file_line_and_field() {
 
 #[test]
 fn scour_check_prints_the_rolling_constants_per_contact_type() {
-    let output = std::process::Command::new(env!("CARGO_BIN_EXE_scour"))
-        .args(["check", "scenes/angle_of_repose.ron"])
-        .current_dir(repo_path(""))
-        .output()
-        .unwrap();
-    assert!(output.status.success());
-    let printed = String::from_utf8(output.stdout).unwrap();
-    for needle in [
-        "rolling grain-grain: k_r = ",
-        "rolling grain-wall: k_r = ",
-        "limit torque mu_r R* |F_n| = 1.2500e-3 m x |F_n|",
-        "limit torque mu_r R* |F_n| = 2.5000e-3 m x |F_n|",
-        "parameters of rolling_resistance: (coefficient:1.0,damping_ratio:0.3)",
-    ] {
-        assert!(
-            printed.contains(needle),
-            "`{needle}` missing from:\n{printed}"
-        );
-    }
+    common::assert_check_prints(
+        "scenes/angle_of_repose.ron",
+        &[
+            "rolling grain-grain: k_r = ",
+            "rolling grain-wall: k_r = ",
+            "limit torque mu_r R* |F_n| = 1.2500e-3 m x |F_n|",
+            "limit torque mu_r R* |F_n| = 2.5000e-3 m x |F_n|",
+            "parameters of rolling_resistance: (coefficient:1.0,damping_ratio:0.3)",
+        ],
+    );
 }

@@ -17,6 +17,24 @@ pub fn scene(relative: &str) -> SceneSource {
     SceneSource::load(&repo_path(relative)).expect("shipped scenes load")
 }
 
+/// What `scour check SCENE` prints (the scene relative to the repository), after
+/// checking that it succeeds; panics naming any of `needles` that it lacks.
+pub fn assert_check_prints(scene: &str, needles: &[&str]) {
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_scour"))
+        .args(["check", scene])
+        .current_dir(repo_path(""))
+        .output()
+        .unwrap();
+    assert!(output.status.success(), "scour check {scene} failed");
+    let printed = String::from_utf8(output.stdout).unwrap();
+    for needle in needles {
+        assert!(
+            printed.contains(needle),
+            "`{needle}` missing from:\n{printed}"
+        );
+    }
+}
+
 /// Runs `f` in a rayon pool of `threads` threads.
 pub fn with_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
     rayon::ThreadPoolBuilder::new()
