@@ -134,13 +134,7 @@ mod tests {
             laplacian_weight: laplacian,
             reference: ReferenceDensities::square_lattice(l0, density, gradient, laplacian),
         };
-        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as Real / (1u64 << 53) as Real
-        };
+        let mut next = crate::dem::uniform_sequence(17);
         let mut p = ParticleBuffers::default();
         let mut items = Vec::new();
         for i in 0..20 {
