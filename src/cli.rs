@@ -289,6 +289,15 @@ fn run_and_report(
 }
 
 fn print_check(simulation: &Simulation, registry: &Registry) {
+    // Written whole at the end: a reader that closes the pipe early (`| head`) ends
+    // the output, not the program with a panic.
+    let mut out = String::new();
+    macro_rules! println {
+        ($($arg:tt)*) => {{
+            use std::fmt::Write as _;
+            let _ = writeln!(out, $($arg)*);
+        }};
+    }
     let source = simulation.source();
     let scene = &source.scene;
     let n = &scene.numerics;
@@ -415,4 +424,6 @@ fn print_check(simulation: &Simulation, registry: &Registry) {
             println!("  {label}: {name}");
         }
     }
+    use std::io::Write as _;
+    let _ = std::io::stdout().lock().write_all(out.as_bytes());
 }

@@ -584,3 +584,21 @@ fn profile_times_every_stage_and_changes_no_result() {
         Some(steps_after - steps_before)
     );
 }
+
+/// A reader that closes the pipe before `scour check` writes (`scour check … | head`)
+/// ends the output, not the program with a panic.
+#[test]
+fn check_into_a_closed_pipe_exits_cleanly() {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_scour"))
+        .args(["check", "scenes/weir_case2.ron"])
+        .current_dir(repo_path(""))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let output = child.wait_with_output().unwrap();
+    let message = stderr(&output);
+    assert!(!message.contains("panicked"), "{message}");
+    assert!(output.status.success(), "{message}");
+}
