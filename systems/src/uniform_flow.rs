@@ -55,6 +55,7 @@ impl ChannelBins {
     #[inline]
     pub fn bin_of(&self, x: Real) -> usize {
         let k = ((x - self.x_min) / self.width).floor() as i64;
+        // The channel is periodic: every abscissa has its image in a bin.
         k.rem_euclid(self.bins as i64) as usize
     }
 

@@ -86,16 +86,8 @@ pub fn bed_normal(columns: &crate::emps::eddy_viscosity::Columns, x: Real) -> Ve
     if columns.bed.len() < 5 {
         return Vector::Y;
     }
-    let k = columns.of(x) as i64;
-    let n = columns.bed.len() as i64;
-    let at = |k: i64| {
-        let k = if columns.periodic {
-            k.rem_euclid(n)
-        } else {
-            k.clamp(0, n - 1)
-        };
-        columns.bed[k as usize]
-    };
+    let k = ((x - columns.x_min) / columns.width).floor() as i64;
+    let at = |k: i64| columns.bed[columns.at(k)];
     let (before, after) = (at(k - 2), at(k + 2));
     if !(before.is_finite() && after.is_finite()) {
         return Vector::Y;
@@ -212,16 +204,13 @@ pub fn transfer_fluid_forces(
     if active {
         // The bed's own surface: the tops of the bed-bound grains (a wall beside the
         // bed, a tank's side, would be a cliff).
-        let columns = &mut state.columns;
-        columns.bed.fill(Real::NEG_INFINITY);
-        for i in 0..p.len() {
-            if p.phase[i] == crate::components::Phase::Solid
-                && p.role[i] == crate::particles::FluidRole::Wall
-            {
-                let k = columns.of(p.position[i].x);
-                columns.bed[k] = columns.bed[k].max(p.position[i].y + 0.5 * diameter);
-            }
-        }
+        let grain = |i: usize| p.phase[i] == crate::components::Phase::Solid;
+        state.columns.measure(
+            &p.position,
+            &p.role,
+            |i| grain(i) && p.role[i] == crate::particles::FluidRole::Wall,
+            |i| p.position[i].y + 0.5 * diameter,
+        );
     }
     let BedReaction {
         filtered, columns, ..

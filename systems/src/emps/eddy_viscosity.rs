@@ -104,9 +104,13 @@ impl Turbulence {
         self.eddy.resize(n, 0.0);
         if let Closure::MixingLength { .. } = self.closure {
             let (l0, d) = (self.spacing, self.grain_diameter);
-            self.columns.measure(position, role, |i| {
-                position[i].y + 0.5 * if phase[i] == Phase::Solid { d } else { l0 }
-            });
+            // The bed is the highest wall: floor, weir or bed-bound grain.
+            self.columns.measure(
+                position,
+                role,
+                |i| role[i] == FluidRole::Wall,
+                |i| position[i].y + 0.5 * if phase[i] == Phase::Solid { d } else { l0 },
+            );
         }
         let any_ignored = FluidRole::any_ignored(role);
         let among = |j: usize| !any_ignored || role[j].counts_in_number_density();
@@ -166,8 +170,14 @@ impl Columns {
     /// The column of abscissa `x` (m).
     #[inline]
     pub fn of(&self, x: Real) -> usize {
+        self.at(((x - self.x_min) / self.width).floor() as i64)
+    }
+
+    /// Column `k` counted from the first, taken at its image across a periodic seam,
+    /// else at the nearest end.
+    #[inline]
+    pub fn at(&self, k: i64) -> usize {
         let n = self.bed.len() as i64;
-        let k = ((x - self.x_min) / self.width).floor() as i64;
         if self.periodic {
             k.rem_euclid(n) as usize
         } else {
@@ -175,22 +185,24 @@ impl Columns {
         }
     }
 
-    /// Fills the levels from the particles: `top(i)` is the top of particle `i` (m),
-    /// its centre plus half its size.
+    /// Fills the levels from the particles: the bed from those for which `bed(i)`,
+    /// the surface from the water; `top(i)` is the top of particle `i` (m), its centre
+    /// plus half its size.
     pub fn measure(
         &mut self,
         position: &[Vector],
         role: &[FluidRole],
+        bed: impl Fn(usize) -> bool,
         top: impl Fn(usize) -> Real,
     ) {
         self.bed.fill(Real::NEG_INFINITY);
         self.surface.fill(Real::NEG_INFINITY);
         for i in 0..position.len() {
             let k = self.of(position[i].x);
-            match role[i] {
-                FluidRole::Fluid => self.surface[k] = self.surface[k].max(top(i)),
-                FluidRole::Wall => self.bed[k] = self.bed[k].max(top(i)),
-                _ => {}
+            if role[i] == FluidRole::Fluid {
+                self.surface[k] = self.surface[k].max(top(i));
+            } else if bed(i) {
+                self.bed[k] = self.bed[k].max(top(i));
             }
         }
     }
@@ -270,11 +282,7 @@ pub fn velocity_gradient_of(
         i,
         weight.re,
         &among,
-        |block: &mut [Real]| {
-            for w in block {
-                *w = weight.weight_over_squared(*w);
-            }
-        },
+        crate::kernels::in_bulk(|r2| weight.weight_over_squared(r2)),
         |j, r, w| {
             let du = velocity[j] - ui;
             let (r, du) = ([r.x, r.y], [du.x, du.y]);
@@ -543,7 +551,12 @@ mod tests {
             FluidRole::Wall,
             FluidRole::Fluid,
         ];
-        columns.measure(&position, &role, |i| position[i].y + 0.005);
+        columns.measure(
+            &position,
+            &role,
+            |i| role[i] == FluidRole::Wall,
+            |i| position[i].y + 0.005,
+        );
         assert_eq!(columns.bed, vec![0.005, 0.015]);
         // The water at x = 0.025 is column 0's image.
         assert_eq!(columns.surface, vec![0.085, Real::NEG_INFINITY]);
