@@ -391,6 +391,41 @@ fn print_check(simulation: &Simulation, registry: &Registry) {
             min + length
         );
     }
+    if let Some(inflow) = simulation
+        .world()
+        .get_resource::<scour_systems::boundaries::inflow::Inflow>()
+    {
+        let given = scene
+            .inflow
+            .as_ref()
+            .expect("an inflow resource has its section");
+        let source = if given.depth_m.is_some() {
+            "given".to_owned()
+        } else {
+            format!(
+                "the critical depth of q, (q^2/g)^(1/3) = {:.5} m",
+                given.depth(crate::scene::vector(scene.gravity_m_s2).length())
+            )
+        };
+        println!(
+            "inlet: q = {} m^2/s in {} rows ({} m deep, {source}) at {:.5} m/s",
+            given.unit_discharge_m2_s,
+            inflow.rows.len(),
+            inflow.rows.len() as f64 * n.particle_spacing_m,
+            inflow.velocity
+        );
+    }
+    if let (Some(gate), Some(wall)) = (&scene.tailgate, crate::channel_ends::gate_wall(scene)) {
+        println!(
+            "tail gate: x = {} to {:.4} m, crest {} m above the floor at y = {:.4} m (crest at y = {:.4} m); tailwater probe at x = {:.4} m",
+            gate.x_m,
+            wall.points[2].0,
+            gate.crest_height_m,
+            wall.points[0].1,
+            wall.points[1].1,
+            crate::channel_ends::probe_x(scene, gate)
+        );
+    }
     if scene.effects.iter().any(|e| e == "drag") {
         println!(
             "bed forcing: {:?}{}",

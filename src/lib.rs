@@ -18,6 +18,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod channel_ends;
 pub mod checkpoint;
 pub mod cli;
 pub mod effects;

@@ -14,6 +14,7 @@
 
 use scour_systems::real::{Real, Vector};
 
+use crate::channel_ends::crossings;
 use crate::error::SceneError;
 use crate::scene::{SceneSource, vector};
 
@@ -34,21 +35,6 @@ pub fn period_of(scene: &crate::scene::Scene) -> Option<(Real, Real)> {
 /// Whether `x` (m) lies in the period `[min, min + length)`.
 pub fn in_period((min, length): (Real, Real), x: Real) -> bool {
     x >= min && x < min + length
-}
-
-/// The heights (m) at which `polyline` crosses the vertical line at `x`, ascending.
-fn crossings(polyline: &[Vector], x: Real) -> Vec<Real> {
-    let mut heights: Vec<Real> = polyline
-        .windows(2)
-        .filter_map(|s| {
-            let (a, b) = (s[0], s[1]);
-            let (lo, hi) = (a.x.min(b.x), a.x.max(b.x));
-            // A vertical segment on the line: not a crossing (refused below).
-            (lo <= x && x < hi).then(|| a.y + (b.y - a.y) * (x - a.x) / (b.x - a.x))
-        })
-        .collect();
-    heights.sort_by(Real::total_cmp);
-    heights
 }
 
 /// Refuses a periodic scene whose ends do not join, naming the field.

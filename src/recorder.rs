@@ -466,7 +466,7 @@ fn write_recording(
             id: "walls".into(),
             lines: scene
                 .scene
-                .walls
+                .all_walls()
                 .iter()
                 .map(|w| LinePrimitive {
                     r#type: line_primitive::Type::LineStrip as i32,

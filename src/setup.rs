@@ -243,6 +243,7 @@ pub fn validate(source: &SceneSource) -> Result<(), SceneError> {
     }
     validate_sand(source)?;
     crate::periodic::validate(source)?;
+    crate::channel_ends::validate(source)?;
     let mut names: Vec<&str> = Vec::new();
     for (k, probe) in scene.probes.iter().enumerate() {
         let name = probe.name();
@@ -321,7 +322,7 @@ fn check_particle_budget(source: &SceneSource) -> Result<(), SceneError> {
         / (0.866 * grain * grain);
     let layers = (n.wall_layers + n.dummy_layers + 2) as f64;
     let walls: f64 = scene
-        .walls
+        .all_walls()
         .iter()
         .flat_map(|w| w.points.windows(2))
         .map(|s| (vector(s[1]) - vector(s[0])).length() / l0 + layers)
@@ -641,7 +642,7 @@ fn generate_grains(
                 &field,
                 format!(
                     "a grain at {p:?} lies {depth:.4} m behind wall `{}`",
-                    scene.walls[w].name
+                    scene.all_walls()[w].name
                 ),
             ));
         }
@@ -725,11 +726,7 @@ pub fn generate_particles(source: &SceneSource) -> Result<InitialParticles, Scen
     check_particle_budget(source)?;
     let wall_depth = scene.numerics.wall_layers as Real * l0;
     let total_depth = (scene.numerics.wall_layers + scene.numerics.dummy_layers) as Real * l0;
-    let walls: Vec<Vec<Vector>> = scene
-        .walls
-        .iter()
-        .map(|w| w.points.iter().map(|&p| vector(p)).collect())
-        .collect();
+    let walls: Vec<Vec<Vector>> = scene.wall_polylines();
     // Depth of a point behind the nearest wall, with that wall's index.
     let depth_at = |p: Vector| -> Option<(Real, usize)> {
         walls
@@ -769,7 +766,7 @@ pub fn generate_particles(source: &SceneSource) -> Result<InitialParticles, Scen
                     &format!("fluids.{k}.polygon"),
                     format!(
                         "fluid region `{}` overlaps wall `{}`: the point {p:?} lies {depth:.4} m inside it",
-                        region.name, scene.walls[w].name
+                        region.name, scene.all_walls()[w].name
                     ),
                 ));
             }
@@ -777,6 +774,24 @@ pub fn generate_particles(source: &SceneSource) -> Result<InitialParticles, Scen
             let column = ((p.x - lattice.origin.x) / l0).floor() as i64;
             let p = p + jitter_of(row, column) * (region.position_jitter_factor * l0);
             fluid.insert((row, column), (p, velocity));
+        }
+    }
+    // The still pool behind a tail gate: every open lattice point under its surface.
+    if let Some((from, to, surface)) = crate::channel_ends::pool_extent(scene) {
+        for p in lattice.points_in_box(
+            Vector::new(from, scene.domain.min_m.1),
+            Vector::new(to, surface),
+        ) {
+            // In front of every wall's closest feature (the band test of `depth_at`
+            // sees a point upstream of the gate as behind its back face).
+            let open = walls
+                .iter()
+                .all(|w| signed_distance_to_polyline(w, p) > 0.0);
+            if open && !beds.iter().any(|b| polygon_contains(b, p)) {
+                let row = ((p.y - lattice.origin.y) / l0).floor() as i64;
+                let column = ((p.x - lattice.origin.x) / l0).floor() as i64;
+                fluid.entry((row, column)).or_insert((p, Vector::ZERO));
+            }
         }
     }
     let mut particles = InitialParticles::default();

@@ -137,7 +137,7 @@ fn check_invariants(path: &str, scene: &Scene, series: &TimeSeries) {
     if let Some(inflow) = &scene.inflow {
         let g = scene.gravity_m_s2.1.abs();
         let height = scene.domain.max_m.1 - scene.domain.min_m.1;
-        let speed = inflow.unit_discharge_m2_s / inflow.depth_m;
+        let speed = inflow.unit_discharge_m2_s / inflow.depth(g);
         let bound = (speed * speed + 2.0 * g * height).sqrt();
         let fastest = series
             .column("max_speed_m_s")

@@ -20,29 +20,11 @@ impl Plugin for InflowEffect {
         "inlet emitting water columns at a unit-width discharge"
     }
     fn check(&self, scene: &SceneContext) -> Result<(), String> {
-        let Some(inflow) = &scene.scene.inflow else {
+        // Its values are checked with the scene, by field (`crate::channel_ends`).
+        if scene.scene.inflow.is_none() {
             return Err(
                 "effect `inflow` needs an `inflow: Some(InflowBoundary(...))` section".into(),
             );
-        };
-        for (field, x) in [
-            ("depth_m", inflow.depth_m),
-            ("unit_discharge_m2_s", inflow.unit_discharge_m2_s),
-            ("buffer_length_factor", inflow.buffer_length_factor),
-        ] {
-            if !(x.is_finite() && x > 0.0) {
-                return Err(format!("inflow.{field} must be positive, got {x}"));
-            }
-        }
-        let domain = &scene.scene.domain;
-        let inside_x = (domain.min_m.0..=domain.max_m.0).contains(&inflow.x_m);
-        let inside_y =
-            inflow.bottom_m >= domain.min_m.1 && inflow.bottom_m + inflow.depth_m <= domain.max_m.1;
-        if !(inside_x && inside_y) {
-            return Err(format!(
-                "the inlet (x = {} m, from y = {} m over {} m) must lie inside the domain {:?} to {:?}",
-                inflow.x_m, inflow.bottom_m, inflow.depth_m, domain.min_m, domain.max_m
-            ));
         }
         Ok(())
     }
@@ -53,7 +35,7 @@ impl Plugin for InflowEffect {
         builder.world.insert_resource(Inflow::new(
             b.x_m,
             b.bottom_m,
-            b.depth_m,
+            b.depth(vector(scene.gravity_m_s2).length()),
             b.unit_discharge_m2_s,
             l0,
             b.buffer_length_factor * l0,
@@ -136,4 +118,59 @@ impl Plugin for PeriodicXEffect {
             .resource_mut::<scour_systems::boundaries::domain::DomainExits>()
             .periodic_x = true;
     }
+}
+
+/// The tailwater probe of effect `tailgate`: a strip across the channel.
+#[derive(Resource, Clone, Debug)]
+pub struct TailwaterProbe {
+    /// Centre of the strip (m).
+    pub x: f64,
+    /// Half its width (m).
+    pub half_width: f64,
+    /// A water particle's area, `l0²` (m²).
+    pub particle_area: f64,
+}
+
+/// `tailgate`: the tail gate (laid with the walls, [`crate::channel_ends`]) and the
+/// metrics column `tailwater_depth_m`, the water depth at its probe.
+pub struct TailgateEffect;
+
+impl Plugin for TailgateEffect {
+    fn effect(&self) -> &'static str {
+        crate::channel_ends::EFFECT
+    }
+    fn summary(&self) -> &'static str {
+        "sharp-crested tail gate setting the downstream water level; tailwater depth"
+    }
+    fn requires(&self) -> &'static [&'static str] {
+        &["outflow"]
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        let scene = builder.scene;
+        let gate = scene.tailgate.as_ref().expect("validated with the scene");
+        let l0 = scene.numerics.particle_spacing_m;
+        builder.world.insert_resource(TailwaterProbe {
+            x: crate::channel_ends::probe_x(scene, gate),
+            half_width: crate::channel_ends::PROBE_HALF_WIDTH * l0,
+            particle_area: l0 * l0,
+        });
+        builder.add_metric("tailwater_depth_m");
+        builder.add_systems(Stage::Measure, measure_tailwater);
+    }
+}
+
+/// System: the water depth at the tailwater probe.
+pub fn measure_tailwater(
+    probe: Res<TailwaterProbe>,
+    particles: Res<scour_systems::particles::ParticleBuffers>,
+    mut metrics: ResMut<Metrics>,
+) {
+    let depth = scour_systems::boundaries::tailwater::water_depth_in_strip(
+        &particles.position,
+        &particles.phase,
+        probe.x,
+        probe.half_width,
+        probe.particle_area,
+    );
+    metrics.set("tailwater_depth_m", depth);
 }

@@ -33,7 +33,8 @@ mod stability;
 mod uniform_flow;
 
 pub use boundaries::{
-    InflowEffect, OutflowEffect, PeriodicXEffect, measure_inflow, measure_outflow,
+    InflowEffect, OutflowEffect, PeriodicXEffect, TailgateEffect, TailwaterProbe, measure_inflow,
+    measure_outflow, measure_tailwater,
 };
 pub use core::Core;
 pub use coupling::{
@@ -92,7 +93,8 @@ pub fn register_builtin(registry: &mut Registry) {
         .register(crate::scour_outputs::ScourMetricsEffect)
         .register(PeriodicXEffect)
         .register(TurbulenceEffect)
-        .register(UniformFlowMetricsEffect);
+        .register(UniformFlowMetricsEffect)
+        .register(TailgateEffect);
 }
 
 fn requires_moving_particles(scene: &SceneContext, effect: &str) -> Result<(), String> {

@@ -7,7 +7,6 @@ use crate::metrics::Metrics;
 use serde::{Deserialize, Serialize};
 
 use crate::plugin::{EffectParameters, ParameterSection, Plugin, SceneContext, SimulationBuilder};
-use crate::scene::vector;
 use crate::scene::{ContactLaw, Sand};
 use crate::schedule::Stage;
 use scour_systems::components::ParticleId;
@@ -183,11 +182,7 @@ impl Plugin for DemContactsEffect {
             sand.steps_per_contact,
             scene.numerics.time_step_s,
         );
-        let polylines: Vec<Vec<Vector>> = scene
-            .walls
-            .iter()
-            .map(|w| w.points.iter().map(|&p| vector(p)).collect())
-            .collect();
+        let polylines: Vec<Vec<Vector>> = scene.wall_polylines();
         let (ids, phases): (Vec<u32>, Vec<Phase>) = {
             let mut query = builder.world.query::<(&ParticleId, &Phase)>();
             query

@@ -4,7 +4,6 @@ use bevy_ecs::prelude::*;
 
 use crate::metrics::Metrics;
 use crate::plugin::{EffectParameters, ParameterSection, Plugin, SimulationBuilder};
-use crate::scene::vector;
 use crate::schedule::Stage;
 use scour_systems::boundaries::domain::remove_escaped_particles;
 use scour_systems::health::{
@@ -37,11 +36,7 @@ impl Plugin for StabilityMonitorEffect {
             wall_thickness: (n.wall_layers + n.dummy_layers) as f64 * l0,
             min_pair_distance: n.min_pair_distance_factor * l0,
         });
-        let lines: Vec<Vec<_>> = scene
-            .walls
-            .iter()
-            .map(|w| w.points.iter().map(|&p| vector(p)).collect())
-            .collect();
+        let lines: Vec<Vec<_>> = scene.wall_polylines();
         let wall_thickness = (n.wall_layers + n.dummy_layers) as f64 * l0;
         // The particles farther than this from the band at a neighbour build are not
         // measured until one moves that far: the builds come when one has moved half

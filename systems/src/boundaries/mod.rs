@@ -9,6 +9,7 @@
 pub mod domain;
 pub mod inflow;
 pub mod outflow;
+pub mod tailwater;
 
 use bevy_ecs::prelude::*;
 
