@@ -247,3 +247,48 @@ fn a_gate_section_and_its_effect_come_together() {
         }
     }
 }
+
+#[test]
+fn the_pool_fills_the_channel_behind_the_gate_to_its_crest() {
+    use scour_systems::components::Phase;
+    let with = scene("scenes/weir_case2_tailgate.ron");
+    let mut without = with.clone();
+    without
+        .apply_overrides(&["tailgate.pool=false".into()])
+        .unwrap();
+    let pool = scour::setup::generate_particles(&with).unwrap();
+    let dry = scour::setup::generate_particles(&without).unwrap();
+    let added = pool.count(Phase::Fluid) - dry.count(Phase::Fluid);
+    // The bed under the crest (y = −0.0107 m): the sand's 1/12.5 slope from x = 0.42 m
+    // (y = 0) to 0.92 m (y = −0.04 m), then the fixed 1/350 floor to the gate at 1.15 m.
+    let floor = |x: f64| -0.04 + (-0.04086 + 0.04) * (x - 0.92) / (1.22 - 0.92);
+    let crest = floor(1.15) + 0.03;
+    let bed = |x: f64| {
+        if x < 0.92 {
+            -0.04 * (x - 0.42) / 0.5
+        } else {
+            floor(x)
+        }
+    };
+    let steps = 100_000;
+    let dx = (1.15 - 0.42) / steps as f64;
+    let area: f64 = (0..steps)
+        .map(|k| (crest - bed(0.42 + (k as f64 + 0.5) * dx)).max(0.0) * dx)
+        .sum();
+    let l0 = 0.005;
+    println!(
+        "pool: {added} particles, {:.5} m² against {area:.5} m² under the crest",
+        added as f64 * l0 * l0
+    );
+    assert!(
+        (added as f64 * l0 * l0 / area - 1.0).abs() < 0.05,
+        "{added} particles for {area} m²"
+    );
+    let top = pool
+        .particles
+        .iter()
+        .filter(|p| p.phase == Phase::Fluid && p.position.x > 0.5)
+        .map(|p| p.position.y)
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert!(top < crest && top > crest - l0, "pool surface {top} at crest {crest}");
+}
