@@ -298,7 +298,7 @@ pub fn velocity_gradient_of(
     let trace = m[0][0] + m[1][1];
     let mut g = [[0.0; 2]; 2];
     // A neighbourhood on a line (or none): no gradient rather than a wild one.
-    if !(det > 1e-3 * trace * trace) {
+    if det.partial_cmp(&(1e-3 * trace * trace)) != Some(std::cmp::Ordering::Greater) {
         return g;
     }
     let inverse = [
@@ -429,7 +429,7 @@ mod tests {
         let weight = GradientWeight { re: 2.1 * l0 };
         let mut grid = CellGrid::new(Vector::splat(-0.02), Vector::splat(0.12), weight.re, 0.0);
         let pos = lattice(l0, 10, &mut grid);
-        let field = |p: Vector| Vector::new(0.3 + 2.0 * p.x + 5.0 * p.y, -1.0 * p.x + 0.5 * p.y);
+        let field = |p: Vector| Vector::new(0.3 + 2.0 * p.x + 5.0 * p.y, -p.x + 0.5 * p.y);
         let velocity: Vec<Vector> = pos.iter().map(|&p| field(p)).collect();
         let role = vec![FluidRole::Fluid; pos.len()];
         let mut gradient = vec![[[0.0; 2]; 2]; pos.len()];

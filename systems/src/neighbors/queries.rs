@@ -181,7 +181,10 @@ impl CellGrid {
 
     /// [`Self::for_each_weighted_neighbor`] with the offsets' `image`.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
+    #[allow(
+        clippy::too_many_arguments,
+        reason = "a pair pass takes its slices one by one"
+    )]
     fn weighted_neighbors_of(
         &self,
         positions: &[Vector],
