@@ -1,7 +1,11 @@
 //! Effect `scour_metrics`: the bed surface, the scour depth `z_d` and length `L` every
 //! output interval (`scour_depth_m`, `scour_length_m` in metrics.csv), and the profile
 //! itself in `DIR/bed_profile.csv` (`time_s, x_m, bed_y_m, initial_bed_y_m`). The
-//! initial surface is the one of the first output, after any settling.
+//! initial surface is the one of the first output, after any settling. The column
+//! `apron_scour_depth_m` is the largest lowering within [`APRON_WINDOW_DIAMETERS`]
+//! grain diameters downstream of the sand's upstream end, which is the apron's
+//! downstream end below a weir: the depth at which the scour undermines the apron
+//! (Yamamoto et al. 2018: groundsills fail from their downstream-end blocks).
 
 use std::fmt::Write;
 
@@ -18,7 +22,13 @@ use scour_systems::clock::StepClock;
 use scour_systems::geometry::bounding_box;
 use scour_systems::particles::ParticleBuffers;
 use scour_systems::real::{Real, Vector};
-use scour_systems::scour::{BedProfile, bed_surface, hole_flank_angles, scour_size};
+use scour_systems::scour::{
+    BedProfile, bed_surface, hole_flank_angles, lowering_between, scour_size,
+};
+
+/// Width of the window at the apron's end for `apron_scour_depth_m`, in grain
+/// diameters.
+pub const APRON_WINDOW_DIAMETERS: Real = 10.0;
 
 /// The bins of the bed and its initial and current surfaces.
 #[derive(Resource, Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -76,6 +86,7 @@ impl Plugin for ScourMetricsEffect {
             .checkpoint::<Scour>()
             .add_metric("scour_depth_m")
             .add_metric("scour_length_m")
+            .add_metric("apron_scour_depth_m")
             .add_metric("scour_upstream_flank_deg")
             .add_metric("scour_downstream_flank_deg");
         builder
@@ -99,10 +110,18 @@ pub fn measure_scour(
         scour.floor,
     );
     let threshold = 0.5 * scour.diameter;
+    let apron_window = (
+        scour.x_min,
+        scour.x_min + APRON_WINDOW_DIAMETERS * scour.diameter,
+    );
     let initial = scour.initial.get_or_insert_with(|| current.clone());
     let (depth, length) = scour_size(initial, &current, threshold);
     metrics.set("scour_depth_m", depth);
     metrics.set("scour_length_m", length);
+    metrics.set(
+        "apron_scour_depth_m",
+        lowering_between(initial, &current, apron_window.0, apron_window.1),
+    );
     // NaN while a flank is too short to fit (no hole, or one a few bins deep).
     let (upstream, downstream) = hole_flank_angles(initial, &current, threshold);
     metrics.set("scour_upstream_flank_deg", upstream.unwrap_or(f64::NAN));

@@ -77,6 +77,23 @@ pub fn scour_size(initial: &BedProfile, current: &BedProfile, threshold: Real) -
     })
 }
 
+/// The largest lowering (m, ≥ 0) of `current` below `initial` over the bins whose
+/// centres lie in `[x_from, x_to)`: at the apron's downstream end, the depth that
+/// undermines it (0 where no bin lies there).
+pub fn lowering_between(
+    initial: &BedProfile,
+    current: &BedProfile,
+    x_from: Real,
+    x_to: Real,
+) -> Real {
+    current
+        .centres()
+        .zip(initial.surface.iter().zip(&current.surface))
+        .filter(|(x, _)| (x_from..x_to).contains(x))
+        .map(|(_, (a, b))| (a - b).max(0.0))
+        .fold(0.0, Real::max)
+}
+
 /// The deficit of a bed surface below its initial one, around its deepest bin.
 struct Hole {
     /// Depth of each bin below the initial surface (m, ≥ 0).
@@ -178,6 +195,11 @@ mod tests {
         // Bins 2..=6 lie more than 2.5 mm below: 5 bins of 5 mm.
         assert!((length - 0.025).abs() < 1e-15);
         assert_eq!(scour_size(&initial, &initial, 0.0025), (0.0, 0.0));
+        // At the apron's end, the first 3 bins (centres 2.5, 7.5, 12.5 mm): 4 mm; the
+        // hole's bottom lies beyond them; a window of no bin gives 0.
+        assert!((lowering_between(&initial, &current, 0.0, 0.015) - 0.004).abs() < 1e-15);
+        assert!((lowering_between(&initial, &current, 0.0, 0.05) - 0.02).abs() < 1e-15);
+        assert_eq!(lowering_between(&initial, &current, 1.0, 2.0), 0.0);
     }
 
     #[test]
