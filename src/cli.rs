@@ -84,9 +84,27 @@ enum Command {
         #[arg(long, value_delimiter = ',')]
         points: Option<Vec<usize>>,
         /// Run nothing: rewrite study.csv, study.md and the figures from the outputs
-        /// of the points already in the directory.
+        /// of the points already in the directory (after `--no-wait`: once the
+        /// Slurm array has finished).
         #[arg(long)]
         report_only: bool,
+        /// Where the points run: `local` processes, or one `slurm` job array (the
+        /// study's directory and the binary on a filesystem the nodes share).
+        #[arg(long, value_enum, default_value = "local")]
+        executor: ExecutorKind,
+        /// Slurm partition (default: the cluster's default partition).
+        #[arg(long)]
+        partition: Option<String>,
+        /// Slurm time limit of each point, HH:MM:SS (default: the partition's).
+        #[arg(long, value_name = "HH:MM:SS")]
+        time_limit: Option<String>,
+        /// CPUs (and threads) of each point under Slurm (default 1).
+        #[arg(long)]
+        cpus_per_task: Option<usize>,
+        /// Under Slurm: return once the array is submitted; collect later with
+        /// --report-only.
+        #[arg(long)]
+        no_wait: bool,
     },
     /// Validate a scene and print what would run, without running it.
     Check {
@@ -96,6 +114,26 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
+}
+
+/// Where `scour study` runs its points.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExecutorKind {
+    /// `scour run` processes on this machine.
+    Local,
+    /// One Slurm job array.
+    Slurm,
+}
+
+/// `HH:MM:SS`, as `--time-limit` takes it.
+fn valid_time_limit(text: &str) -> bool {
+    let parts: Vec<&str> = text.split(':').collect();
+    parts.len() == 3
+        && parts
+            .iter()
+            .all(|p| !p.is_empty() && p.chars().all(|c| c.is_ascii_digit()))
+        && parts[1].parse::<u32>().is_ok_and(|m| m < 60)
+        && parts[2].parse::<u32>().is_ok_and(|s| s < 60)
 }
 
 /// Runs the command line with the plug-ins of `registry`; the exit status is 0 on
@@ -155,7 +193,29 @@ fn execute(command: Command, registry: &Registry) -> anyhow::Result<()> {
             jobs,
             points,
             report_only,
+            executor,
+            partition,
+            time_limit,
+            cpus_per_task,
+            no_wait,
         } => {
+            if executor == ExecutorKind::Local {
+                for (given, flag) in [
+                    (partition.is_some(), "--partition"),
+                    (time_limit.is_some(), "--time-limit"),
+                    (cpus_per_task.is_some(), "--cpus-per-task"),
+                    (no_wait, "--no-wait"),
+                ] {
+                    if given {
+                        anyhow::bail!("{flag} is an option of --executor slurm");
+                    }
+                }
+            }
+            if let Some(limit) = &time_limit
+                && !valid_time_limit(limit)
+            {
+                anyhow::bail!("--time-limit `{limit}`: expected HH:MM:SS");
+            }
             let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
             let jobs = jobs.unwrap_or(cores).max(1);
             let name = crate::study::load(&study)?.name;
@@ -166,8 +226,22 @@ fn execute(command: Command, registry: &Registry) -> anyhow::Result<()> {
                 executable: std::env::current_exe()?,
                 only: points,
                 report_only,
+                executor: match executor {
+                    ExecutorKind::Local => crate::study::Executor::Local,
+                    ExecutorKind::Slurm => {
+                        crate::study::Executor::Slurm(crate::study::slurm::SlurmOptions {
+                            partition,
+                            time_limit,
+                            cpus_per_task: cpus_per_task.unwrap_or(1).max(1),
+                            poll_interval: std::time::Duration::from_secs(3),
+                        })
+                    }
+                },
+                no_wait,
             };
-            let results = crate::study::run_study(&study, registry, &options)?;
+            let Some(results) = crate::study::run_study(&study, registry, &options)? else {
+                return Ok(());
+            };
             for r in &results {
                 eprintln!(
                     "{:<24} error {:>7.2} %  wall {:>8.1} s  {}",

@@ -36,6 +36,11 @@ impl TimeSeries {
         Ok(Self { columns, rows })
     }
 
+    /// Whether the table has the column `name`.
+    pub fn has_column(&self, name: &str) -> bool {
+        self.columns.iter().any(|c| c == name)
+    }
+
     /// A column's values.
     ///
     /// # Panics

@@ -195,6 +195,8 @@ fn point(spacing_m: f64, error: f64, wall_time_s: f64) -> PointResult {
         particle_steps: 1.0,
         peak_memory_bytes: None,
         status: "completed".into(),
+        coordinates: Vec::new(),
+        directory: String::new(),
     }
 }
 
@@ -252,4 +254,104 @@ fn the_terminal_velocity_solves_the_schiller_naumann_balance() {
     let (d, v) = (1e-5, terminal_velocity(1e-5, r, nu, g));
     let stokes = r * g * d * d / (18.0 * nu);
     assert!((v / stokes - 1.0).abs() < 0.01, "{v} vs {stokes}");
+}
+
+#[test]
+fn a_matrix_is_the_product_of_its_axes_the_last_fastest() {
+    let dir = scratch_dir("study_matrix_points");
+    let path = dir.join("matrix.ron");
+    std::fs::write(
+        &path,
+        r#"Study(
+    name: "m",
+    scene: "../../scenes/weir_case2_tailgate.ron",
+    points: [StudyPoint(label: "listed")],
+    matrix: [
+        Axis(path: "inflow.unit_discharge_m2_s", values: [0.01, 0.012], label: "q"),
+        Axis(path: "tailgate.crest_height_m", values: [0.02, 0.03, 0.04]),
+    ],
+    quantity: WeirScour(depth_m: 0.085, undermining_depth_m: 0.03),
+)"#,
+    )
+    .unwrap();
+    let study = scour::study::load(&path).unwrap();
+    let points = study.all_points();
+    let labels: Vec<&str> = points.iter().map(|(p, _)| p.label.as_str()).collect();
+    assert_eq!(
+        labels,
+        [
+            "listed",
+            "q=0.01 crest_height_m=0.02",
+            "q=0.01 crest_height_m=0.03",
+            "q=0.01 crest_height_m=0.04",
+            "q=0.012 crest_height_m=0.02",
+            "q=0.012 crest_height_m=0.03",
+            "q=0.012 crest_height_m=0.04",
+        ]
+    );
+    assert_eq!(
+        points[5].0.set,
+        [
+            "inflow.unit_discharge_m2_s=0.012",
+            "tailgate.crest_height_m=0.03"
+        ]
+    );
+    assert_eq!(points[5].1, [0.012, 0.03]);
+    assert!(points[0].1.is_empty());
+}
+
+#[test]
+fn a_tiny_matrix_reports_the_weir_values_and_draws_the_destruction_limit_chart() {
+    let out = scratch_dir("study_matrix_tiny");
+    let output = study(&[
+        repo_path("tools/studies/weir_matrix_tiny.ron")
+            .to_str()
+            .unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--jobs",
+        "2",
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let csv = std::fs::read_to_string(out.join("study.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert_eq!(rows.len(), 4, "{csv}");
+    for row in &rows {
+        assert!(row.ends_with(",completed"), "{row}");
+        // z_d, L, the tailwater and the apron-end scour: four numbers, the tailwater
+        // about the crest (the pool starts at it).
+        let measured: Vec<f64> = row
+            .rsplit(',')
+            .nth(1)
+            .unwrap()
+            .split(';')
+            .map(|v| v.parse().unwrap())
+            .collect();
+        assert_eq!(measured.len(), 4, "{row}");
+        assert!(measured.iter().all(|v| v.is_finite() && *v >= 0.0), "{row}");
+        let crest: f64 = if row.contains("crest_m=0.02") {
+            0.02
+        } else {
+            0.04
+        };
+        assert!(
+            (measured[2] - crest).abs() < 0.01,
+            "tailwater {} at crest {crest}",
+            measured[2]
+        );
+    }
+    let md = std::fs::read_to_string(out.join("study.md")).unwrap();
+    assert!(md.contains("#### Destruction-limit matrix"), "{md}");
+    assert!(md.contains("| crest_m \\ q_m2_s | 0.01 | 0.014 |"), "{md}");
+    assert!(
+        md.contains("The apron's end is undermined (scour there ≥ 1.5 cm) at: "),
+        "{md}"
+    );
+    let svg = std::fs::read_to_string(out.join("destruction_limit.svg")).unwrap();
+    assert!(
+        svg.contains("<svg") && svg.contains("scour depth z_d"),
+        "svg"
+    );
+    let png = std::fs::read(out.join("destruction_limit.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG") && png.len() > 10_000, "png");
 }

@@ -27,22 +27,28 @@
 //! - `WeirScour`: the scour depth and length at the end against measured values;
 //!   error = the larger of the two relative gaps.
 
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command};
-use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use serde::Deserialize;
 
 use crate::plugin::Registry;
-use crate::scene::{Probe, SceneSource};
+use crate::scene::SceneSource;
 use crate::simulation::Simulation;
 
+mod destruction_limit;
+mod local;
 mod plots;
+mod quantity;
+mod report;
+pub mod slurm;
 
-/// The Koshizuka & Oka (1996) surge front, `(T, x/L)`, shipped with the project.
-pub const KOSHIZUKA_OKA_1996: &str = include_str!("../../data/dam_break_koshizuka_oka_1996.csv");
+use quantity::check_quantity;
+pub use quantity::{
+    KOSHIZUKA_OKA_1996, koshizuka_oka, measure, relative_gap, terminal_velocity, wong_parker,
+};
+pub use report::{cheapest_within, compare_with_finest, convergence_order};
+use report::{markdown, write_csv};
 
 /// A study file.
 #[derive(Clone, Debug, Deserialize)]
@@ -62,9 +68,86 @@ pub struct Study {
     #[serde(default)]
     pub until_s: Option<f64>,
     /// The points of the sweep.
+    #[serde(default)]
     pub points: Vec<StudyPoint>,
+    /// Axes whose product adds points after `points`: every combination of their
+    /// values, the last axis varying fastest (`[Axis(path: "inflow.unit_discharge_m2_s",
+    /// values: [0.01, 0.012]), Axis(path: "tailgate.crest_height_m", values: [0.02,
+    /// 0.03])]`: four points). With two axes and `WeirScour`, the report draws the
+    /// destruction-limit chart.
+    #[serde(default)]
+    pub matrix: Vec<Axis>,
     /// The quantity of interest and its reference.
     pub quantity: Quantity,
+}
+
+/// One axis of a matrix: a scene parameter and its values.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Axis {
+    /// The dotted path of the parameter, as `--set` takes it.
+    pub path: String,
+    /// Its values.
+    pub values: Vec<f64>,
+    /// Name in labels and figures (default: the path's last component).
+    #[serde(default)]
+    pub label: Option<String>,
+}
+
+impl Axis {
+    /// The axis' name in labels and figures.
+    pub fn name(&self) -> &str {
+        self.label
+            .as_deref()
+            .unwrap_or_else(|| self.path.rsplit('.').next().unwrap_or(&self.path))
+    }
+}
+
+impl Study {
+    /// Every point: the listed ones, then the matrix' product, each with its
+    /// coordinates on the matrix' axes (empty for a listed point).
+    pub fn all_points(&self) -> Vec<(StudyPoint, Vec<f64>)> {
+        let mut points: Vec<(StudyPoint, Vec<f64>)> = self
+            .points
+            .iter()
+            .map(|p| (p.clone(), Vec::new()))
+            .collect();
+        if self.matrix.is_empty() {
+            return points;
+        }
+        let count: usize = self.matrix.iter().map(|a| a.values.len()).product();
+        for k in 0..count {
+            // Mixed radix, the last axis fastest.
+            let mut rest = k;
+            let mut coordinates = vec![0.0; self.matrix.len()];
+            for (a, axis) in self.matrix.iter().enumerate().rev() {
+                coordinates[a] = axis.values[rest % axis.values.len()];
+                rest /= axis.values.len();
+            }
+            let pairs: Vec<(String, String)> = self
+                .matrix
+                .iter()
+                .zip(&coordinates)
+                .map(|(axis, v)| (axis.name().to_owned(), format!("{}={v}", axis.path)))
+                .collect();
+            points.push((
+                StudyPoint {
+                    label: self
+                        .matrix
+                        .iter()
+                        .zip(&coordinates)
+                        .map(|(axis, v)| format!("{}={v}", axis.name()))
+                        .collect::<Vec<_>>()
+                        .join(" "),
+                    set: pairs.into_iter().map(|(_, set)| set).collect(),
+                    effects: Vec::new(),
+                    parameters: Default::default(),
+                },
+                coordinates,
+            ));
+        }
+        points
+    }
 }
 
 /// One point of a sweep.
@@ -117,12 +200,21 @@ pub enum Quantity {
         /// Start of the average (s).
         from_s: f64,
     },
-    /// Scour depth and length at the end against measurements.
+    /// Scour depth `z_d` and length `L` at the end, against measurements where given;
+    /// also reported: the tailwater depth (the mean over the last half second, where
+    /// the scene has a `tailgate`) and the largest scour depth at the apron's end
+    /// (`apron_scour_depth_m`).
     WeirScour {
         /// Measured `z_d` (m).
-        depth_m: f64,
+        #[serde(default)]
+        depth_m: Option<f64>,
         /// Measured `L` (m).
-        length_m: f64,
+        #[serde(default)]
+        length_m: Option<f64>,
+        /// The scour depth at the apron's end at which it is undermined (m): the
+        /// contour of the destruction-limit chart.
+        #[serde(default)]
+        undermining_depth_m: Option<f64>,
     },
 }
 
@@ -134,6 +226,7 @@ struct Planned {
     overrides: Vec<String>,
     source: SceneSource,
     spacing_m: f64,
+    coordinates: Vec<f64>,
 }
 
 /// The outcome of one point.
@@ -161,13 +254,19 @@ pub struct PointResult {
     pub peak_memory_bytes: Option<u64>,
     /// `completed`, `unstable`, `interrupted` or `failed`.
     pub status: String,
+    /// The point's coordinates on the matrix' axes (empty for a listed point).
+    pub coordinates: Vec<f64>,
+    /// Its directory (`point-NN`), relative to the study's.
+    pub directory: String,
 }
 
 /// Reads a study file; errors name the file, line and column.
 pub fn load(path: &Path) -> Result<Study> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    // `depth_m: 0.085` for an optional value, as well as `Some(0.085)`.
     ron::Options::default()
+        .with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME)
         .from_str::<Study>(&text)
         .map_err(|e| {
             anyhow::anyhow!(
@@ -182,7 +281,15 @@ pub fn load(path: &Path) -> Result<Study> {
 
 /// Resolves and checks every point: its scene builds, and it can measure the quantity.
 fn plan(study: &Study, study_path: &Path, registry: &Registry) -> Result<Vec<Planned>> {
-    if study.points.is_empty() {
+    if let Some(axis) = study.matrix.iter().find(|a| a.values.is_empty()) {
+        bail!(
+            "{}: the matrix axis `{}` has no values",
+            study_path.display(),
+            axis.path
+        );
+    }
+    let points = study.all_points();
+    if points.is_empty() {
         bail!("{}: the study has no points", study_path.display());
     }
     let scene_path = study_path
@@ -190,7 +297,7 @@ fn plan(study: &Study, study_path: &Path, registry: &Registry) -> Result<Vec<Pla
         .unwrap_or(Path::new("."))
         .join(&study.scene);
     let mut planned = Vec::new();
-    for (index, point) in study.points.iter().enumerate() {
+    for (index, (point, coordinates)) in points.into_iter().enumerate() {
         let context = || format!("{}: point `{}`", study_path.display(), point.label);
         let mut source = SceneSource::load(&scene_path).with_context(context)?;
         let overrides: Vec<String> = study.set.iter().chain(&point.set).cloned().collect();
@@ -216,179 +323,10 @@ fn plan(study: &Study, study_path: &Path, registry: &Registry) -> Result<Vec<Pla
                 .collect(),
             spacing_m: source.scene.numerics.particle_spacing_m,
             source,
+            coordinates,
         });
     }
     Ok(planned)
-}
-
-fn check_quantity(quantity: &Quantity, source: &SceneSource) -> Result<()> {
-    let scene = &source.scene;
-    let has_probe = |name: &str, kind: fn(&Probe) -> bool| {
-        scene.probes.iter().any(|p| p.name() == name && kind(p))
-    };
-    match quantity {
-        Quantity::DamBreakFront { probe, .. } => {
-            if !has_probe(probe, |p| matches!(p, Probe::SurgeFront { .. })) {
-                bail!("DamBreakFront needs a SurgeFront probe named `{probe}` in the scene");
-            }
-        }
-        Quantity::StillTankPressure { probe, .. } => {
-            if !has_probe(probe, |p| matches!(p, Probe::Pressure { .. })) {
-                bail!("StillTankPressure needs a Pressure probe named `{probe}` in the scene");
-            }
-            if scene.fluids.is_empty() {
-                bail!("StillTankPressure needs water in the scene");
-            }
-        }
-        Quantity::SettlingVelocity { probe, .. } => {
-            if !has_probe(probe, |p| matches!(p, Probe::GrainSlip { .. })) {
-                bail!("SettlingVelocity needs a GrainSlip probe named `{probe}` in the scene");
-            }
-        }
-        Quantity::Bedload { .. } => {
-            if !scene.effects.iter().any(|e| e == "uniform_flow_metrics")
-                || scene.materials.sand.is_none()
-            {
-                bail!("Bedload needs the effect `uniform_flow_metrics` and sand");
-            }
-        }
-        Quantity::WeirScour { .. } => {
-            if !scene.effects.iter().any(|e| e == "scour_metrics") {
-                bail!("WeirScour needs the effect `scour_metrics`");
-            }
-        }
-    }
-    Ok(())
-}
-
-/// The Koshizuka & Oka data, `(T, x/L)`, up to `T = 3`.
-pub fn koshizuka_oka() -> Vec<(f64, f64)> {
-    KOSHIZUKA_OKA_1996
-        .lines()
-        .filter(|l| l.starts_with(|c: char| c.is_ascii_digit()))
-        .filter_map(|l| l.split_once(','))
-        .filter_map(|(t, z)| Some((t.trim().parse().ok()?, z.trim().parse().ok()?)))
-        .filter(|&(t, _): &(f64, f64)| t <= 3.0)
-        .collect()
-}
-
-/// Wong & Parker's (2006) bedload law, `q* = 3.97 (θ − 0.0495)^1.5` (zero below the
-/// threshold).
-pub fn wong_parker(theta: f64) -> f64 {
-    3.97 * (theta - 0.0495).max(0.0).powf(1.5)
-}
-
-/// Schiller–Naumann terminal velocity (m/s) of a grain of diameter `d` (m) and
-/// specific gravity in water `r`, in water of viscosity `nu` (m²/s), under `g`
-/// (m/s²): `(4/3) R g d = C_D(Re) v²`, solved by bisection.
-pub fn terminal_velocity(d: f64, r: f64, nu: f64, g: f64) -> f64 {
-    let cd = |re: f64| scour_systems::coupling::schiller_naumann_drag::drag_coefficient(re);
-    let excess = |v: f64| 4.0 / 3.0 * r * g * d - cd(v * d / nu) * v * v;
-    let (mut lo, mut hi) = (1e-9, 100.0);
-    for _ in 0..200 {
-        let mid = 0.5 * (lo + hi);
-        if excess(mid) > 0.0 {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    0.5 * (lo + hi)
-}
-
-/// The quantity of interest of a completed run, as the values that are compared
-/// (the front `x/L` at each data time; a mean pressure or slip velocity; `z_d` and
-/// `L`), and the reference's values for them.
-pub fn measure(
-    quantity: &Quantity,
-    source: &SceneSource,
-    metrics: &crate::series::TimeSeries,
-) -> Result<(Vec<f64>, Vec<f64>)> {
-    let scene = &source.scene;
-    let g = scene.gravity_m_s2.1.abs();
-    let mean_after = |probe: &str, from_s: f64| {
-        metrics
-            .mean_between(probe, from_s, f64::INFINITY)
-            .with_context(|| format!("no rows after {from_s} s"))
-    };
-    let last = |name: &str| -> Result<f64> {
-        metrics
-            .column(name)
-            .last()
-            .copied()
-            .with_context(|| format!("no rows of `{name}`"))
-    };
-    Ok(match quantity {
-        Quantity::DamBreakFront {
-            probe,
-            column_width_m,
-        } => {
-            let scale = (2.0 * g / column_width_m).sqrt();
-            let mut measured = Vec::new();
-            let mut data = Vec::new();
-            for (t, z) in koshizuka_oka() {
-                let front = metrics.at_time(probe, t / scale).with_context(|| {
-                    format!("the run ends before T = {t} (t = {:.4} s)", t / scale)
-                })?;
-                measured.push(front / column_width_m);
-                data.push(z);
-            }
-            (measured, data)
-        }
-        Quantity::StillTankPressure { probe, from_s } => {
-            let at = scene
-                .probes
-                .iter()
-                .find_map(|p| match p {
-                    Probe::Pressure { name, at } if name == probe => Some(*at),
-                    _ => None,
-                })
-                .context("checked")?;
-            let surface = scene
-                .fluids
-                .iter()
-                .flat_map(|f| f.polygon.iter().map(|p| p.1))
-                .fold(f64::NEG_INFINITY, f64::max);
-            let exact = scene.materials.water.density_kg_m3 * g * (surface - at.1);
-            (vec![mean_after(probe, *from_s)?], vec![exact])
-        }
-        Quantity::SettlingVelocity { probe, from_s } => {
-            let sand = scene.materials.sand.as_ref().context("no sand")?;
-            let exact = terminal_velocity(
-                sand.diameter_m,
-                sand.specific_gravity_in_water.unwrap_or(1.65),
-                scene.materials.water.kinematic_viscosity_m2_s,
-                g,
-            );
-            (vec![mean_after(probe, *from_s)?], vec![exact])
-        }
-        Quantity::Bedload { from_s } => {
-            let theta = mean_after("shields_number", *from_s)?;
-            (
-                vec![theta, mean_after("bedload_number", *from_s)?],
-                vec![theta, wong_parker(theta)],
-            )
-        }
-        Quantity::WeirScour { depth_m, length_m } => (
-            vec![last("scour_depth_m")?, last("scour_length_m")?],
-            vec![*depth_m, *length_m],
-        ),
-    })
-}
-
-/// The largest relative gap between `values` and `reference`, value by value.
-pub fn relative_gap(values: &[f64], reference: &[f64]) -> f64 {
-    values
-        .iter()
-        .zip(reference)
-        .map(|(v, r)| ((v - r) / r).abs())
-        .fold(0.0, |worst, gap| {
-            if gap.is_nan() {
-                f64::NAN
-            } else {
-                worst.max(gap)
-            }
-        })
 }
 
 /// Options of a study run.
@@ -407,14 +345,29 @@ pub struct StudyOptions {
     /// Run nothing: rewrite the tables and figures from the points' outputs already
     /// in the directory (after a change to the report, or to add a point).
     pub report_only: bool,
+    /// Where the points run.
+    pub executor: Executor,
+    /// With Slurm: return once the array is submitted (collect later with
+    /// `report_only`).
+    pub no_wait: bool,
 }
 
-/// Runs the study in `study_path`: checks every point, runs them, writes the outputs.
+/// Where a study's points run.
+#[derive(Clone, Debug)]
+pub enum Executor {
+    /// As `scour run` processes on this machine, `jobs` at a time.
+    Local,
+    /// As one Slurm job array ([`slurm`]).
+    Slurm(slurm::SlurmOptions),
+}
+
+/// Runs the study in `study_path`: checks every point, runs them, writes the outputs;
+/// `None` when the points were submitted to Slurm without waiting for them.
 pub fn run_study(
     study_path: &Path,
     registry: &Registry,
     options: &StudyOptions,
-) -> Result<Vec<PointResult>> {
+) -> Result<Option<Vec<PointResult>>> {
     let study = load(study_path)?;
     let mut planned = plan(&study, study_path, registry)?;
     if let Some(only) = &options.only {
@@ -441,10 +394,54 @@ pub fn run_study(
             .context("cannot write a point's scene")?;
         std::fs::write(dir.join("scene.ron"), text)?;
     }
-    let statuses = if options.report_only {
-        vec!["not run".to_owned(); dirs.len()]
-    } else {
-        run_processes(&dirs, options)?
+    let statuses = match (&options.executor, options.report_only) {
+        (Executor::Slurm(slurm_options), false) => {
+            // Only the points without a completed summary go (again) to the queue.
+            let missing: Vec<usize> = planned
+                .iter()
+                .map(|p| p.index)
+                .filter(|&k| !slurm::completed(&options.out_dir, k))
+                .collect();
+            if missing.is_empty() {
+                eprintln!("study: every point has a completed summary; nothing to submit");
+                slurm_statuses(&planned, options, None)
+            } else {
+                let submission = slurm::submit(
+                    &study.name,
+                    &options.out_dir,
+                    &options.executable,
+                    &missing,
+                    slurm_options,
+                )?;
+                eprintln!(
+                    "study: submitted {} points as Slurm job array {} (script {})",
+                    missing.len(),
+                    submission.job_id,
+                    options.out_dir.join("slurm").join("array.sh").display()
+                );
+                if options.no_wait {
+                    eprintln!(
+                        "study: not waiting; when `squeue -j {}` is empty, collect with `scour study {} --out {} --report-only`",
+                        submission.job_id,
+                        study_path.display(),
+                        options.out_dir.display()
+                    );
+                    return Ok(None);
+                }
+                let ends = slurm::wait(&submission, &options.out_dir, slurm_options)?;
+                slurm_statuses(&planned, options, Some((&submission, &ends)))
+            }
+        }
+        (_, true) => match slurm::recorded(&options.out_dir) {
+            // Collecting a submitted array: the scheduler says what became of the
+            // points that have no result.
+            Some(submission) => {
+                let ends = slurm::final_states(&submission.job_id);
+                slurm_statuses(&planned, options, Some((&submission, &ends)))
+            }
+            None => vec!["not run".to_owned(); dirs.len()],
+        },
+        (Executor::Local, false) => local::run_processes(&dirs, options)?,
     };
     let mut results = Vec::new();
     for ((point, dir), status) in planned.iter().zip(&dirs).zip(statuses) {
@@ -452,10 +449,16 @@ pub fn run_study(
             .ok()
             .and_then(|t| serde_json::from_str(&t).ok());
         let field = |name: &str| summary.as_ref().and_then(|s| s[name].as_f64());
-        let status = summary
+        // A run that did not complete says how (`unstable`, …) in its summary; what
+        // the executor saw of it (exit status, Slurm state and log) goes beside.
+        let status = match summary
             .as_ref()
             .and_then(|s| s["status"].as_str().map(str::to_owned))
-            .unwrap_or_else(|| format!("failed ({status})"));
+        {
+            Some(completed) if completed == "completed" => completed,
+            Some(other) => format!("{other} ({status})"),
+            None => format!("failed ({status})"),
+        };
         let values = if status == "completed" {
             let metrics = crate::series::TimeSeries::read_csv(&dir.join("metrics.csv"))?;
             let (values, reference) = measure(&study.quantity, &point.source, &metrics)
@@ -478,6 +481,8 @@ pub fn run_study(
                 * field("steps").unwrap_or(f64::NAN),
             peak_memory_bytes: field("peak_memory_bytes").map(|b| b as u64),
             status,
+            coordinates: point.coordinates.clone(),
+            directory: format!("point-{:02}", point.index),
         });
     }
     compare_with_finest(&mut results);
@@ -485,209 +490,40 @@ pub fn run_study(
     let markdown = markdown(&study, &results);
     std::fs::write(options.out_dir.join("study.md"), &markdown)?;
     plots::plot(&options.out_dir, &study.name, &results)?;
-    Ok(results)
+    destruction_limit::draw(&options.out_dir, &study, &results)?;
+    Ok(Some(results))
 }
 
-/// Runs `scour run DIR/scene.ron --out DIR` for every directory, `jobs` at a time;
-/// returns each exit status as text.
-fn run_processes(dirs: &[PathBuf], options: &StudyOptions) -> Result<Vec<String>> {
-    let mut statuses = vec![String::new(); dirs.len()];
-    let mut running: Vec<(usize, Child)> = Vec::new();
-    let mut next = 0;
-    let started = Instant::now();
-    while next < dirs.len() || !running.is_empty() {
-        while running.len() < options.jobs.max(1) && next < dirs.len() {
-            let dir = &dirs[next];
-            let log = std::fs::File::create(dir.join("run.log"))?;
-            let child = Command::new(&options.executable)
-                .arg("run")
-                .arg(dir.join("scene.ron"))
-                .arg("--out")
-                .arg(dir)
-                .args(["--quiet", "--threads", &options.threads.to_string()])
-                .stdout(log.try_clone()?)
-                .stderr(log)
-                .spawn()
-                .with_context(|| format!("cannot start {}", options.executable.display()))?;
-            eprintln!("study: point {next} started ({})", dir.display());
-            running.push((next, child));
-            next += 1;
-        }
-        std::thread::sleep(Duration::from_millis(20));
-        let mut k = 0;
-        while k < running.len() {
-            if let Some(status) = running[k].1.try_wait()? {
-                let (index, _) = running.swap_remove(k);
-                statuses[index] = status.to_string();
-                eprintln!(
-                    "study: point {index} done ({status}), {:.0} s since the start",
-                    started.elapsed().as_secs_f64()
-                );
-            } else {
-                k += 1;
-            }
-        }
-    }
-    Ok(statuses)
-}
-
-/// Sets every point's gap to the completed point of finest spacing (when the
-/// spacings differ).
-pub fn compare_with_finest(results: &mut [PointResult]) {
-    let finest = results
+/// What the scheduler says of each planned point: its task's final state and log, or
+/// that it was not in the array.
+fn slurm_statuses(
+    planned: &[Planned],
+    options: &StudyOptions,
+    array: Option<(
+        &slurm::Submission,
+        &std::collections::BTreeMap<usize, slurm::TaskEnd>,
+    )>,
+) -> Vec<String> {
+    planned
         .iter()
-        .filter(|r| !r.values.is_empty())
-        .min_by(|a, b| a.spacing_m.total_cmp(&b.spacing_m))
-        .map(|r| (r.spacing_m, r.values.clone()));
-    let Some((spacing, values)) = finest else {
-        return;
-    };
-    for r in results.iter_mut().filter(|r| !r.values.is_empty()) {
-        if r.spacing_m > spacing {
-            r.error_to_finest = relative_gap(&r.values, &values);
-        }
-    }
-}
-
-/// Observed order of convergence: the least-squares slope of `ln error` against
-/// `ln spacing` over the completed points (`error` picks the error: against the
-/// reference, or to the finest point), with the constant of `error = C h^order`;
-/// `None` with fewer than two spacings.
-pub fn convergence_order(
-    results: &[PointResult],
-    error: fn(&PointResult) -> f64,
-) -> Option<(f64, f64)> {
-    let points: Vec<(f64, f64)> = results
-        .iter()
-        .map(|r| (r.spacing_m, error(r)))
-        .filter(|&(_, e)| e.is_finite() && e > 0.0)
-        .map(|(h, e)| (h.ln(), e.ln()))
-        .collect();
-    let n = points.len() as f64;
-    let mean_x = points.iter().map(|p| p.0).sum::<f64>() / n;
-    let mean_y = points.iter().map(|p| p.1).sum::<f64>() / n;
-    let sxx: f64 = points.iter().map(|p| (p.0 - mean_x).powi(2)).sum();
-    if points.len() < 2 || sxx < 1e-12 {
-        return None;
-    }
-    let sxy: f64 = points.iter().map(|p| (p.0 - mean_x) * (p.1 - mean_y)).sum();
-    let order = sxy / sxx;
-    // ln error = ln C + order ln spacing.
-    Some((order, (mean_y - order * mean_x).exp()))
-}
-
-/// The cheapest completed point (by wall time) whose error is at most `tolerance`.
-pub fn cheapest_within(results: &[PointResult], tolerance: f64) -> Option<&PointResult> {
-    results
-        .iter()
-        .filter(|r| r.error <= tolerance)
-        .min_by(|a, b| a.wall_time_s.total_cmp(&b.wall_time_s))
-}
-
-fn write_csv(path: &Path, results: &[PointResult]) -> Result<()> {
-    let mut out = std::io::BufWriter::new(std::fs::File::create(path)?);
-    writeln!(
-        out,
-        "label,settings,spacing_m,error,error_to_finest,wall_time_s,particle_steps,particle_steps_per_s,peak_memory_bytes,status"
-    )?;
-    for r in results {
-        writeln!(
-            out,
-            "{},\"{}\",{},{},{},{},{},{},{},{}",
-            r.label,
-            r.settings,
-            r.spacing_m,
-            r.error,
-            r.error_to_finest,
-            r.wall_time_s,
-            r.particle_steps,
-            r.particle_steps / r.wall_time_s,
-            r.peak_memory_bytes.map_or(String::new(), |b| b.to_string()),
-            r.status
-        )?;
-    }
-    Ok(())
-}
-
-fn markdown(study: &Study, results: &[PointResult]) -> String {
-    let mut md = format!("### {}\n\n{}\n\n", study.name, study.description);
-    md += "| point | settings | spacing (mm) | measured | error | to the finest | wall time (s) | particle-steps | M particle-steps/s | peak memory (MB) | status |\n";
-    md += "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|\n";
-    let percent = |e: f64| {
-        if e.is_nan() {
-            "–".to_owned()
-        } else {
-            format!("{:.1} %", e * 100.0)
-        }
-    };
-    // The compared values, where there are one or two (a probe's mean, z_d and L); a
-    // front history is in the figures.
-    let measured = |values: &[f64]| {
-        if values.is_empty() || values.len() > 2 {
-            return "–".to_owned();
-        }
-        let text: Vec<String> = values
-            .iter()
-            .map(|v| {
-                if v.abs() >= 100.0 {
-                    format!("{v:.1}")
-                } else {
-                    format!("{v:.4}")
+        .map(|p| match array {
+            Some((submission, ends)) if submission.points.contains(&p.index) => {
+                let log = slurm::log_path(&options.out_dir, &submission.job_id, p.index);
+                match ends.get(&p.index) {
+                    Some(end) => format!(
+                        "Slurm {} exit {}, log {}",
+                        end.state,
+                        end.exit_code,
+                        log.display()
+                    ),
+                    None => format!(
+                        "Slurm job {} no longer known to the scheduler, log {}",
+                        submission.job_id,
+                        log.display()
+                    ),
                 }
-            })
-            .collect();
-        text.join(", ")
-    };
-    for r in results {
-        let settings = if r.settings.is_empty() {
-            "(the scene as written)".to_owned()
-        } else {
-            format!("`{}`", r.settings)
-        };
-        md += &format!(
-            "| {} | {} | {:.2} | {} | {} | {} | {:.1} | {:.3e} | {:.2} | {} | {} |\n",
-            r.label,
-            settings,
-            r.spacing_m * 1e3,
-            measured(&r.values),
-            percent(r.error),
-            percent(r.error_to_finest),
-            r.wall_time_s,
-            r.particle_steps,
-            r.particle_steps / r.wall_time_s / 1e6,
-            r.peak_memory_bytes
-                .map_or("–".into(), |b| format!("{:.0}", b as f64 / 1e6)),
-            r.status
-        );
-    }
-    md += "\n";
-    for (against, error) in [
-        ("the reference", (|r| r.error) as fn(&PointResult) -> f64),
-        ("the finest point (self-convergence)", |r| r.error_to_finest),
-    ] {
-        md += &match convergence_order(results, error) {
-            Some((order, _)) => {
-                format!("Observed order of convergence against {against}: {order:.2}.\n")
             }
-            None => format!(
-                "Observed order of convergence against {against}: – (fewer than two spacings).\n"
-            ),
-        };
-    }
-    for tolerance in [0.05, 0.02] {
-        md += &match cheapest_within(results, tolerance) {
-            Some(r) => format!(
-                "Cheapest within {:.0} %: {} ({:.1} %, {:.1} s).\n",
-                tolerance * 100.0,
-                r.label,
-                r.error * 100.0,
-                r.wall_time_s
-            ),
-            None => format!(
-                "Cheapest within {:.0} %: none of these points.\n",
-                tolerance * 100.0
-            ),
-        };
-    }
-    md
+            _ => "not in the Slurm array".to_owned(),
+        })
+        .collect()
 }
