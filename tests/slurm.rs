@@ -33,8 +33,9 @@ fn cluster() -> Option<String> {
         Path::new(&conf).exists().then_some(conf)
     });
     let answers = conf.as_ref().is_some_and(|conf| {
-        Command::new("sinfo")
-            .args(["-h", "-o", "%T"])
+        // A controller that does not answer makes sinfo retry for a minute.
+        Command::new("timeout")
+            .args(["10", "sinfo", "-h", "-o", "%T"])
             .env("SLURM_CONF", conf)
             .output()
             .is_ok_and(|o| o.status.success() && !o.stdout.is_empty())
