@@ -12,68 +12,15 @@
 use scour_systems::real::{Real, Vector};
 
 use crate::error::SceneError;
-use crate::scene::{Scene, SceneSource, Tailgate, Wall, vector};
+use crate::scene::gate::{floor_at, thickness};
+use crate::scene::{Scene, SceneSource, Tailgate, vector};
+use scour_systems::geometry::crossings;
 
 /// The name of the effect.
 pub const EFFECT: &str = "tailgate";
 
-/// The name of the gate's wall in messages and recordings.
-pub const WALL_NAME: &str = "tailgate";
-
 /// Half-width of the tailwater probe's strip, in particle spacings.
 pub const PROBE_HALF_WIDTH: Real = 2.0;
-
-/// The heights (m) at which `polyline` crosses the vertical line at `x`, ascending (a
-/// vertical segment on the line is no crossing).
-pub fn crossings(polyline: &[Vector], x: Real) -> Vec<Real> {
-    let mut heights: Vec<Real> = polyline
-        .windows(2)
-        .filter_map(|s| {
-            let (a, b) = (s[0], s[1]);
-            let (lo, hi) = (a.x.min(b.x), a.x.max(b.x));
-            (lo <= x && x < hi).then(|| a.y + (b.y - a.y) * (x - a.x) / (b.x - a.x))
-        })
-        .collect();
-    heights.sort_by(Real::total_cmp);
-    heights
-}
-
-/// The floor at `x` (m): the highest crossing of the scene's own walls there.
-pub fn floor_at(walls: &[Wall], x: Real) -> Option<Real> {
-    walls
-        .iter()
-        .flat_map(|w| {
-            let line: Vec<Vector> = w.points.iter().map(|&p| vector(p)).collect();
-            crossings(&line, x)
-        })
-        .max_by(Real::total_cmp)
-}
-
-/// The gate's thickness (m): its wall and dummy layers, so that no lattice point
-/// inside it is more than that deep behind a face.
-pub fn thickness(scene: &Scene) -> Real {
-    let n = &scene.numerics;
-    (n.wall_layers + n.dummy_layers) as Real * n.particle_spacing_m
-}
-
-/// The gate as a wall polyline (solid on its right): up the upstream face, along the
-/// crest, down the downstream face. `None` without a gate, or without a floor under
-/// it (refused by [`validate`]).
-pub fn gate_wall(scene: &Scene) -> Option<Wall> {
-    let gate = scene.tailgate.as_ref()?;
-    let floor = floor_at(&scene.walls, gate.x_m)?;
-    let crest = floor + gate.crest_height_m;
-    let back = gate.x_m + thickness(scene);
-    Some(Wall {
-        name: WALL_NAME.into(),
-        points: vec![
-            (gate.x_m, floor),
-            (gate.x_m, crest),
-            (back, crest),
-            (back, floor_at(&scene.walls, back).unwrap_or(floor)),
-        ],
-    })
-}
 
 /// The downstream end of the sand (m): the largest abscissa of a sand bed's polygon
 /// or a grain's centre; `None` without sand.
@@ -279,8 +226,6 @@ pub fn validate(source: &SceneSource) -> Result<(), SceneError> {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
-
     #[test]
     fn the_critical_depth_has_a_froude_number_of_one() {
         let (q, g) = (0.012, 9.81);
@@ -289,22 +234,5 @@ mod tests {
         assert!((h - 0.024_49).abs() < 1e-5, "{h}");
         let froude = q / (g * h * h * h).sqrt();
         assert!((froude - 1.0).abs() < 1e-12, "{froude}");
-    }
-
-    #[test]
-    fn the_floor_is_the_highest_wall_line_at_x() {
-        let walls = vec![
-            Wall {
-                name: "floor".into(),
-                points: vec![(0.0, 0.0), (1.0, -0.1)],
-            },
-            Wall {
-                name: "ceiling".into(),
-                points: vec![(1.0, 0.5), (0.0, 0.5)],
-            },
-        ];
-        assert_eq!(floor_at(&walls[..1], 0.5), Some(-0.05));
-        assert_eq!(floor_at(&walls, 0.5), Some(0.5));
-        assert_eq!(floor_at(&walls, 1.5), None);
     }
 }

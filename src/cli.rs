@@ -489,7 +489,7 @@ fn print_check(simulation: &Simulation, registry: &Registry) {
             inflow.velocity
         );
     }
-    if let (Some(gate), Some(wall)) = (&scene.tailgate, crate::channel_ends::gate_wall(scene)) {
+    if let (Some(gate), Some(wall)) = (&scene.tailgate, crate::scene::gate::gate_wall(scene)) {
         println!(
             "tail gate: x = {} to {:.4} m, crest {} m above the floor at y = {:.4} m (crest at y = {:.4} m); tailwater probe at x = {:.4} m",
             gate.x_m,

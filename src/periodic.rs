@@ -12,9 +12,9 @@
 //! `inflow`, no `outflow`. A random packing is placed in one period with its overlaps
 //! tested at the nearest image, so that it too joins at the seam.
 
+use scour_systems::geometry::crossings;
 use scour_systems::real::{Real, Vector};
 
-use crate::channel_ends::crossings;
 use crate::error::SceneError;
 use crate::scene::{SceneSource, vector};
 

@@ -85,10 +85,10 @@ pub struct Scene {
 
 impl Scene {
     /// The walls that the engine lays: the scene's own, then the tail gate's block
-    /// ([`crate::channel_ends::gate_wall`]).
+    /// ([`gate::gate_wall`]).
     pub fn all_walls(&self) -> Vec<Wall> {
         let mut walls = self.walls.clone();
-        walls.extend(crate::channel_ends::gate_wall(self));
+        walls.extend(gate::gate_wall(self));
         walls
     }
 
@@ -640,6 +640,7 @@ impl Probe {
     }
 }
 
+pub mod gate;
 mod source;
 
 pub use source::{SceneSource, locate_field};

@@ -336,6 +336,21 @@ pub fn least_squares_line(points: &[Vector]) -> (Real, Real) {
     (mean.y - slope * mean.x, slope)
 }
 
+/// The heights (m) at which `polyline` crosses the vertical line at `x`, ascending (a
+/// vertical segment on the line is no crossing).
+pub fn crossings(polyline: &[Vector], x: Real) -> Vec<Real> {
+    let mut heights: Vec<Real> = polyline
+        .windows(2)
+        .filter_map(|s| {
+            let (a, b) = (s[0], s[1]);
+            let (lo, hi) = (a.x.min(b.x), a.x.max(b.x));
+            (lo <= x && x < hi).then(|| a.y + (b.y - a.y) * (x - a.x) / (b.x - a.x))
+        })
+        .collect();
+    heights.sort_by(Real::total_cmp);
+    heights
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
