@@ -90,20 +90,27 @@ pub fn contour_segments(values: &[Vec<f64>], level: f64) -> Vec<[(f64, f64); 2]>
             match points[..] {
                 [p, q] => segments.push([p, q]),
                 [p, q, r, s] => {
-                    // A saddle: the mean decides which corners join.
+                    // A saddle (corners 0 and 2 on one side, 1 and 3 on the other):
+                    // the mean decides which pair joins through the centre; the
+                    // other two corners are cut off, each by the segment between
+                    // the crossings on its own two edges.
                     let centre_above = v.iter().sum::<f64>() / 4.0 >= level;
                     if centre_above == (v[0] >= level) {
-                        segments.push([p, s]);
-                        segments.push([q, r]);
-                    } else {
+                        // 0 and 2 join: cut off corner 1 (edges 0–1, 1–2) and 3.
                         segments.push([p, q]);
                         segments.push([r, s]);
+                    } else {
+                        // 1 and 3 join: cut off corner 0 (edges 3–0, 0–1) and 2.
+                        segments.push([s, p]);
+                        segments.push([q, r]);
                     }
                 }
                 _ => {}
             }
         }
     }
+    // A corner exactly at the level gives a segment of no length.
+    segments.retain(|[p, q]| p != q);
     segments
 }
 
@@ -206,7 +213,7 @@ where
     let caption = format!(
         "{name}: scour depth z_d (cm){}",
         grid.undermining.map_or(String::new(), |l| format!(
-            "; red: apron-end scour = {:.1} cm",
+            "; red: apron-end scour {:.1} cm (framed: reached)",
             l * 100.0
         ))
     );
@@ -276,6 +283,21 @@ where
         }
     }
     if let Some(level) = grid.undermining {
+        // The undermined points framed, since on a coarse matrix the contour can
+        // shrink to a mark at a point that only just reaches the level.
+        for j in 0..ny {
+            for i in 0..nx {
+                if grid.apron[j][i] >= level {
+                    let (x, y) = (i as f64, j as f64);
+                    chart
+                        .draw_series(std::iter::once(Rectangle::new(
+                            [(x - 0.46, y - 0.46), (x + 0.46, y + 0.46)],
+                            RED.stroke_width(2),
+                        )))
+                        .map_err(fail)?;
+                }
+            }
+        }
         for [p, q] in contour_segments(&grid.apron, level) {
             chart
                 .draw_series(std::iter::once(PathElement::new(
@@ -312,6 +334,17 @@ mod tests {
             .map(|[p, q]| ((q.0 - p.0).powi(2) + (q.1 - p.1).powi(2)).sqrt())
             .sum();
         assert!((length - 2.5 * 2f64.sqrt()).abs() < 1e-12, "{length}");
+        // A saddle whose centre lies below the level: the corners above it are cut
+        // off, (0, 0) by the segment from (0.4, 0) to (0, 0.4).
+        let saddle = vec![vec![1.0, 0.0], vec![0.0, 1.0]];
+        let cut = contour_segments(&saddle, 0.6);
+        assert_eq!(cut.len(), 2, "{cut:?}");
+        let near = |a: (f64, f64), b: (f64, f64)| (a.0 - b.0).abs() + (a.1 - b.1).abs() < 1e-12;
+        assert!(
+            cut.iter()
+                .any(|[p, q]| near(*p, (0.0, 0.4)) && near(*q, (0.4, 0.0))),
+            "{cut:?}"
+        );
         // Nothing crosses a level outside the field's range, or a square with a NaN.
         assert!(contour_segments(&values, 10.0).is_empty());
         let mut holed = values.clone();
