@@ -88,7 +88,8 @@ fn job_id(dir: &Path) -> String {
     job["job_id"].as_str().unwrap().to_owned()
 }
 
-/// The array's tasks as `scontrol show job` lists them: (task id, state).
+/// The array's tasks as `scontrol show job` lists them: (task id, state); the tasks
+/// that never ran share one record (`ArrayTaskId=0-3`).
 fn tasks(conf: &str, job: &str) -> Vec<(usize, String)> {
     let output = Command::new("scontrol")
         .args(["show", "job", "-o", job])
@@ -99,14 +100,17 @@ fn tasks(conf: &str, job: &str) -> Vec<(usize, String)> {
     let mut tasks: Vec<(usize, String)> = text
         .lines()
         .filter(|l| l.contains(&format!("ArrayJobId={job} ")))
-        .map(|l| {
+        .flat_map(|l| {
             let field = |name: &str| {
                 l.split_whitespace()
                     .find_map(|w| w.strip_prefix(&format!("{name}=")))
                     .unwrap()
                     .to_owned()
             };
-            (field("ArrayTaskId").parse().unwrap(), field("JobState"))
+            let state = field("JobState");
+            scour::study::slurm::task_ids(&field("ArrayTaskId"))
+                .into_iter()
+                .map(move |task| (task, state.clone()))
         })
         .collect();
     tasks.sort();
@@ -251,16 +255,19 @@ fn an_unstable_point_is_reported_with_its_state_and_log_and_a_rerun_resubmits_it
     )
     .unwrap();
     let out = dir.join("out");
-    let output = study(
-        &conf,
-        &[
-            path.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--executor",
-            "slurm",
-        ],
-    );
+    let run = || {
+        study(
+            &conf,
+            &[
+                path.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+                "--executor",
+                "slurm",
+            ],
+        )
+    };
+    let output = run();
     let log = stderr(&output);
     assert!(output.status.success(), "{log}");
     let job = job_id(&out);
@@ -286,16 +293,7 @@ fn an_unstable_point_is_reported_with_its_state_and_log_and_a_rerun_resubmits_it
     assert_eq!(statuses[2], "completed");
 
     // The rerun sends only the point without a completed summary.
-    let output = study(
-        &conf,
-        &[
-            path.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--executor",
-            "slurm",
-        ],
-    );
+    let output = run();
     let log = stderr(&output);
     assert!(
         log.contains("submitted 1 points as Slurm job array"),

@@ -168,6 +168,20 @@ pub fn recorded(out_dir: &Path) -> Option<Submission> {
     serde_json::from_str(&text).ok()
 }
 
+/// The states of a job that has ended.
+const FINISHED: [&str; 10] = [
+    "COMPLETED",
+    "FAILED",
+    "CANCELLED",
+    "TIMEOUT",
+    "OUT_OF_MEMORY",
+    "NODE_FAIL",
+    "PREEMPTED",
+    "BOOT_FAIL",
+    "DEADLINE",
+    "REVOKED",
+];
+
 /// Tasks of the array still in the queue: task id → state (`PENDING`, `RUNNING`, …).
 /// A pending array shows as one line `ID_[0,2-5]`; `-r` lists its tasks one by one.
 fn queued(job_id: &str) -> Result<BTreeMap<usize, String>> {
@@ -189,6 +203,8 @@ fn queued(job_id: &str) -> Result<BTreeMap<usize, String>> {
         if let (Some(id), Some(state)) = (words.next(), words.next())
             && let Some((_, task)) = id.split_once('_')
             && let Ok(task) = task.parse()
+            // Some versions list the finished tasks of a job named with -j too.
+            && !FINISHED.contains(&state)
         {
             tasks.insert(task, state.to_owned());
         }
@@ -243,21 +259,38 @@ pub fn final_states(job_id: &str) -> BTreeMap<usize, TaskEnd> {
                     .find_map(|w| w.strip_prefix(name)?.strip_prefix('='))
                     .map(str::to_owned)
             };
-            if let (Some(task), Some(state)) = (
-                field("ArrayTaskId").and_then(|t| t.parse().ok()),
-                field("JobState"),
-            ) {
-                ends.insert(
-                    task,
-                    TaskEnd {
-                        state,
-                        exit_code: field("ExitCode").unwrap_or_default(),
-                    },
-                );
+            // One record per task once it has run; the tasks that never left the
+            // queue share one record (`ArrayTaskId=2-5`).
+            if let (Some(ids), Some(state)) = (field("ArrayTaskId"), field("JobState")) {
+                for task in task_ids(&ids) {
+                    ends.insert(
+                        task,
+                        TaskEnd {
+                            state: state.clone(),
+                            exit_code: field("ExitCode").unwrap_or_default(),
+                        },
+                    );
+                }
             }
         }
     }
     ends
+}
+
+/// The task ids of an array specification as Slurm prints it: `3`, `0,2,5`, `2-5`,
+/// `[0-3,7]`, with an optional `%limit` of tasks at once.
+pub fn task_ids(spec: &str) -> Vec<usize> {
+    let spec = spec.trim_matches(|c| c == '[' || c == ']');
+    let spec = spec.split('%').next().unwrap_or("");
+    spec.split(',')
+        .flat_map(|part| match part.split_once('-') {
+            Some((a, b)) => match (a.parse::<usize>(), b.parse::<usize>()) {
+                (Ok(a), Ok(b)) => (a..=b).collect(),
+                _ => Vec::new(),
+            },
+            None => part.parse().into_iter().collect(),
+        })
+        .collect()
 }
 
 /// Whether point `index` has a summary whose status is `completed`.
@@ -363,6 +396,9 @@ mod tests {
                 "`{line}` missing:\n{script}"
             );
         }
+        assert_eq!(task_ids("3"), [3]);
+        assert_eq!(task_ids("0,2,5"), [0, 2, 5]);
+        assert_eq!(task_ids("[2-4,7]%2"), [2, 3, 4, 7]);
         assert_eq!(
             log_path(Path::new("/r"), "17", 3),
             PathBuf::from("/r/point-03/slurm-17_03.log")
