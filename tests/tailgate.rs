@@ -14,7 +14,7 @@ mod common;
 
 use std::process::Command;
 
-use common::{repo_path, scene, scratch_dir, simulate, with_threads};
+use common::{assert_water_balance, repo_path, scene, scratch_dir, simulate, with_threads};
 
 /// The head `H` (m) over a sharp crest `P` (m) high that passes `q` (m²/s):
 /// `q = (2/3) Cd √(2g) H^{3/2}` with Rehbock's `Cd = 0.611 + 0.08 H/P`.
@@ -37,18 +37,8 @@ fn a_higher_crest_holds_a_deeper_tailwater_at_the_weir_head_and_the_water_balanc
             .apply_overrides(&[format!("tailgate.crest_height_m={crest}")])
             .unwrap();
         let (_, series) = with_threads(2, || simulate(source, 4.0));
-        let fluid = series.column("n_fluid");
-        let (emitted, removed) = (
-            series.column("n_inflow_total"),
-            series.column("n_outflow_total"),
-        );
-        for k in 0..fluid.len() {
-            assert_eq!(
-                emitted[k],
-                removed[k] + fluid[k] - fluid[0],
-                "crest {crest} m: water balance broken at row {k}"
-            );
-        }
+        assert_water_balance(&series, &format!("crest {crest} m"));
+        let removed = series.column("n_outflow_total");
         assert!(
             *removed.last().unwrap() > 200.0,
             "crest {crest} m: the water passes the gate"
@@ -290,5 +280,8 @@ fn the_pool_fills_the_channel_behind_the_gate_to_its_crest() {
         .filter(|p| p.phase == Phase::Fluid && p.position.x > 0.5)
         .map(|p| p.position.y)
         .fold(f64::NEG_INFINITY, f64::max);
-    assert!(top < crest && top > crest - l0, "pool surface {top} at crest {crest}");
+    assert!(
+        top < crest && top > crest - l0,
+        "pool surface {top} at crest {crest}"
+    );
 }

@@ -12,23 +12,15 @@ mod common;
 
 use std::process::Command;
 
-use common::{repo_path, run_outputs, scene, scratch_dir, simulate, with_threads};
+use common::{
+    assert_water_balance, repo_path, run_outputs, scene, scratch_dir, simulate, with_threads,
+};
 
 #[test]
 fn weir_case1_balances_the_water_exactly_and_the_jet_erodes_the_bed() {
     let (_, series) = with_threads(2, || simulate(scene("scenes/weir_case1.ron"), 0.6));
-    let fluid = series.column("n_fluid");
-    let (emitted, removed) = (
-        series.column("n_inflow_total"),
-        series.column("n_outflow_total"),
-    );
-    for k in 0..fluid.len() {
-        assert_eq!(
-            emitted[k],
-            removed[k] + fluid[k] - fluid[0],
-            "water balance broken at row {k}"
-        );
-    }
+    assert_water_balance(&series, "weir Case 1");
+    let emitted = series.column("n_inflow_total");
     assert!(*emitted.last().unwrap() > 200.0, "the inflow emits");
     let fastest = series
         .column("max_speed_m_s")

@@ -67,6 +67,23 @@ pub fn median_and_range(mut values: Vec<f64>) -> (f64, f64, f64) {
     )
 }
 
+/// Asserts the water balance of an open channel at every output: particles emitted
+/// = removed + present − initial, exactly.
+pub fn assert_water_balance(series: &TimeSeries, what: &str) {
+    let fluid = series.column("n_fluid");
+    let (emitted, removed) = (
+        series.column("n_inflow_total"),
+        series.column("n_outflow_total"),
+    );
+    for k in 0..fluid.len() {
+        assert_eq!(
+            emitted[k],
+            removed[k] + fluid[k] - fluid[0],
+            "{what}: water balance broken at row {k}"
+        );
+    }
+}
+
 /// Builds the simulation and steps it to `until_s`, failing on instability.
 pub fn simulate(source: SceneSource, until_s: f64) -> (Simulation, TimeSeries) {
     let mut simulation =
