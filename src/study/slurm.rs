@@ -280,8 +280,8 @@ pub fn final_states(job_id: &str) -> BTreeMap<usize, TaskEnd> {
 /// The task ids of an array specification as Slurm prints it: `3`, `0,2,5`, `2-5`,
 /// `[0-3,7]`, with an optional `%limit` of tasks at once.
 pub fn task_ids(spec: &str) -> Vec<usize> {
-    let spec = spec.trim_matches(|c| c == '[' || c == ']');
     let spec = spec.split('%').next().unwrap_or("");
+    let spec = spec.trim_matches(|c| c == '[' || c == ']');
     spec.split(',')
         .flat_map(|part| match part.split_once('-') {
             Some((a, b)) => match (a.parse::<usize>(), b.parse::<usize>()) {
