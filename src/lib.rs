@@ -23,6 +23,7 @@ pub mod checkpoint;
 pub mod cli;
 pub mod effects;
 pub mod error;
+pub mod foxglove_layout;
 pub mod measure;
 pub mod metrics;
 pub mod outputs;

@@ -13,8 +13,14 @@
 //!   and drops a whole channel on a union such as `["number", "null"]`;
 //! - `/bed` — `foxglove.SceneUpdate`, the current and the initial bed surface as line
 //!   strips, with every metrics row (when the scene has `scour_metrics`);
+//! - `/bed_profile` — JSON with a JSON schema, the same profile as numbers (`x_m`,
+//!   `bed_y_m`, `initial_bed_y_m`, arrays of one length), for a Plot panel of the
+//!   bed elevation against x;
 //! - the scene file as an attachment, the resolved parameters as metadata
 //!   `parameters`, the run's end as metadata `run` (status, steps, diagnosis).
+//!
+//! Beside the file, `DIR/foxglove_layout.json`: a layout fitted to the scene
+//! ([`crate::foxglove_layout`]).
 //!
 //! The step loop only copies a frame into a buffer and sends it down a bounded
 //! channel; a writer thread encodes it and writes zstd chunks of about 1 MiB. The file
@@ -179,6 +185,10 @@ pub fn record_frame(
     let mut state = recorder.state.lock().expect("recorder lock");
     if matches!(*state, RecorderState::Idle) {
         let replay = recorder.replay.lock().expect("recorder lock").take();
+        let layout = directory.0.join("foxglove_layout.json");
+        if let Err(e) = std::fs::write(&layout, crate::foxglove_layout::layout_text(&scene.scene)) {
+            eprintln!("warning: cannot write {}: {e}", layout.display());
+        }
         *state = open(
             directory.0.join("recording.mcap"),
             &scene,
@@ -221,7 +231,8 @@ pub fn record_frame(
             current: line(current),
             initial: line(initial),
         });
-        progress.messages += 1;
+        // `/bed` and `/bed_profile`.
+        progress.messages += 2;
     }
     progress.frames += 1;
 }
@@ -445,6 +456,18 @@ fn write_recording(
     let metrics_schema =
         writer.add_schema("scour.Metrics", "jsonschema", json_schema.as_bytes())?;
     let metrics = writer.add_channel(metrics_schema, "/metrics", "json", &no_metadata)?;
+    let profile_channel = if bed {
+        let numbers = serde_json::json!({ "type": "array", "items": { "type": "number" } });
+        let schema = serde_json::json!({
+            "type": "object",
+            "properties": { "x_m": numbers, "bed_y_m": numbers, "initial_bed_y_m": numbers },
+        })
+        .to_string();
+        let schema = writer.add_schema("scour.BedProfile", "jsonschema", schema.as_bytes())?;
+        Some(writer.add_channel(schema, "/bed_profile", "json", &no_metadata)?)
+    } else {
+        None
+    };
 
     writer.attach(&mcap::Attachment {
         log_time: 0,
@@ -497,10 +520,11 @@ fn write_recording(
             ..Default::default()
         }],
     };
-    let mut sequence = [0u32; 3];
+    // One sequence per channel (there are at most six).
+    let mut sequence = [0u32; 8];
     let mut write =
         |writer: &mut mcap::Writer<BufWriter<File>>, channel: u16, time_ns: u64, data: &[u8]| {
-            let k = channel as usize % 3;
+            let k = channel as usize % sequence.len();
             sequence[k] += 1;
             writer.write_to_known_channel(
                 &mcap::records::MessageHeader {
@@ -575,6 +599,18 @@ fn write_recording(
                 initial,
             } => {
                 let Some(channel) = bed_channel else { continue };
+                if let Some(profile) = profile_channel {
+                    let numbers = |points: &[Point3], f: fn(&Point3) -> f64| -> Vec<f64> {
+                        points.iter().map(f).collect()
+                    };
+                    let json = serde_json::json!({
+                        "x_m": numbers(&current, |p| p.x),
+                        "bed_y_m": numbers(&current, |p| p.y),
+                        "initial_bed_y_m": numbers(&initial, |p| p.y),
+                    })
+                    .to_string();
+                    write(&mut writer, profile, time_ns, json.as_bytes())?;
+                }
                 let strip = |points: Vec<Point3>, color: Color| LinePrimitive {
                     r#type: line_primitive::Type::LineStrip as i32,
                     pose: Some(identity_pose()),

@@ -114,6 +114,7 @@ fn completed_run_reads_back_with_foxglove_readers() {
         .unwrap();
     assert!(status.success());
     check_recording(&out, "completed");
+    assert_layout_frames_the_domain(&out, "scenes/dam_break.ron", false);
 }
 
 #[test]
@@ -130,6 +131,96 @@ fn weir_recording_carries_the_bed_surface() {
     assert!(
         report.contains("ok: /bed: 5 foxglove.SceneUpdate messages"),
         "{report}"
+    );
+    assert!(
+        report.contains("ok: /bed_profile: 5 JSON messages valid against their schema"),
+        "{report}"
+    );
+    assert_layout_frames_the_domain(&out, "scenes/weir_case1.ron", true);
+}
+
+/// The run's `foxglove_layout.json`: its 2D camera, in a 16:9 panel, shows the whole
+/// domain; the view does not flip on zoom (phi away from 0), x is right; the frame's
+/// axes and label are hidden; the plots are those of the scene.
+fn assert_layout_frames_the_domain(run: &Path, scene: &str, scour: bool) {
+    let layout: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("foxglove_layout.json")).unwrap())
+            .unwrap();
+    let source = scour::scene::SceneSource::load(&repo_path(scene)).unwrap();
+    let domain = &source.scene.domain;
+    let panel = &layout["configById"]["3D!scour"];
+    let camera = &panel["cameraState"];
+    assert_eq!(camera["perspective"], false, "{camera}");
+    let ((x0, y0), (x1, y1)) =
+        scour::foxglove_layout::visible_box(camera, 16.0 / 9.0).expect("a 2D camera");
+    assert!(
+        x0 <= domain.min_m.0
+            && y0 <= domain.min_m.1
+            && x1 >= domain.max_m.0
+            && y1 >= domain.max_m.1,
+        "the camera shows ({x0}, {y0})–({x1}, {y1}), the domain is {:?}–{:?}",
+        domain.min_m,
+        domain.max_m
+    );
+    // Fitted, not merely large: the domain fills the panel's width or height.
+    let fill = ((domain.max_m.0 - domain.min_m.0) / (x1 - x0))
+        .max((domain.max_m.1 - domain.min_m.1) / (y1 - y0));
+    assert!(fill > 0.9, "the domain fills {fill} of the view");
+    let phi = camera["phi"].as_f64().unwrap();
+    assert!(
+        phi > 0.1 && phi < 90.0,
+        "phi {phi}: 0 flips the view on zoom"
+    );
+    assert_eq!(camera["thetaOffset"], 0, "x to the right");
+    assert_eq!(panel["scene"]["transforms"]["showLabel"], false);
+    assert_eq!(panel["transforms"]["frame:scour"]["visible"], false);
+    // Particles of one spacing at 1200 px across the view touch.
+    let size = panel["topics"]["/particles"]["pointSize"].as_f64().unwrap();
+    let touching = source.scene.numerics.particle_spacing_m * 1200.0 / (x1 - x0);
+    assert!(
+        (size / touching - 1.0).abs() < 0.1,
+        "point size {size}, {touching} px touch"
+    );
+    let paths: Vec<String> = layout["configById"]
+        .as_object()
+        .unwrap()
+        .values()
+        .flat_map(|p| p["paths"].as_array().cloned().unwrap_or_default())
+        .map(|p| p["value"].as_str().unwrap().to_owned())
+        .collect();
+    assert!(
+        paths.contains(&"/metrics.kinetic_energy_j".to_owned()),
+        "{paths:?}"
+    );
+    assert_eq!(
+        paths.contains(&"/metrics.scour_depth_m".to_owned()),
+        scour,
+        "{paths:?}"
+    );
+    if scour {
+        let bed = &layout["configById"]["Plot!bed_profile"];
+        assert_eq!(bed["xAxisVal"], "currentCustom");
+        assert_eq!(bed["xAxisPath"]["value"], "/bed_profile.x_m[:]");
+        // Depth and length on axes of their own.
+        let depth = &layout["configById"]["Plot!scour_depth"]["paths"];
+        assert!(!depth.to_string().contains("scour_length_m"), "{depth}");
+    }
+}
+
+#[test]
+fn the_shipped_layout_is_the_one_of_the_default_scene() {
+    // tools/foxglove_layout.json is the generic layout: weir Case 1's, with every fix
+    // of the per-run layouts. SCOUR_BLESS=1 rewrites it.
+    let source = scour::scene::SceneSource::load(&repo_path("scenes/weir_case1.ron")).unwrap();
+    let expected = scour::foxglove_layout::layout_text(&source.scene);
+    let path = repo_path("tools/foxglove_layout.json");
+    if std::env::var_os("SCOUR_BLESS").is_some() {
+        std::fs::write(&path, &expected).unwrap();
+    }
+    assert_eq!(
+        std::fs::read_to_string(&path).unwrap(),
+        expected,
+        "tools/foxglove_layout.json differs from weir Case 1's layout (SCOUR_BLESS=1 cargo test --release --test recording rewrites it)"
     );
 }
 

@@ -7,7 +7,7 @@ RUN_DIR holds recording.mcap, metrics.csv and summary.json. Checks that:
 - the file has its summary, statistics and chunk indexes, and reads back by index;
 - every channel decodes: /particles, /geometry and /bed (when present) with the official
   foxglove-schemas-protobuf classes (and with the schema stored in the file), /metrics
-  as JSON against its JSON schema;
+  and /bed_profile (when present) as JSON against their JSON schemas;
 - every JSON schema keeps to the subset that Foxglove's viewer (and its open-source
   fork) parses: an object of named properties, each with exactly one `type` string
   among number, integer, string, boolean, object and array; no type unions, no
@@ -125,7 +125,12 @@ def main():
         ok("channels /particles, /geometry, /metrics with their schemas")
 
         last_time = {}
-        particle_frames = metrics_messages = bed_messages = 0
+        particle_frames = metrics_messages = bed_messages = profile_messages = 0
+        profile_properties = (
+            json.loads(summary.schemas[topics["/bed_profile"].schema_id].data)["properties"]
+            if "/bed_profile" in topics
+            else {}
+        )
         metrics_by_time = {}
         for schema in summary.schemas.values():
             if schema.encoding == "jsonschema":
@@ -172,6 +177,18 @@ def main():
                 if len(lines) != 2 or not lines[0].points or len(lines[0].points) != len(lines[1].points):
                     fail("/bed needs the current and the initial surface as two line strips of equal length")
                 bed_messages += 1
+            elif channel.topic == "/bed_profile":
+                values = json.loads(message.data)
+                if set(values) != set(profile_properties):
+                    fail(f"/bed_profile fields {sorted(values)}, schema {sorted(profile_properties)}")
+                lengths = {len(v) for v in values.values()}
+                if len(lengths) != 1 or 0 in lengths:
+                    fail(f"/bed_profile arrays of lengths {sorted(lengths)}: one length expected")
+                for name, array in values.items():
+                    kind = profile_properties[name]["items"]["type"]
+                    if not all(json_type_matches(v, kind) for v in array):
+                        fail(f"/bed_profile {name} holds values that are not of type {kind}")
+                profile_messages += 1
             elif channel.topic == "/geometry":
                 update = SceneUpdate()
                 update.ParseFromString(message.data)
@@ -194,6 +211,9 @@ def main():
             if bed_messages != len(rows):
                 fail(f"{bed_messages} /bed messages, metrics.csv has {len(rows)} rows")
             ok(f"/bed: {len(rows)} foxglove.SceneUpdate messages with the current and the initial bed")
+            if profile_messages != len(rows):
+                fail(f"{profile_messages} /bed_profile messages, metrics.csv has {len(rows)} rows")
+            ok(f"/bed_profile: {profile_messages} JSON messages valid against their schema, arrays of one length")
         if metrics_messages != len(rows):
             fail(f"{metrics_messages} /metrics messages, metrics.csv has {len(rows)} rows")
         for row in rows:
