@@ -23,6 +23,9 @@ use serde_json::{Value, json};
 
 use crate::scene::Scene;
 
+/// Coordinate frame of every recorded message, which the 3D panel follows.
+pub const FRAME_ID: &str = "scour";
+
 /// Width over height of the 3D panel the camera is fitted to.
 pub const ASPECT: f64 = 16.0 / 9.0;
 
@@ -101,13 +104,13 @@ pub fn layout(scene: &Scene) -> Value {
                 "far": 100,
             },
             "followMode": "follow-none",
-            "followTf": crate::recorder::FRAME_ID,
+            "followTf": FRAME_ID,
             "scene": {
                 "enableStats": false,
                 "backgroundColor": "#15181c",
                 "transforms": { "showLabel": false },
             },
-            "transforms": { format!("frame:{}", crate::recorder::FRAME_ID): { "visible": false } },
+            "transforms": { format!("frame:{}", FRAME_ID): { "visible": false } },
             "topics": {
                 "/particles": {
                     "visible": true,

@@ -59,8 +59,8 @@ use scour_systems::clock::StepClock;
 use scour_systems::particles::ParticleBuffers;
 use scour_systems::scour::BedProfile;
 
-/// Coordinate frame of every message.
-pub const FRAME_ID: &str = "scour";
+/// Coordinate frame of every message (the layout's too).
+pub use crate::foxglove_layout::FRAME_ID;
 
 /// Bytes per point of `/particles`: four float32 and two uint8.
 pub const POINT_STRIDE: usize = 18;
