@@ -60,6 +60,14 @@ fn study(conf: &str, args: &[&str]) -> Output {
         .expect("scour runs")
 }
 
+/// `scour study STUDY --out OUT --executor slurm EXTRA…`.
+fn under_slurm(conf: &str, study_file: &str, out: &Path, extra: &[&str]) -> Output {
+    let out = out.to_str().unwrap();
+    let mut args = vec![study_file, "--out", out, "--executor", "slurm"];
+    args.extend_from_slice(extra);
+    study(conf, &args)
+}
+
 fn stderr(output: &Output) -> String {
     String::from_utf8_lossy(&output.stderr).into_owned()
 }
@@ -151,16 +159,7 @@ fn an_array_gives_the_local_executor_s_values_bit_for_bit_and_no_wait_then_repor
     assert!(output.status.success(), "{}", stderr(&output));
 
     let waited = scratch_dir("slurm_tiny_waited");
-    let output = study(
-        &conf,
-        &[
-            tiny,
-            "--out",
-            waited.to_str().unwrap(),
-            "--executor",
-            "slurm",
-        ],
-    );
+    let output = under_slurm(&conf, tiny, &waited, &[]);
     let log = stderr(&output);
     assert!(output.status.success(), "{log}");
     assert!(
@@ -187,17 +186,7 @@ fn an_array_gives_the_local_executor_s_values_bit_for_bit_and_no_wait_then_repor
     }
 
     let later = scratch_dir("slurm_tiny_no_wait");
-    let output = study(
-        &conf,
-        &[
-            tiny,
-            "--out",
-            later.to_str().unwrap(),
-            "--executor",
-            "slurm",
-            "--no-wait",
-        ],
-    );
+    let output = under_slurm(&conf, tiny, &later, &["--no-wait"]);
     let log = stderr(&output);
     assert!(output.status.success(), "{log}");
     assert!(log.contains("--report-only"), "{log}");
@@ -255,18 +244,7 @@ fn an_unstable_point_is_reported_with_its_state_and_log_and_a_rerun_resubmits_it
     )
     .unwrap();
     let out = dir.join("out");
-    let run = || {
-        study(
-            &conf,
-            &[
-                path.to_str().unwrap(),
-                "--out",
-                out.to_str().unwrap(),
-                "--executor",
-                "slurm",
-            ],
-        )
-    };
+    let run = || under_slurm(&conf, path.to_str().unwrap(), &out, &[]);
     let output = run();
     let log = stderr(&output);
     assert!(output.status.success(), "{log}");
