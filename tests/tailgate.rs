@@ -146,7 +146,7 @@ fn bad_gates_and_discharges_are_refused_with_file_line_and_field() {
         weir,
         &["tailgate.crest_height_m=0.3"],
         &[
-            "weir_case2_tailgate.ron:41: field `tailgate.crest_height_m`",
+            "weir_case2_tailgate.ron:42: field `tailgate.crest_height_m`",
             "above the domain's top",
         ],
     );
@@ -154,7 +154,7 @@ fn bad_gates_and_discharges_are_refused_with_file_line_and_field() {
         weir,
         &["tailgate.x_m=0.5"],
         &[
-            "weir_case2_tailgate.ron:41: field `tailgate.x_m`",
+            "weir_case2_tailgate.ron:42: field `tailgate.x_m`",
             "downstream of the sand, which reaches x = 0.92 m",
         ],
     );
@@ -179,7 +179,7 @@ fn bad_gates_and_discharges_are_refused_with_file_line_and_field() {
             weir,
             &[&format!("inflow.unit_discharge_m2_s={q}")],
             &[
-                "weir_case2_tailgate.ron:40: field `inflow.unit_discharge_m2_s`",
+                "weir_case2_tailgate.ron:41: field `inflow.unit_discharge_m2_s`",
                 "must be a positive number",
             ],
         );
