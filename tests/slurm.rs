@@ -375,3 +375,45 @@ fn ctrl_c_cancels_the_array() {
         "{states:?}"
     );
 }
+
+#[test]
+fn a_task_past_its_time_limit_is_reported_as_timed_out_with_its_log() {
+    let Some(conf) = cluster() else { return };
+    let dir = scratch_dir("slurm_timeout");
+    let path = dir.join("timeout.ron");
+    // One weir point of 30 s: minutes of work, against a limit of 5 s (the controller
+    // checks limits about every 30 s).
+    std::fs::write(
+        &path,
+        format!(
+            r#"Study(
+    name: "timeout",
+    scene: "{}",
+    until_s: Some(30.0),
+    points: [StudyPoint(label: "long")],
+    quantity: WeirScour(),
+)"#,
+            repo_path("scenes/weir_case2_tailgate.ron").display()
+        ),
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let output = under_slurm(
+        &conf,
+        path.to_str().unwrap(),
+        &out,
+        &["--time-limit", "00:00:05"],
+    );
+    let log = stderr(&output);
+    assert!(output.status.success(), "{log}");
+    let job = job_id(&out);
+    assert_eq!(tasks(&conf, &job), vec![(0, "TIMEOUT".into())]);
+    let md = std::fs::read_to_string(out.join("study.md")).unwrap();
+    assert!(
+        md.contains("- `long` (point-00): failed (Slurm TIMEOUT exit ")
+            && md.contains(&format!("point-00/slurm-{job}_00.log")),
+        "{md}"
+    );
+    let script = std::fs::read_to_string(out.join("slurm/array.sh")).unwrap();
+    assert!(script.contains("#SBATCH --time=00:00:05"), "{script}");
+}
