@@ -298,17 +298,11 @@ fn a_missing_sbatch_a_wrong_partition_and_a_bad_time_limit_are_refused_clearly()
     let message = stderr(&output);
     assert!(!output.status.success());
     assert!(message.contains("`sbatch` is not on PATH"), "{message}");
-    let output = study(
+    let output = under_slurm(
         &conf,
-        &[
-            tiny,
-            "--out",
-            out,
-            "--executor",
-            "slurm",
-            "--partition",
-            "no_such_partition",
-        ],
+        tiny,
+        Path::new(out),
+        &["--partition", "no_such_partition"],
     );
     let message = stderr(&output);
     assert!(!output.status.success());
@@ -316,18 +310,7 @@ fn a_missing_sbatch_a_wrong_partition_and_a_bad_time_limit_are_refused_clearly()
         message.contains("sbatch refused the array") && message.contains("invalid partition"),
         "{message}"
     );
-    let output = study(
-        &conf,
-        &[
-            tiny,
-            "--out",
-            out,
-            "--executor",
-            "slurm",
-            "--time-limit",
-            "90 min",
-        ],
-    );
+    let output = under_slurm(&conf, tiny, Path::new(out), &["--time-limit", "90 min"]);
     assert!(stderr(&output).contains("--time-limit `90 min`: expected HH:MM:SS"));
     let output = study(&conf, &[tiny, "--out", out, "--partition", "debug"]);
     assert!(stderr(&output).contains("--partition is an option of --executor slurm"));
