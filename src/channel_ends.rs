@@ -12,7 +12,7 @@
 use scour_systems::real::{Real, Vector};
 
 use crate::error::SceneError;
-use crate::scene::gate::{floor_at, thickness};
+use crate::scene::gate::floor_at;
 use crate::scene::{Scene, SceneSource, Tailgate, vector};
 use scour_systems::geometry::crossings;
 
@@ -199,7 +199,7 @@ pub fn validate(source: &SceneSource) -> Result<(), SceneError> {
             "a tail gate needs the free outfall behind it: add `outflow: Some(OutflowBoundary(x_m: ...))` and the effect `outflow`".into(),
         );
     };
-    let back = gate.x_m + thickness(scene);
+    let back = gate.x_m + scene.numerics.wall_band_m();
     if back + l0 > outflow.x_m {
         return bad(
             "tailgate.x_m",

@@ -102,7 +102,7 @@ pub fn validate(source: &SceneSource) -> Result<(), SceneError> {
             ),
         );
     }
-    let margin = (n.wall_layers + n.dummy_layers) as Real * l0;
+    let margin = n.wall_band_m();
     for (k, wall) in scene.walls.iter().enumerate() {
         let field = format!("walls.{k}.points");
         let line: Vec<Vector> = wall.points.iter().map(|&p| vector(p)).collect();

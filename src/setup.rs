@@ -725,7 +725,7 @@ pub fn generate_particles(source: &SceneSource) -> Result<InitialParticles, Scen
     let l0 = lattice.spacing;
     check_particle_budget(source)?;
     let wall_depth = scene.numerics.wall_layers as Real * l0;
-    let total_depth = (scene.numerics.wall_layers + scene.numerics.dummy_layers) as Real * l0;
+    let total_depth = scene.numerics.wall_band_m();
     let walls: Vec<Vec<Vector>> = scene.wall_polylines();
     // Depth of a point behind the nearest wall, with that wall's index.
     let depth_at = |p: Vector| -> Option<(Real, usize)> {

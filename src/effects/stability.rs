@@ -33,11 +33,11 @@ impl Plugin for StabilityMonitorEffect {
             max_speed: n.max_speed_over_sound_speed * n.sound_speed_m_s,
             spacing: l0,
             max_wall_penetration: n.max_wall_penetration_factor * l0,
-            wall_thickness: (n.wall_layers + n.dummy_layers) as f64 * l0,
+            wall_thickness: n.wall_band_m(),
             min_pair_distance: n.min_pair_distance_factor * l0,
         });
         let lines: Vec<Vec<_>> = scene.wall_polylines();
-        let wall_thickness = (n.wall_layers + n.dummy_layers) as f64 * l0;
+        let wall_thickness = n.wall_band_m();
         // The particles farther than this from the band at a neighbour build are not
         // measured until one moves that far: the builds come when one has moved half
         // the skin, and the headroom of a spacing covers the corrector's move after

@@ -21,21 +21,16 @@ pub fn floor_at(walls: &[Wall], x: Real) -> Option<Real> {
         .max_by(Real::total_cmp)
 }
 
-/// The gate's thickness (m): its wall and dummy layers, so that no lattice point
-/// inside it is more than that deep behind a face.
-pub fn thickness(scene: &Scene) -> Real {
-    let n = &scene.numerics;
-    (n.wall_layers + n.dummy_layers) as Real * n.particle_spacing_m
-}
-
 /// The gate as a wall polyline (solid on its right): up the upstream face, along the
-/// crest, down the downstream face. `None` without a gate, or without a floor under
-/// it (refused by [`validate`]).
+/// crest, down the downstream face; as thick as the wall band
+/// ([`super::Numerics::wall_band_m`]), so that no lattice point inside it lies deeper
+/// than that behind a face. `None` without a gate, or without a floor under it
+/// (which the scene's validation refuses).
 pub fn gate_wall(scene: &Scene) -> Option<Wall> {
     let gate = scene.tailgate.as_ref()?;
     let floor = floor_at(&scene.walls, gate.x_m)?;
     let crest = floor + gate.crest_height_m;
-    let back = gate.x_m + thickness(scene);
+    let back = gate.x_m + scene.numerics.wall_band_m();
     Some(Wall {
         name: WALL_NAME.into(),
         points: vec![

@@ -482,6 +482,14 @@ pub struct Numerics {
     pub max_particles: Real,
 }
 
+impl Numerics {
+    /// Depth (m) of the wall and dummy layers behind a wall line: the band the walls'
+    /// particles fill, and the thinnest a wall block can be.
+    pub fn wall_band_m(&self) -> Real {
+        (self.wall_layers + self.dummy_layers) as Real * self.particle_spacing_m
+    }
+}
+
 fn default_max_particles() -> Real {
     2.0e7
 }

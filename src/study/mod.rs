@@ -124,12 +124,6 @@ impl Study {
                 coordinates[a] = axis.values[rest % axis.values.len()];
                 rest /= axis.values.len();
             }
-            let pairs: Vec<(String, String)> = self
-                .matrix
-                .iter()
-                .zip(&coordinates)
-                .map(|(axis, v)| (axis.name().to_owned(), format!("{}={v}", axis.path)))
-                .collect();
             points.push((
                 StudyPoint {
                     label: self
@@ -139,7 +133,12 @@ impl Study {
                         .map(|(axis, v)| format!("{}={v}", axis.name()))
                         .collect::<Vec<_>>()
                         .join(" "),
-                    set: pairs.into_iter().map(|(_, set)| set).collect(),
+                    set: self
+                        .matrix
+                        .iter()
+                        .zip(&coordinates)
+                        .map(|(axis, v)| format!("{}={v}", axis.path))
+                        .collect(),
                     effects: Vec::new(),
                     parameters: Default::default(),
                 },
