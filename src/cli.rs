@@ -37,6 +37,14 @@ struct Execution {
     /// Time every stage; the table goes to the terminal and summary.json.
     #[arg(long)]
     profile: bool,
+    /// Serve the run live to Foxglove (WebSocket, foxglove.websocket.v1) on ADDR,
+    /// loopback unless given (default 127.0.0.1:8765; port 0 picks a free one).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = crate::live::DEFAULT_ADDRESS)]
+    live: Option<String>,
+    /// With --live: wait up to this many seconds for a client to subscribe before the
+    /// first step.
+    #[arg(long, value_name = "SECONDS", requires = "live")]
+    live_wait: Option<f64>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -181,7 +189,7 @@ fn execute(command: Command, registry: &Registry) -> anyhow::Result<()> {
                     .map_or("scene".into(), |s| s.to_string_lossy().into_owned());
                 PathBuf::from("runs").join(stem)
             });
-            let options = run_options(out_dir, until, execution);
+            let options = run_options(out_dir, until, execution)?;
             run_and_report(&options, || {
                 let mut simulation = load(&scene, &set, registry)?;
                 run(&mut simulation, &options)
@@ -262,14 +270,23 @@ fn execute(command: Command, registry: &Registry) -> anyhow::Result<()> {
             until,
             execution,
         } => {
-            let options = run_options(dir, until, execution);
+            let options = run_options(dir, until, execution)?;
             run_and_report(&options, || crate::run::resume(registry, &options))
         }
     }
 }
 
-fn run_options(out_dir: PathBuf, until_s: Option<f64>, execution: Execution) -> RunOptions {
-    RunOptions {
+fn run_options(
+    out_dir: PathBuf,
+    until_s: Option<f64>,
+    execution: Execution,
+) -> anyhow::Result<RunOptions> {
+    let wait = match execution.live_wait {
+        None => None,
+        Some(s) if s.is_finite() && s >= 0.0 => Some(std::time::Duration::from_secs_f64(s)),
+        Some(s) => anyhow::bail!("--live-wait {s}: expected seconds, at least 0"),
+    };
+    Ok(RunOptions {
         out_dir,
         until_s,
         progress: if execution.quiet {
@@ -281,7 +298,10 @@ fn run_options(out_dir: PathBuf, until_s: Option<f64>, execution: Execution) -> 
             .threads
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
         profile: execution.profile,
-    }
+        live: execution
+            .live
+            .map(|address| crate::run::LiveOptions { address, wait }),
+    })
 }
 
 /// Runs `go` in a pool of the options' threads, with Ctrl-C handled, and reports the

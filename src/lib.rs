@@ -24,6 +24,7 @@ pub mod cli;
 pub mod effects;
 pub mod error;
 pub mod foxglove_layout;
+pub mod live;
 pub mod measure;
 pub mod metrics;
 pub mod outputs;

@@ -19,6 +19,10 @@
 //! - the scene file as an attachment, the resolved parameters as metadata
 //!   `parameters`, the run's end as metadata `run` (status, steps, diagnosis).
 //!
+//! With `--live`, the writer thread hands every new message (not those a resumed
+//! run copies from the previous file) to the live server after writing it, which
+//! serves it under the same topic and schema ([`crate::live`]).
+//!
 //! Beside the file, `DIR/foxglove_layout.json`: a layout fitted to the scene
 //! ([`crate::foxglove_layout`]).
 //!
@@ -49,6 +53,7 @@ use foxglove::schemas::{
     SceneUpdate, Timestamp, Vector3, line_primitive, packed_element_field::NumericType,
 };
 
+use crate::live::{Live, LiveServer};
 use crate::metrics::Metrics;
 use crate::plugin::{Plugin, SimulationBuilder};
 use crate::run_info::{OutputDirectory, RunOutcome, SceneResource};
@@ -179,6 +184,7 @@ pub fn record_frame(
     clock: Res<StepClock>,
     scene: Res<SceneResource>,
     scour: Option<Res<Scour>>,
+    live: Option<Res<Live>>,
     mut progress: ResMut<RecordingProgress>,
 ) {
     let Some(directory) = directory else { return };
@@ -195,6 +201,7 @@ pub fn record_frame(
             &metrics,
             scour.is_some(),
             replay,
+            live.map(|live| live.0.clone()),
         );
         // The walls' message.
         progress.messages = progress.messages.max(1);
@@ -380,6 +387,7 @@ fn open(
     metrics: &Metrics,
     bed: bool,
     replay: Option<Replay>,
+    live: Option<std::sync::Arc<LiveServer>>,
 ) -> RecorderState {
     // Readable too: the summary is put in canonical order once the file is finished.
     let file = match File::options()
@@ -405,7 +413,7 @@ fn open(
     let writer = std::thread::Builder::new()
         .name("scour-recorder".into())
         .spawn(move || {
-            write_recording(file, &scene, &columns, bed, replay, receiver)
+            write_recording(file, &scene, &columns, bed, replay, live, receiver)
                 .map_err(|e| e.to_string())
         })
         .expect("spawn the recorder thread");
@@ -418,9 +426,71 @@ fn encode(message: &impl Encode) -> Vec<u8> {
     buffer
 }
 
-fn schema_of<T: Encode>(writer: &mut mcap::Writer<BufWriter<File>>) -> mcap::McapResult<u16> {
+/// A schema as the file and the live server store it.
+struct Schema {
+    name: String,
+    encoding: &'static str,
+    data: Vec<u8>,
+}
+
+impl Schema {
+    fn json(name: &str, schema: String) -> Self {
+        Self {
+            name: name.into(),
+            encoding: "jsonschema",
+            data: schema.into_bytes(),
+        }
+    }
+}
+
+/// A Foxglove message type's schema (a protobuf `FileDescriptorSet`).
+fn foxglove_schema<T: Encode>() -> Schema {
     let schema = T::get_schema().expect("foxglove schemas are known");
-    writer.add_schema(&schema.name, &schema.encoding, &schema.data)
+    debug_assert_eq!(schema.encoding, "protobuf");
+    Schema {
+        name: schema.name,
+        encoding: "protobuf",
+        data: schema.data.into_owned(),
+    }
+}
+
+/// The file's channels as the live server knows them (none without `--live`).
+struct Outlet {
+    live: Option<std::sync::Arc<LiveServer>>,
+    /// File channel id → live channel id.
+    ids: BTreeMap<u16, u32>,
+}
+
+impl Outlet {
+    /// Adds a channel (and its schema) to the file, and to the live server.
+    fn channel(
+        &mut self,
+        writer: &mut mcap::Writer<BufWriter<File>>,
+        schema: &Schema,
+        topic: &str,
+        message_encoding: &str,
+    ) -> mcap::McapResult<u16> {
+        let schema_id = writer.add_schema(&schema.name, schema.encoding, &schema.data)?;
+        let id = writer.add_channel(schema_id, topic, message_encoding, &BTreeMap::new())?;
+        if let Some(live) = &self.live {
+            let live_id = live.add_channel(
+                topic,
+                message_encoding,
+                &schema.name,
+                schema.encoding,
+                schema.data.clone(),
+            );
+            self.ids.insert(id, live_id);
+        }
+        Ok(id)
+    }
+
+    /// Hands a message just written to the file to the live server.
+    fn publish(&self, channel: u16, time_ns: u64, data: &[u8]) {
+        if let (Some(live), Some(&id)) = (&self.live, self.ids.get(&channel)) {
+            live.publish(id, time_ns, data);
+        }
+    }
 }
 
 /// The writer thread: header records, then one message per record until `Finish`.
@@ -430,6 +500,7 @@ fn write_recording(
     columns: &[String],
     bed: bool,
     replay: Option<Replay>,
+    live: Option<std::sync::Arc<LiveServer>>,
     receiver: Receiver<Record>,
 ) -> mcap::McapResult<()> {
     let options = mcap::WriteOptions::new()
@@ -438,13 +509,16 @@ fn write_recording(
         .profile("")
         .library(format!("scour {}", env!("CARGO_PKG_VERSION")));
     let mut writer = options.create(BufWriter::new(file))?;
-    let no_metadata = BTreeMap::new();
-    let particle_schema = schema_of::<PointCloud>(&mut writer)?;
-    let particles = writer.add_channel(particle_schema, "/particles", "protobuf", &no_metadata)?;
-    let scene_schema = schema_of::<SceneUpdate>(&mut writer)?;
-    let geometry = writer.add_channel(scene_schema, "/geometry", "protobuf", &no_metadata)?;
+    let mut outlet = Outlet {
+        live,
+        ids: BTreeMap::new(),
+    };
+    let point_cloud = foxglove_schema::<PointCloud>();
+    let scene_update = foxglove_schema::<SceneUpdate>();
+    let particles = outlet.channel(&mut writer, &point_cloud, "/particles", "protobuf")?;
+    let geometry = outlet.channel(&mut writer, &scene_update, "/geometry", "protobuf")?;
     let bed_channel = if bed {
-        Some(writer.add_channel(scene_schema, "/bed", "protobuf", &no_metadata)?)
+        Some(outlet.channel(&mut writer, &scene_update, "/bed", "protobuf")?)
     } else {
         None
     };
@@ -453,9 +527,8 @@ fn write_recording(
         .map(|c| (c.clone(), serde_json::json!({ "type": "number" })))
         .collect();
     let json_schema = serde_json::json!({ "type": "object", "properties": properties }).to_string();
-    let metrics_schema =
-        writer.add_schema("scour.Metrics", "jsonschema", json_schema.as_bytes())?;
-    let metrics = writer.add_channel(metrics_schema, "/metrics", "json", &no_metadata)?;
+    let metrics_schema = Schema::json("scour.Metrics", json_schema);
+    let metrics = outlet.channel(&mut writer, &metrics_schema, "/metrics", "json")?;
     let profile_channel = if bed {
         let numbers = serde_json::json!({ "type": "array", "items": { "type": "number" } });
         let schema = serde_json::json!({
@@ -463,8 +536,8 @@ fn write_recording(
             "properties": { "x_m": numbers, "bed_y_m": numbers, "initial_bed_y_m": numbers },
         })
         .to_string();
-        let schema = writer.add_schema("scour.BedProfile", "jsonschema", schema.as_bytes())?;
-        Some(writer.add_channel(schema, "/bed_profile", "json", &no_metadata)?)
+        let schema = Schema::json("scour.BedProfile", schema);
+        Some(outlet.channel(&mut writer, &schema, "/bed_profile", "json")?)
     } else {
         None
     };
@@ -536,7 +609,9 @@ fn write_recording(
                 data,
             )
         };
-    write(&mut writer, geometry, 0, &encode(&walls))?;
+    let walls = encode(&walls);
+    write(&mut writer, geometry, 0, &walls)?;
+    outlet.publish(geometry, 0, &walls);
     if let Some(replay) = replay {
         // Same header records, same channel ids: copy the messages after the walls'.
         let messages = mcap::MessageStream::new_with_options(
@@ -588,10 +663,13 @@ fn write_recording(
                     fields: fields.clone(),
                     data: data.into(),
                 };
-                write(&mut writer, particles, time_ns, &encode(&cloud))?;
+                let cloud = encode(&cloud);
+                write(&mut writer, particles, time_ns, &cloud)?;
+                outlet.publish(particles, time_ns, &cloud);
             }
             Record::Metrics { time_ns, json } => {
-                write(&mut writer, metrics, time_ns, json.as_bytes())?
+                write(&mut writer, metrics, time_ns, json.as_bytes())?;
+                outlet.publish(metrics, time_ns, json.as_bytes());
             }
             Record::Bed {
                 time_ns,
@@ -610,6 +688,7 @@ fn write_recording(
                     })
                     .to_string();
                     write(&mut writer, profile, time_ns, json.as_bytes())?;
+                    outlet.publish(profile, time_ns, json.as_bytes());
                 }
                 let strip = |points: Vec<Point3>, color: Color| LinePrimitive {
                     r#type: line_primitive::Type::LineStrip as i32,
@@ -649,7 +728,9 @@ fn write_recording(
                         ..Default::default()
                     }],
                 };
-                write(&mut writer, channel, time_ns, &encode(&update))?;
+                let update = encode(&update);
+                write(&mut writer, channel, time_ns, &update)?;
+                outlet.publish(channel, time_ns, &update);
             }
             Record::Flush(done) => {
                 writer.flush()?;
@@ -746,7 +827,7 @@ fn canonical_summary_order(file: &mut File) -> std::io::Result<()> {
 }
 
 /// The scene as `path = value` pairs (the paths `--set` accepts).
-fn flatten_scene(scene: &Scene) -> BTreeMap<String, String> {
+pub(crate) fn flatten_scene(scene: &Scene) -> BTreeMap<String, String> {
     fn walk(prefix: &str, value: &serde_json::Value, out: &mut BTreeMap<String, String>) {
         match value {
             serde_json::Value::Object(map) => {

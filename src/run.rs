@@ -13,6 +13,7 @@ use anyhow::{Context, Result, bail};
 use serde::Serialize;
 
 use crate::checkpoint::{self, Checkpoint, RunState};
+use crate::live::{Live, LiveServer};
 use crate::outputs::TextOutputs;
 use crate::plugin::Registry;
 use crate::run_info::{RunOutcome, SettlingReport};
@@ -58,6 +59,17 @@ pub struct RunOptions {
     pub threads: usize,
     /// Time every stage and report it (summary and terminal).
     pub profile: bool,
+    /// Serve the run live to Foxglove (`--live`).
+    pub live: Option<LiveOptions>,
+}
+
+/// The live connection of a run (`--live`, [`crate::live`]).
+#[derive(Clone, Debug)]
+pub struct LiveOptions {
+    /// `HOST:PORT` to serve on (port 0: any free one; the address is printed).
+    pub address: String,
+    /// How long to wait for a client to subscribe before the first step.
+    pub wait: Option<Duration>,
 }
 
 /// How a run ended.
@@ -117,6 +129,10 @@ pub struct Summary {
     /// gathered at every step; `None` when they followed only at outputs
     /// ([`scour_systems::particles::ComponentSync`]).
     pub per_step_sync: Option<String>,
+    /// Messages that `--live` dropped for clients that did not keep up (absent
+    /// without `--live`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub live_frames_dropped: Option<u64>,
 }
 
 /// Appends the current metrics row to `DIR/metrics.csv` (header first).
@@ -196,6 +212,11 @@ pub fn peak_memory_bytes() -> Option<u64> {
     Some(kib * 1024)
 }
 
+/// Simulated time in ns, as the recording stamps it.
+fn time_ns(time_s: f64) -> u64 {
+    (time_s * 1e9).round() as u64
+}
+
 fn format_duration(seconds: f64) -> String {
     if !seconds.is_finite() {
         return "--:--:--".into();
@@ -208,6 +229,8 @@ fn format_duration(seconds: f64) -> String {
 /// `options.out_dir`.
 pub fn run(simulation: &mut Simulation, options: &RunOptions) -> Result<Summary> {
     let directory = &options.out_dir;
+    // Before anything is written: an address in use loses nothing.
+    start_live(simulation, options)?;
     std::fs::create_dir_all(directory)
         .with_context(|| format!("cannot create {}", directory.display()))?;
     // A checkpoint of an earlier run in this directory must not be resumed into
@@ -260,6 +283,7 @@ pub fn resume(registry: &Registry, options: &RunOptions) -> Result<Summary> {
             state.end_s
         );
     }
+    start_live(&mut simulation, options)?;
     simulation
         .world_mut()
         .resource_mut::<TextOutputs>()
@@ -270,6 +294,60 @@ pub fn resume(registry: &Registry, options: &RunOptions) -> Result<Summary> {
         simulation.enable_profiling();
     }
     run_loop(&mut simulation, options, state, clock)
+}
+
+/// With `--live`: binds the server (an error if the address cannot be had), puts it
+/// where the recorder finds it, and waits for a client if asked to.
+fn start_live(simulation: &mut Simulation, options: &RunOptions) -> Result<()> {
+    let Some(live) = &options.live else {
+        return Ok(());
+    };
+    let scene = &simulation.source().scene;
+    if !scene.effects.iter().any(|e| e == "recorder") {
+        bail!(
+            "--live serves the recorder's channels, and the scene `{}` has no `recorder` effect: add it to `effects`",
+            scene.name
+        );
+    }
+    if live.address.parse::<std::net::SocketAddr>().is_err()
+        && std::net::ToSocketAddrs::to_socket_addrs(live.address.as_str()).is_err()
+    {
+        bail!(
+            "--live `{}`: expected HOST:PORT, e.g. {} (put --live after the scene, or write --live=HOST:PORT)",
+            live.address,
+            crate::live::DEFAULT_ADDRESS
+        );
+    }
+    let metadata = [
+        ("scene".to_owned(), scene.name.clone()),
+        (
+            "scene_file".to_owned(),
+            simulation.source().path.display().to_string(),
+        ),
+        ("frame_id".to_owned(), crate::recorder::FRAME_ID.to_owned()),
+    ]
+    .into();
+    let server = LiveServer::bind(
+        &live.address,
+        &format!("scour: {}", scene.name),
+        metadata,
+        crate::recorder::flatten_scene(scene),
+    )?;
+    eprintln!(
+        "live: ws://{} (Foxglove: Open connection, Foxglove WebSocket)",
+        server.address()
+    );
+    if let Some(wait) = live.wait {
+        eprintln!(
+            "live: waiting up to {:.0} s for a client to subscribe",
+            wait.as_secs_f64()
+        );
+        if !server.wait_for_subscriber(wait) {
+            eprintln!("live: no client subscribed; running without one");
+        }
+    }
+    simulation.world_mut().insert_resource(Live(server));
+    Ok(())
 }
 
 /// Saves the run: the recording's messages first (when `flush_recording`: a periodic
@@ -302,8 +380,25 @@ fn run_loop(
         .checkpoint_interval_s
         .map(|c| (c / scene.output.interval_s).round().max(1.0) as u64);
     let mut progress = ProgressReport::new(options.progress, state.end_s);
+    let live = simulation
+        .world()
+        .get_resource::<Live>()
+        .map(|l| l.0.clone());
+    let start_time_s = simulation.time_s();
     let started = Instant::now();
     let session_first_step = simulation.steps();
+    if let Some(live) = &live {
+        let time_s = simulation.time_s();
+        let status = LiveServer::running_status(
+            time_s,
+            start_time_s,
+            state.end_s,
+            session_first_step,
+            0,
+            0.0,
+        );
+        live.publish_status(time_ns(time_s), &status);
+    }
     let mut status = RunStatus::Completed;
     let mut checkpointed_at = None;
     let wall_before = state.wall_time_s;
@@ -322,6 +417,18 @@ fn run_loop(
             simulation.observe();
             write_metrics_row(simulation, directory)?;
             state.outputs += 1;
+            if let Some(live) = &live {
+                let time_s = simulation.time_s();
+                let status = LiveServer::running_status(
+                    time_s,
+                    start_time_s,
+                    state.end_s,
+                    steps,
+                    steps - session_first_step,
+                    started.elapsed().as_secs_f64(),
+                );
+                live.publish_status(time_ns(time_s), &status);
+            }
             if let Some(every) = checkpoint_every
                 && (state.outputs - 1).is_multiple_of(every)
             {
@@ -364,7 +471,7 @@ fn run_loop(
         }),
         RunStatus::Completed => None,
     };
-    let summary = Summary {
+    let mut summary = Summary {
         scene: scene.name.clone(),
         scene_file: simulation.source().path.display().to_string(),
         particles: Phase::ALL
@@ -389,6 +496,7 @@ fn run_loop(
         profile: simulation.profile(),
         system_profile: simulation.system_profile(),
         per_step_sync: simulation.per_step_sync().map(str::to_owned),
+        live_frames_dropped: None,
     };
     simulation.finish(RunOutcome {
         status: serde_json::to_value(status)?
@@ -402,6 +510,28 @@ fn run_loop(
             .as_ref()
             .map(|d| serde_json::to_string(d).unwrap_or_default()),
     });
+    // After the recording has finished: every message has gone to the server.
+    if let Some(live) = &live {
+        let mut status_message = LiveServer::running_status(
+            summary.simulated_time_s,
+            start_time_s,
+            state.end_s,
+            summary.steps,
+            summary.steps - session_first_step,
+            started.elapsed().as_secs_f64(),
+        );
+        status_message.state = serde_json::to_value(status)?
+            .as_str()
+            .unwrap_or("completed")
+            .to_owned();
+        status_message.eta_s = None;
+        status_message.diagnosis = summary
+            .diagnosis
+            .as_ref()
+            .map(|d| format!("{}: {}", d.criterion, d.detail));
+        live.finish(time_ns(summary.simulated_time_s), &status_message);
+        summary.live_frames_dropped = Some(live.dropped());
+    }
     let path = options.out_dir.join("summary.json");
     std::fs::write(&path, serde_json::to_string_pretty(&summary)? + "\n")
         .with_context(|| format!("cannot write {}", path.display()))?;

@@ -36,6 +36,7 @@ fn options(out_dir: PathBuf, until_s: f64) -> RunOptions {
         progress: Progress::Quiet,
         threads: 2,
         profile: false,
+        live: None,
     }
 }
 

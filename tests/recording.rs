@@ -7,64 +7,12 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
-use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
+use common::python::python;
 use common::{repo_path, scratch_dir};
-
-/// The Python of a virtual environment with Foxglove's readers, made on first use.
-fn python() -> &'static Path {
-    static PYTHON: OnceLock<PathBuf> = OnceLock::new();
-    PYTHON.get_or_init(|| {
-        let venv = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("foxglove-venv");
-        let python = venv.join("bin/python");
-        let ready = |python: &Path| {
-            Command::new(python)
-                .args([
-                    "-c",
-                    "import mcap, mcap_protobuf, foxglove_schemas_protobuf",
-                ])
-                .status()
-                .is_ok_and(|s| s.success())
-        };
-        if !ready(&python) {
-            let status = Command::new("python3")
-                .arg("-m")
-                .arg("venv")
-                .arg(&venv)
-                .status()
-                .expect("python3 runs");
-            assert!(
-                status.success(),
-                "cannot create a virtual environment at {}",
-                venv.display()
-            );
-            let status = Command::new(&python)
-                .args([
-                    "-m",
-                    "pip",
-                    "install",
-                    "--quiet",
-                    "--disable-pip-version-check",
-                    "-r",
-                ])
-                .arg(repo_path("tools/python/requirements.txt"))
-                .status()
-                .expect("pip runs");
-            assert!(
-                status.success(),
-                "pip could not install tools/python/requirements.txt"
-            );
-            assert!(
-                ready(&python),
-                "the readers do not import after installation"
-            );
-        }
-        python
-    })
-}
 
 fn check_recording(run_dir: &Path, status: &str) -> String {
     let output = Command::new(python())

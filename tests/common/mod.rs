@@ -2,6 +2,7 @@
 #![allow(dead_code, reason = "each test binary uses a subset")]
 
 pub mod grains;
+pub mod python;
 
 use std::path::PathBuf;
 

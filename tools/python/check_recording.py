@@ -80,6 +80,26 @@ def json_type_matches(value, kind):
     return {"string": str, "boolean": bool, "object": dict, "array": list}[kind] is type(value)
 
 
+def message_errors(schema, value, where="message"):
+    """What of `value` does not validate against `schema` (of the viewer's subset):
+    a value of another type, or a field the schema does not name."""
+    kind = schema["type"]
+    if not json_type_matches(value, kind):
+        return [f"{where} = {value!r} is not of type {kind}"]
+    errors = []
+    if kind == "object":
+        properties = schema.get("properties", {})
+        for name, sub in value.items():
+            if name in properties:
+                errors += message_errors(properties[name], sub, f"{where}.{name}")
+            else:
+                errors.append(f"{where}.{name} is not in the schema")
+    elif kind == "array" and "items" in schema:
+        for k, sub in enumerate(value):
+            errors += message_errors(schema["items"], sub, f"{where}[{k}]")
+    return errors
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("run_dir", type=pathlib.Path, nargs="?")
