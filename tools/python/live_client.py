@@ -232,11 +232,13 @@ def stall(uri):
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
     sock.connect((host, port))
     # One frame of read-ahead: the client library stops reading the socket then.
-    ws = connect(uri, sock=sock, subprotocols=[SUBPROTOCOL], max_size=None, max_queue=1, open_timeout=30)
-    subscribe_all(ws)
-    print("stall: subscribed; not reading any more", flush=True)
-    while True:
-        time.sleep(3600)
+    with connect(
+        uri, sock=sock, subprotocols=[SUBPROTOCOL], max_size=None, max_queue=1, open_timeout=30
+    ) as ws:
+        subscribe_all(ws)
+        print("stall: subscribed; not reading any more", flush=True)
+        while True:
+            time.sleep(3600)
 
 
 def rude(uri, out):
@@ -245,40 +247,40 @@ def rude(uri, out):
     raw = socket.create_connection((host, port))
     raw.sendall(b"\x00\xffGARBAGE\r\n\r\n" * 64)
     raw.close()
-    ws = connect(uri, subprotocols=[SUBPROTOCOL], max_size=None, open_timeout=30)
-    json.loads(ws.recv(timeout=30))  # serverInfo
-    requests = [
-        b"\x07\x00\x01garbage",
-        "this is not JSON",
-        json.dumps({"op": "frobnicate"}),
-        json.dumps({"op": "subscribe", "subscriptions": [{"id": 99, "channelId": 9999}]}),
-        json.dumps({"op": "setParameters", "parameters": [{"name": "numerics.time_step_s", "value": 1.0}], "id": "s"}),
-        json.dumps({"op": "advertise", "channels": [{"id": 1, "topic": "/x", "encoding": "json", "schemaName": "x"}]}),
-    ]
-    for request in requests:
-        ws.send(request)
-    statuses = []
-    deadline = time.time() + 30
-    while len(statuses) < len(requests) and time.time() < deadline:
-        message = ws.recv(timeout=30)
-        if isinstance(message, str):
-            value = json.loads(message)
-            if value.get("op") == "status":
-                statuses.append(value)
-    if len(statuses) < len(requests):
-        fail(f"{len(statuses)} status replies to {len(requests)} bad requests")
-    subscribe_all(ws)
-    got = None
-    deadline = time.time() + 60
-    while got is None and time.time() < deadline:
-        message = ws.recv(timeout=60)
-        if isinstance(message, bytes) and message[0] == 1:
-            got = len(message)
-    if got is None:
-        fail("no data after subscribing")
-    # Drop the connection without a close frame.
-    ws.socket.shutdown(socket.SHUT_RDWR)
-    ws.socket.close()
+    with connect(uri, subprotocols=[SUBPROTOCOL], max_size=None, open_timeout=30) as ws:
+        json.loads(ws.recv(timeout=30))  # serverInfo
+        requests = [
+            b"\x07\x00\x01garbage",
+            "this is not JSON",
+            json.dumps({"op": "frobnicate"}),
+            json.dumps({"op": "subscribe", "subscriptions": [{"id": 99, "channelId": 9999}]}),
+            json.dumps({"op": "setParameters", "parameters": [{"name": "numerics.time_step_s", "value": 1.0}], "id": "s"}),
+            json.dumps({"op": "advertise", "channels": [{"id": 1, "topic": "/x", "encoding": "json", "schemaName": "x"}]}),
+        ]
+        for request in requests:
+            ws.send(request)
+        statuses = []
+        deadline = time.time() + 30
+        while len(statuses) < len(requests) and time.time() < deadline:
+            message = ws.recv(timeout=30)
+            if isinstance(message, str):
+                value = json.loads(message)
+                if value.get("op") == "status":
+                    statuses.append(value)
+        if len(statuses) < len(requests):
+            fail(f"{len(statuses)} status replies to {len(requests)} bad requests")
+        subscribe_all(ws)
+        got = None
+        deadline = time.time() + 60
+        while got is None and time.time() < deadline:
+            message = ws.recv(timeout=60)
+            if isinstance(message, bytes) and message[0] == 1:
+                got = len(message)
+        if got is None:
+            fail("no data after subscribing")
+        # Drop the connection without a close frame.
+        ws.socket.shutdown(socket.SHUT_RDWR)
+        ws.socket.close()
     pathlib.Path(out).write_text(json.dumps({"statuses": statuses, "data_bytes": got}))
     print(f"rude: {len(statuses)} error statuses, then dropped the connection")
 
