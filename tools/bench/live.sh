@@ -40,7 +40,7 @@ for round in $(seq "$rounds"); do
   log="$out/stalled-$round.log"
   "$scour" run "${args[@]}" --out "$out/stalled-$round" --live=127.0.0.1:0 --live-wait 60 2>"$log" &
   run=$!
-  until grep -q "ws://" "$log"; do sleep 0.1; done
+  until grep -q "ws://" "$log" 2>/dev/null; do sleep 0.1; done
   "$python" tools/python/live_client.py stall "$(grep -o 'ws://[0-9.:]*' "$log")" >/dev/null &
   client=$!
   wait "$run"
