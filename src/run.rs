@@ -387,17 +387,21 @@ fn run_loop(
     let start_time_s = simulation.time_s();
     let started = Instant::now();
     let session_first_step = simulation.steps();
-    if let Some(live) = &live {
-        let time_s = simulation.time_s();
+    // Where the run starts (t = 0 or the checkpoint), then at every output.
+    let publish_running = |live: &LiveServer, simulation: &Simulation| {
+        let (time_s, steps) = (simulation.time_s(), simulation.steps());
         let status = LiveServer::running_status(
             time_s,
             start_time_s,
             state.end_s,
-            session_first_step,
-            0,
-            0.0,
+            steps,
+            steps - session_first_step,
+            started.elapsed().as_secs_f64(),
         );
         live.publish_status(time_ns(time_s), &status);
+    };
+    if let Some(live) = &live {
+        publish_running(live, simulation);
     }
     let mut status = RunStatus::Completed;
     let mut checkpointed_at = None;
@@ -418,16 +422,7 @@ fn run_loop(
             write_metrics_row(simulation, directory)?;
             state.outputs += 1;
             if let Some(live) = &live {
-                let time_s = simulation.time_s();
-                let status = LiveServer::running_status(
-                    time_s,
-                    start_time_s,
-                    state.end_s,
-                    steps,
-                    steps - session_first_step,
-                    started.elapsed().as_secs_f64(),
-                );
-                live.publish_status(time_ns(time_s), &status);
+                publish_running(live, simulation);
             }
             if let Some(every) = checkpoint_every
                 && (state.outputs - 1).is_multiple_of(every)
