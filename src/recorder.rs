@@ -509,6 +509,23 @@ fn write_recording(
         .profile("")
         .library(format!("scour {}", env!("CARGO_PKG_VERSION")));
     let mut writer = options.create(BufWriter::new(file))?;
+    // The scene and the parameters first, before any chunk: an attachment or a
+    // metadata record closes the open chunk, and one closed holding only schemas and
+    // channels has no message index, which the viewers' indexed reader refuses
+    // ("Chunks without message indexes are not currently supported"), dropping the
+    // playback from the first second.
+    writer.attach(&mcap::Attachment {
+        log_time: 0,
+        create_time: 0,
+        name: scene.file_name.clone(),
+        media_type: "text/plain".into(),
+        data: std::borrow::Cow::Borrowed(scene.text.as_bytes()),
+    })?;
+    writer.write_metadata(&mcap::records::Metadata {
+        name: "parameters".into(),
+        metadata: flatten_scene(&scene.scene),
+    })?;
+
     let mut outlet = Outlet {
         live,
         ids: BTreeMap::new(),
@@ -541,18 +558,6 @@ fn write_recording(
     } else {
         None
     };
-
-    writer.attach(&mcap::Attachment {
-        log_time: 0,
-        create_time: 0,
-        name: scene.file_name.clone(),
-        media_type: "text/plain".into(),
-        data: std::borrow::Cow::Borrowed(scene.text.as_bytes()),
-    })?;
-    writer.write_metadata(&mcap::records::Metadata {
-        name: "parameters".into(),
-        metadata: flatten_scene(&scene.scene),
-    })?;
 
     let walls = SceneUpdate {
         deletions: Vec::new(),

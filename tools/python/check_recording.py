@@ -5,6 +5,10 @@
 
 RUN_DIR holds recording.mcap, metrics.csv and summary.json. Checks that:
 - the file has its summary, statistics and chunk indexes, and reads back by index;
+- every chunk has message indexes: the viewers' indexed reader (@mcap/core's
+  ChunkCursor, in Foxglove and its fork) refuses a chunk whose index has
+  message_index_length 0 ("Chunks without message indexes are not currently
+  supported"), such as a chunk closed while it held only schemas and channels;
 - every channel decodes: /particles, /geometry and /bed (when present) with the official
   foxglove-schemas-protobuf classes (and with the schema stored in the file), /metrics
   and /bed_profile (when present) as JSON against their JSON schemas;
@@ -135,6 +139,13 @@ def main():
         if summary.statistics is None or summary.statistics.message_count == 0:
             fail("no statistics")
         ok(f"summary: {summary.statistics.message_count} messages, {len(summary.chunk_indexes)} indexed chunks")
+        for chunk in summary.chunk_indexes:
+            if chunk.message_index_length == 0 or not chunk.message_index_offsets:
+                fail(
+                    f"the chunk at byte {chunk.chunk_start_offset} has no message index, "
+                    "which the viewer's indexed reader refuses"
+                )
+        ok("every chunk has message indexes")
         topics = {c.topic: c for c in summary.channels.values()}
         for topic, schema_name in [("/particles", "foxglove.PointCloud"), ("/geometry", "foxglove.SceneUpdate"), ("/metrics", "scour.Metrics")]:
             if topic not in topics:
