@@ -5,7 +5,8 @@
 //!   `targetOffset` and shows `distance × aspect` by `distance` (Foxglove's and its
 //!   fork's `CameraStateSettings`: `left = −distance/2 · aspect`, `top =
 //!   distance/2`). The target is the domain's centre, and the distance fits the
-//!   domain's width and height in a 16:9 panel with a margin of 5 %. `phi` is 1°,
+//!   domain's width and height in a 6:5 panel ([`ASPECT`]) with a margin of 5 %, so
+//!   that any wider panel shows it too. `phi` is 1°,
 //!   not 0: the 2D mode locks the orbit controls' polar angle at `phi`, and at 0
 //!   the azimuth is undefined, so the first zoom turned the view by 180°.
 //! - The frame's axes and label are hidden: at the domain's scale they covered the
@@ -26,8 +27,13 @@ use crate::scene::Scene;
 /// Coordinate frame of every recorded message, which the 3D panel follows.
 pub const FRAME_ID: &str = "scour";
 
-/// Width over height of the 3D panel the camera is fitted to.
-pub const ASPECT: f64 = 16.0 / 9.0;
+/// Width over height of the 3D panel the camera is fitted to: 6:5, a little narrower
+/// than what the panel gets in a 1920 × 1080 window beside the plots (measured in
+/// Lichtblick: about 1250 × 930 px replaying a file, 1250 × 1000 live, where no
+/// playback bar sits below), and far narrower than the window's 16:9, to which the
+/// first layout was fitted: in a real window that one cut off the inlet and the
+/// outfall.
+pub const ASPECT: f64 = 6.0 / 5.0;
 
 /// Margin around the domain, as a factor of the distance.
 pub const MARGIN: f64 = 1.05;
@@ -70,8 +76,10 @@ fn plot(title: &str, paths: &[(&str, &str)]) -> Value {
         "showXAxisLabels": true,
         "showYAxisLabels": true,
         "showLegend": true,
+        // Floating, and without the values: a legend above the plot, or one with
+        // the values, took half of a plot's height in the viewer.
         "legendDisplay": "floating",
-        "showPlotValuesInLegend": true,
+        "showPlotValuesInLegend": false,
         "isSynced": true,
         "xAxisVal": "timestamp",
         "sidebarDimension": 240,
@@ -171,13 +179,20 @@ pub fn layout(scene: &Scene) -> Value {
         bed["xAxisPath"] = json!({ "value": "/bed_profile.x_m[:]", "enabled": true });
         plots.push(("Plot!bed_profile", bed));
     }
-    // The plots in a column beside the 3D panel.
+    // The plots in a column beside the 3D panel, of equal heights: the mosaic splits
+    // each node between its first panel and the rest, so the node over `n` panels
+    // gives the first 1/n (at 50 % throughout, the last two got an eighth each).
     let mut column: Option<Value> = None;
-    for (id, panel) in plots.iter().rev() {
+    for (below, (id, panel)) in plots.iter().rev().enumerate() {
         config.insert((*id).into(), panel.clone());
         column = Some(match column {
             None => json!(id),
-            Some(below) => json!({ "first": id, "second": below, "direction": "column" }),
+            Some(rest) => json!({
+                "first": id,
+                "second": rest,
+                "direction": "column",
+                "splitPercentage": 100.0 / (below + 1) as f64,
+            }),
         });
     }
     json!({
@@ -204,7 +219,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_fitted_camera_shows_the_box_in_a_16_9_panel() {
+    fn the_fitted_camera_shows_the_box_in_a_6_5_panel() {
         // A wide box (the weir's 1.36 × 0.27 m): the width decides.
         let ((cx, cy), d) = fit((-0.11, -0.12), (1.25, 0.15));
         assert!((cx - 0.57).abs() < 1e-12 && (cy - 0.015).abs() < 1e-12);
@@ -212,5 +227,32 @@ mod tests {
         // A tall one (a dam-break tank): the height does.
         let (_, d) = fit((0.0, 0.0), (0.5, 1.0));
         assert!((d - MARGIN).abs() < 1e-12);
+    }
+
+    /// The height of each plot: the product of the shares down the mosaic's tree.
+    fn heights(node: &Value, share: f64, out: &mut Vec<(String, f64)>) {
+        match node {
+            Value::String(id) => out.push((id.clone(), share)),
+            _ => {
+                let first = node["splitPercentage"].as_f64().unwrap_or(50.0) / 100.0;
+                heights(&node["first"], share * first, out);
+                heights(&node["second"], share * (1.0 - first), out);
+            }
+        }
+    }
+
+    #[test]
+    fn the_plots_share_the_column_equally() {
+        let source = crate::scene::SceneSource::load(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/weir_case1.ron"),
+        )
+        .unwrap();
+        let layout = layout(&source.scene);
+        let mut plots = Vec::new();
+        heights(&layout["layout"]["second"], 1.0, &mut plots);
+        assert_eq!(plots.len(), 4, "{plots:?}");
+        for (id, height) in &plots {
+            assert!((height - 0.25).abs() < 1e-12, "{id}: {height}");
+        }
     }
 }

@@ -87,8 +87,8 @@ fn weir_recording_carries_the_bed_surface() {
     assert_layout_frames_the_domain(&out, "scenes/weir_case1.ron", true);
 }
 
-/// The run's `foxglove_layout.json`: its 2D camera, in a 16:9 panel, shows the whole
-/// domain; the view does not flip on zoom (phi away from 0), x is right; the frame's
+/// The run's `foxglove_layout.json`: its 2D camera, in a 6:5 panel (fitted) and a
+/// 16:9 one, shows the whole domain; the view does not flip on zoom (phi away from 0), x is right; the frame's
 /// axes and label are hidden; the plots are those of the scene.
 fn assert_layout_frames_the_domain(run: &Path, scene: &str, scour: bool) {
     let layout: serde_json::Value =
@@ -99,21 +99,26 @@ fn assert_layout_frames_the_domain(run: &Path, scene: &str, scour: bool) {
     let panel = &layout["configById"]["3D!scour"];
     let camera = &panel["cameraState"];
     assert_eq!(camera["perspective"], false, "{camera}");
-    let ((x0, y0), (x1, y1)) =
-        scour::foxglove_layout::visible_box(camera, 16.0 / 9.0).expect("a 2D camera");
-    assert!(
-        x0 <= domain.min_m.0
-            && y0 <= domain.min_m.1
-            && x1 >= domain.max_m.0
-            && y1 >= domain.max_m.1,
-        "the camera shows ({x0}, {y0})–({x1}, {y1}), the domain is {:?}–{:?}",
-        domain.min_m,
-        domain.max_m
-    );
-    // Fitted, not merely large: the domain fills the panel's width or height.
-    let fill = ((domain.max_m.0 - domain.min_m.0) / (x1 - x0))
-        .max((domain.max_m.1 - domain.min_m.1) / (y1 - y0));
-    assert!(fill > 0.9, "the domain fills {fill} of the view");
+    // The aspect it is fitted to (a 1080p window's 3D panel, live) and 16:9.
+    for aspect in [scour::foxglove_layout::ASPECT, 16.0 / 9.0] {
+        let ((x0, y0), (x1, y1)) =
+            scour::foxglove_layout::visible_box(camera, aspect).expect("a 2D camera");
+        assert!(
+            x0 <= domain.min_m.0
+                && y0 <= domain.min_m.1
+                && x1 >= domain.max_m.0
+                && y1 >= domain.max_m.1,
+            "at {aspect}, the camera shows ({x0}, {y0})–({x1}, {y1}), the domain is {:?}–{:?}",
+            domain.min_m,
+            domain.max_m
+        );
+        // Fitted, not merely large: the domain fills the panel's width or height.
+        let fill = ((domain.max_m.0 - domain.min_m.0) / (x1 - x0))
+            .max((domain.max_m.1 - domain.min_m.1) / (y1 - y0));
+        if aspect == scour::foxglove_layout::ASPECT {
+            assert!(fill > 0.9, "the domain fills {fill} of the view");
+        }
+    }
     let phi = camera["phi"].as_f64().unwrap();
     assert!(
         phi > 0.1 && phi < 90.0,
@@ -124,6 +129,8 @@ fn assert_layout_frames_the_domain(run: &Path, scene: &str, scour: bool) {
     assert_eq!(panel["transforms"]["frame:scour"]["visible"], false);
     // Particles of one spacing at 1200 px across the view touch.
     let size = panel["topics"]["/particles"]["pointSize"].as_f64().unwrap();
+    let ((x0, _), (x1, _)) =
+        scour::foxglove_layout::visible_box(camera, scour::foxglove_layout::ASPECT).unwrap();
     let touching = source.scene.numerics.particle_spacing_m * 1200.0 / (x1 - x0);
     assert!(
         (size / touching - 1.0).abs() < 0.1,
