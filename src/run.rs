@@ -296,8 +296,8 @@ pub fn resume(registry: &Registry, options: &RunOptions) -> Result<Summary> {
     run_loop(&mut simulation, options, state, clock)
 }
 
-/// With `--live`: binds the server (an error if the address cannot be had), puts it
-/// where the recorder finds it, and waits for a client if asked to.
+/// With `--live`: binds the server (an error if the address cannot be had) and puts
+/// it where the recorder finds it.
 fn start_live(simulation: &mut Simulation, options: &RunOptions) -> Result<()> {
     let Some(live) = &options.live else {
         return Ok(());
@@ -337,15 +337,6 @@ fn start_live(simulation: &mut Simulation, options: &RunOptions) -> Result<()> {
         "live: ws://{} (Foxglove: Open connection, Foxglove WebSocket)",
         server.address()
     );
-    if let Some(wait) = live.wait {
-        eprintln!(
-            "live: waiting up to {:.0} s for a client to subscribe",
-            wait.as_secs_f64()
-        );
-        if !server.wait_for_subscriber(wait) {
-            eprintln!("live: no client subscribed; running without one");
-        }
-    }
     simulation.world_mut().insert_resource(Live(server));
     Ok(())
 }
@@ -385,8 +376,10 @@ fn run_loop(
         .get_resource::<Live>()
         .map(|l| l.0.clone());
     let start_time_s = simulation.time_s();
-    let started = Instant::now();
+    // Shifted by `--live-wait`'s wait, which the wall time does not count.
+    let started = std::cell::Cell::new(Instant::now());
     let session_first_step = simulation.steps();
+    let mut live_wait = options.live.as_ref().and_then(|l| l.wait);
     // Where the run starts (t = 0 or the checkpoint), then at every output.
     let publish_running = |live: &LiveServer, simulation: &Simulation| {
         let (time_s, steps) = (simulation.time_s(), simulation.steps());
@@ -396,7 +389,7 @@ fn run_loop(
             state.end_s,
             steps,
             steps - session_first_step,
-            started.elapsed().as_secs_f64(),
+            started.get().elapsed().as_secs_f64(),
         );
         live.publish_status(time_ns(time_s), &status);
     };
@@ -407,6 +400,23 @@ fn run_loop(
     let mut checkpointed_at = None;
     let wall_before = state.wall_time_s;
     while !clock.done(simulation) {
+        // `--live-wait`: once the recording's channels are advertised (at the first
+        // output the recorder writes: t = 0, or a resumed run's next output), so
+        // that a viewer has something to subscribe to.
+        if let (Some(timeout), Some(live)) = (live_wait, &live)
+            && live.serves_the_recording()
+        {
+            live_wait = None;
+            let waiting = Instant::now();
+            eprintln!(
+                "live: waiting up to {:.0} s for a client to subscribe",
+                timeout.as_secs_f64()
+            );
+            if !live.wait_for_subscriber(timeout) {
+                eprintln!("live: no client subscribed; running without one");
+            }
+            started.set(started.get() + waiting.elapsed());
+        }
         if INTERRUPTED.load(Ordering::SeqCst) {
             status = RunStatus::Interrupted;
             break;
@@ -428,7 +438,7 @@ fn run_loop(
                 && (state.outputs - 1).is_multiple_of(every)
             {
                 state.next_output = clock.next_output();
-                state.wall_time_s = wall_before + started.elapsed().as_secs_f64();
+                state.wall_time_s = wall_before + started.get().elapsed().as_secs_f64();
                 write_checkpoint(simulation, directory, &state, true)?;
                 checkpointed_at = Some(steps);
             }
@@ -438,7 +448,7 @@ fn run_loop(
         }
     }
     progress.finish();
-    state.wall_time_s = wall_before + started.elapsed().as_secs_f64();
+    state.wall_time_s = wall_before + started.get().elapsed().as_secs_f64();
     state.next_output = clock.next_output();
     // Interrupted: to resume. Completed, with checkpoints on: to extend the run later
     // (`scour resume DIR --until T`). The recording is finished right after, so no
@@ -513,7 +523,7 @@ fn run_loop(
             state.end_s,
             summary.steps,
             summary.steps - session_first_step,
-            started.elapsed().as_secs_f64(),
+            started.get().elapsed().as_secs_f64(),
         );
         status_message.state = serde_json::to_value(status)?
             .as_str()

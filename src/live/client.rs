@@ -21,7 +21,7 @@ use tungstenite::http::{HeaderValue, StatusCode};
 use tungstenite::{Error, Message, WebSocket};
 
 use super::protocol::{self, ClientRequest, Level};
-use super::{FINISH_GRACE, Outbound, Shared};
+use super::{FINISH_GRACE, Outbound, STATUS_CHANNEL, Shared};
 
 /// Read and write timeout of the socket: the loop's period when it is idle.
 const POLL: Duration = Duration::from_millis(5);
@@ -202,7 +202,7 @@ impl Connection {
                 let mut latched = Vec::new();
                 {
                     let mut subscriptions = self.subscriptions.lock().expect("live lock");
-                    let first = subscriptions.is_empty();
+                    let before = subscriptions.keys().any(|&c| c != STATUS_CHANNEL);
                     for (subscription, channel) in pairs {
                         if !channels.iter().any(|c| c.id == channel) {
                             replies.push(refuse(
@@ -226,7 +226,7 @@ impl Connection {
                             ));
                         }
                     }
-                    if first && !subscriptions.is_empty() {
+                    if !before && subscriptions.keys().any(|&c| c != STATUS_CHANNEL) {
                         self.shared.subscribers.fetch_add(1, Ordering::AcqRel);
                     }
                 }

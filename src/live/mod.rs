@@ -60,6 +60,9 @@ const FINISH_GRACE: Duration = Duration::from_secs(2);
 /// The topic of the server's own status channel.
 pub const STATUS_TOPIC: &str = "/status";
 
+/// Its channel id: the first the server adds.
+const STATUS_CHANNEL: u32 = 1;
+
 /// One message of `/status` (JSON), at every output and at the end.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct StatusMessage {
@@ -136,7 +139,8 @@ struct Shared {
     latched: Mutex<BTreeMap<u32, Latched>>,
     clients: Mutex<Vec<ClientHandle>>,
     dropped: AtomicU64,
-    /// Clients that have subscribed to something.
+    /// Clients that have subscribed to a channel of the recording (not only to
+    /// `/status`).
     subscribers: AtomicU64,
     /// The run has ended: clients send what they hold, the final status, and close.
     shutdown: AtomicBool,
@@ -228,6 +232,7 @@ impl LiveServer {
             .spawn(move || accept(listener, shared))
             .context("--live: cannot start the server thread")?;
         *server.acceptor.lock().expect("live lock") = Some(acceptor);
+        debug_assert_eq!(status_channel, STATUS_CHANNEL);
         Ok(Arc::new(Self {
             status_channel,
             ..server
@@ -328,7 +333,14 @@ impl LiveServer {
         }
     }
 
-    /// Waits up to `timeout` for a client to subscribe; whether one did.
+    /// Whether the recording's channels are advertised (the recorder has opened its
+    /// file), beside `/status`.
+    pub fn serves_the_recording(&self) -> bool {
+        self.shared.channels.lock().expect("live lock").len() > 1
+    }
+
+    /// Waits up to `timeout` for a client to subscribe to a channel of the
+    /// recording; whether one did.
     pub fn wait_for_subscriber(&self, timeout: Duration) -> bool {
         let deadline = Instant::now() + timeout;
         while self.shared.subscribers.load(Ordering::Acquire) == 0 {
