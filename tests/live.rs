@@ -96,10 +96,14 @@ impl LiveRun {
 }
 
 fn client(mode: &str, uri: &str, out: Option<&Path>) -> Child {
+    client_with(&[mode, uri], out)
+}
+
+fn client_with(args: &[&str], out: Option<&Path>) -> Child {
     let mut command = Command::new(python());
     command
         .arg(repo_path("tools/python/live_client.py"))
-        .args([mode, uri]);
+        .args(args);
     if let Some(out) = out {
         command.arg("--out").arg(out);
     }
@@ -322,7 +326,9 @@ fn stalled_and_rude_clients_change_nothing() {
 }
 
 /// `scour resume DIR --live` serves the rest of the run, whose outputs are those of
-/// a run that never stopped.
+/// a run that never stopped. The client subscribes to nothing until the recording's
+/// channels are advertised, as the viewer does (it subscribes to what its panels
+/// show): `--live-wait` must wait for that, not for a subscription to `/status`.
 #[test]
 fn a_resumed_run_is_served_live() {
     let dir = scratch_dir("live_resume");
@@ -336,8 +342,12 @@ fn a_resumed_run_is_served_live() {
         .unwrap();
     assert!(status.success());
     let run = LiveRun::start(&["resume", "--quiet", "--until", UNTIL, out.to_str().unwrap()]);
-    let mut follower = client("follow", &run.uri, Some(&result));
-    run.wait();
+    let mut follower = client_with(&["follow", &run.uri, "--lazy"], Some(&result));
+    let log = run.wait();
+    assert!(
+        !log.contains("no client subscribed"),
+        "the wait missed the client:\n{log}"
+    );
     assert!(follower.wait().unwrap().success(), "the client failed");
     assert_outputs_equal(&out, plain_reference());
     let seen = json(&result);

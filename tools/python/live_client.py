@@ -4,8 +4,10 @@
 the `websockets` package, and decodes what it receives with Foxglove's official
 schemas (foxglove-schemas-protobuf), not with ours.
 
-    live_client.py follow URI --out RESULT.json
-        Subscribes to every channel as it is advertised, asks for the parameters,
+    live_client.py follow URI --out RESULT.json [--lazy]
+        Subscribes to every channel as it is advertised (with --lazy, to none
+        until /particles is advertised, as a viewer whose panels show only the
+        recording's topics), asks for the parameters,
         and reads until /status says the run has ended and the server closes. Checks
         as it goes and writes what it saw to RESULT.json:
         - serverInfo first, with the capabilities `parameters` and `time`;
@@ -91,7 +93,7 @@ def parse_data(frame):
     fail(f"unknown binary opcode {op}")
 
 
-def follow(uri, out):
+def follow(uri, out, lazy=False):
     result = {
         "channels": {},
         "particles": [],
@@ -110,6 +112,7 @@ def follow(uri, out):
     last_time = {}
     clock = None
     next_subscription = 0
+    waiting = []
     with connect(uri, subprotocols=[SUBPROTOCOL], max_size=None, open_timeout=30) as ws:
         if ws.subprotocol != SUBPROTOCOL:
             fail(f"the server chose subprotocol {ws.subprotocol!r}")
@@ -131,7 +134,6 @@ def follow(uri, out):
                 value = json.loads(message)
                 op = value.get("op")
                 if op == "advertise":
-                    new = []
                     for channel in value["channels"]:
                         check_advertised(channel)
                         channels[channel["id"]] = channel
@@ -141,9 +143,15 @@ def follow(uri, out):
                         }
                         if channel["encoding"] == "protobuf":
                             classes[channel["id"]] = protobuf_class(channel)
+                        waiting.append(channel)
+                    if lazy and not any(c["topic"] == "/particles" for c in channels.values()):
+                        continue
+                    new = []
+                    for channel in waiting:
                         subscriptions[next_subscription] = channel
                         new.append({"id": next_subscription, "channelId": channel["id"]})
                         next_subscription += 1
+                    waiting = []
                     ws.send(json.dumps({"op": "subscribe", "subscriptions": new}))
                 elif op == "parameterValues":
                     result["parameters"] = {p["name"]: p["value"] for p in value["parameters"]}
@@ -290,9 +298,10 @@ def main():
     parser.add_argument("mode", choices=["follow", "stall", "rude"])
     parser.add_argument("uri")
     parser.add_argument("--out")
+    parser.add_argument("--lazy", action="store_true")
     args = parser.parse_args()
     if args.mode == "follow":
-        follow(args.uri, args.out)
+        follow(args.uri, args.out, args.lazy)
     elif args.mode == "stall":
         stall(args.uri)
     else:
