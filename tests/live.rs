@@ -85,11 +85,17 @@ impl LiveRun {
         Self { child, uri, stderr }
     }
 
-    /// Waits for the run's end; its stderr.
-    fn wait(mut self) -> String {
+    /// Waits for the run's end; its exit status and stderr.
+    fn finish(mut self) -> (std::process::ExitStatus, String) {
         let status = self.child.wait().unwrap();
         std::thread::sleep(Duration::from_millis(100));
         let log = self.stderr.lock().unwrap().clone();
+        (status, log)
+    }
+
+    /// Waits for the run's end, which must be a success; its stderr.
+    fn wait(self) -> String {
+        let (status, log) = self.finish();
         assert!(status.success(), "scour --live failed:\n{log}");
         log
     }
@@ -359,6 +365,101 @@ fn a_resumed_run_is_served_live() {
     assert_eq!(frames.last().unwrap()[0], 300_000_000);
     let status = seen["status"].as_array().unwrap();
     assert_eq!(status.last().unwrap()[1]["state"], "completed");
+}
+
+/// A run that the stability monitor stops tells the viewer so, with the diagnosis,
+/// on `/status` and in the server's last status message.
+#[test]
+fn an_unstable_run_tells_the_viewer_why() {
+    let dir = scratch_dir("live_unstable");
+    let out = dir.join("run");
+    let result = dir.join("client.json");
+    let scene = repo_path("scenes/dam_break.ron");
+    let run = LiveRun::start(&[
+        "run",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+        scene.to_str().unwrap(),
+        "--set",
+        "numerics.max_courant_number=50",
+        "--set",
+        "numerics.time_step_s=2e-3",
+        "--set",
+        "numerics.sound_speed_m_s=100",
+    ]);
+    let mut follower = client("follow", &run.uri, Some(&result));
+    let (status, log) = run.finish();
+    assert_eq!(status.code(), Some(3), "{log}");
+    assert!(follower.wait().unwrap().success(), "the client failed");
+    let seen = json(&result);
+    let last = &seen["status"].as_array().unwrap().last().unwrap()[1];
+    assert_eq!(last["state"], "unstable");
+    assert!(
+        last["diagnosis"]
+            .as_str()
+            .unwrap()
+            .starts_with("courant_bound"),
+        "{last}"
+    );
+    let farewell = seen["status_ops"].as_array().unwrap().last().unwrap();
+    assert_eq!(farewell["level"], 2, "an error: {farewell}");
+    assert!(farewell["message"].as_str().unwrap().contains("unstable"));
+    assert_eq!(json(&out.join("summary.json"))["status"], "unstable");
+}
+
+/// Ctrl-C (SIGINT) ends a live run with `interrupted` on `/status`.
+#[test]
+fn an_interrupted_run_tells_the_viewer() {
+    let dir = scratch_dir("live_interrupted");
+    let out = dir.join("run");
+    let result = dir.join("client.json");
+    let run = LiveRun::start(&[
+        "run",
+        "--quiet",
+        "--until",
+        "20",
+        "--out",
+        out.to_str().unwrap(),
+        repo_path(SCENE).to_str().unwrap(),
+    ]);
+    let mut follower = client("follow", &run.uri, Some(&result));
+    // Once the client has what it subscribed to, the run has started.
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    while !out.join("metrics.csv").exists()
+        || std::fs::read_to_string(out.join("metrics.csv"))
+            .unwrap()
+            .lines()
+            .count()
+            < 4
+    {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the run did not start"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let pid = run.child.id().to_string();
+    assert!(
+        Command::new("kill")
+            .args(["-INT", &pid])
+            .status()
+            .unwrap()
+            .success()
+    );
+    let (status, log) = run.finish();
+    assert_eq!(status.code(), Some(130), "{log}");
+    assert!(follower.wait().unwrap().success(), "the client failed");
+    let seen = json(&result);
+    let last = &seen["status"].as_array().unwrap().last().unwrap()[1];
+    assert_eq!(last["state"], "interrupted");
+    assert!(
+        last["diagnosis"]
+            .as_str()
+            .unwrap()
+            .starts_with("interrupted"),
+        "{last}"
+    );
 }
 
 /// An address in use is refused, by name, before the run writes anything; so is
