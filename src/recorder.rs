@@ -409,11 +409,14 @@ fn open(
     // Bounded: a slow disk slows the run instead of filling memory.
     let (sender, receiver) = sync_channel(64);
     let scene = scene.clone();
-    let columns = metrics.columns().to_vec();
+    let plan = channel_plan(metrics.columns(), bed);
+    // Advertised here, not by the writer thread: once the recorder is open, a
+    // client (and `--live-wait`) sees the recording's channels.
+    let outlet = Outlet::advertise(live, &plan);
     let writer = std::thread::Builder::new()
         .name("scour-recorder".into())
         .spawn(move || {
-            write_recording(file, &scene, &columns, bed, replay, live, receiver)
+            write_recording(file, &scene, &plan, outlet, replay, receiver)
                 .map_err(|e| e.to_string())
         })
         .expect("spawn the recorder thread");
@@ -454,35 +457,95 @@ fn foxglove_schema<T: Encode>() -> Schema {
     }
 }
 
+/// A channel of the recording: topic, message encoding, schema.
+struct PlannedChannel {
+    topic: &'static str,
+    encoding: &'static str,
+    schema: Schema,
+}
+
+/// The recording's channels, in the file's order: the particles, the walls, with a
+/// bed the bed surface, the metrics (`columns`), with a bed the bed profile.
+fn channel_plan(columns: &[String], bed: bool) -> Vec<PlannedChannel> {
+    let channel = |topic, encoding, schema| PlannedChannel {
+        topic,
+        encoding,
+        schema,
+    };
+    let properties: serde_json::Map<String, serde_json::Value> = columns
+        .iter()
+        .map(|c| (c.clone(), serde_json::json!({ "type": "number" })))
+        .collect();
+    let metrics = serde_json::json!({ "type": "object", "properties": properties }).to_string();
+    let numbers = serde_json::json!({ "type": "array", "items": { "type": "number" } });
+    let profile = serde_json::json!({
+        "type": "object",
+        "properties": { "x_m": numbers, "bed_y_m": numbers, "initial_bed_y_m": numbers },
+    })
+    .to_string();
+    let mut plan = vec![
+        channel("/particles", "protobuf", foxglove_schema::<PointCloud>()),
+        channel("/geometry", "protobuf", foxglove_schema::<SceneUpdate>()),
+    ];
+    if bed {
+        plan.push(channel(
+            "/bed",
+            "protobuf",
+            foxglove_schema::<SceneUpdate>(),
+        ));
+    }
+    plan.push(channel(
+        "/metrics",
+        "json",
+        Schema::json("scour.Metrics", metrics),
+    ));
+    if bed {
+        plan.push(channel(
+            "/bed_profile",
+            "json",
+            Schema::json("scour.BedProfile", profile),
+        ));
+    }
+    plan
+}
+
 /// The file's channels as the live server knows them (none without `--live`).
 struct Outlet {
     live: Option<std::sync::Arc<LiveServer>>,
+    /// The live id of each planned channel.
+    planned: Vec<u32>,
     /// File channel id → live channel id.
     ids: BTreeMap<u16, u32>,
 }
 
 impl Outlet {
-    /// Adds a channel (and its schema) to the file, and to the live server.
-    fn channel(
-        &mut self,
-        writer: &mut mcap::Writer<BufWriter<File>>,
-        schema: &Schema,
-        topic: &str,
-        message_encoding: &str,
-    ) -> mcap::McapResult<u16> {
-        let schema_id = writer.add_schema(&schema.name, schema.encoding, &schema.data)?;
-        let id = writer.add_channel(schema_id, topic, message_encoding, &BTreeMap::new())?;
-        if let Some(live) = &self.live {
-            let live_id = live.add_channel(
-                topic,
-                message_encoding,
-                &schema.name,
-                schema.encoding,
-                schema.data.clone(),
-            );
+    /// Advertises the planned channels on the live server.
+    fn advertise(live: Option<std::sync::Arc<LiveServer>>, plan: &[PlannedChannel]) -> Self {
+        let planned = live.as_ref().map_or_else(Vec::new, |live| {
+            plan.iter()
+                .map(|c| {
+                    live.add_channel(
+                        c.topic,
+                        c.encoding,
+                        &c.schema.name,
+                        c.schema.encoding,
+                        c.schema.data.clone(),
+                    )
+                })
+                .collect()
+        });
+        Self {
+            live,
+            planned,
+            ids: BTreeMap::new(),
+        }
+    }
+
+    /// The planned channel `k` has the file's id `id`.
+    fn file_channel(&mut self, k: usize, id: u16) {
+        if let Some(&live_id) = self.planned.get(k) {
             self.ids.insert(id, live_id);
         }
-        Ok(id)
     }
 
     /// Hands a message just written to the file to the live server.
@@ -497,10 +560,9 @@ impl Outlet {
 fn write_recording(
     file: File,
     scene: &SceneResource,
-    columns: &[String],
-    bed: bool,
+    plan: &[PlannedChannel],
+    mut outlet: Outlet,
     replay: Option<Replay>,
-    live: Option<std::sync::Arc<LiveServer>>,
     receiver: Receiver<Record>,
 ) -> mcap::McapResult<()> {
     let options = mcap::WriteOptions::new()
@@ -526,38 +588,20 @@ fn write_recording(
         metadata: flatten_scene(&scene.scene),
     })?;
 
-    let mut outlet = Outlet {
-        live,
-        ids: BTreeMap::new(),
-    };
-    let point_cloud = foxglove_schema::<PointCloud>();
-    let scene_update = foxglove_schema::<SceneUpdate>();
-    let particles = outlet.channel(&mut writer, &point_cloud, "/particles", "protobuf")?;
-    let geometry = outlet.channel(&mut writer, &scene_update, "/geometry", "protobuf")?;
-    let bed_channel = if bed {
-        Some(outlet.channel(&mut writer, &scene_update, "/bed", "protobuf")?)
-    } else {
-        None
-    };
-    let properties: serde_json::Map<String, serde_json::Value> = columns
-        .iter()
-        .map(|c| (c.clone(), serde_json::json!({ "type": "number" })))
-        .collect();
-    let json_schema = serde_json::json!({ "type": "object", "properties": properties }).to_string();
-    let metrics_schema = Schema::json("scour.Metrics", json_schema);
-    let metrics = outlet.channel(&mut writer, &metrics_schema, "/metrics", "json")?;
-    let profile_channel = if bed {
-        let numbers = serde_json::json!({ "type": "array", "items": { "type": "number" } });
-        let schema = serde_json::json!({
-            "type": "object",
-            "properties": { "x_m": numbers, "bed_y_m": numbers, "initial_bed_y_m": numbers },
-        })
-        .to_string();
-        let schema = Schema::json("scour.BedProfile", schema);
-        Some(outlet.channel(&mut writer, &schema, "/bed_profile", "json")?)
-    } else {
-        None
-    };
+    let mut ids = BTreeMap::new();
+    for (k, channel) in plan.iter().enumerate() {
+        let schema = &channel.schema;
+        let schema_id = writer.add_schema(&schema.name, schema.encoding, &schema.data)?;
+        let id =
+            writer.add_channel(schema_id, channel.topic, channel.encoding, &BTreeMap::new())?;
+        outlet.file_channel(k, id);
+        ids.insert(channel.topic, id);
+    }
+    let particles = ids["/particles"];
+    let geometry = ids["/geometry"];
+    let metrics = ids["/metrics"];
+    let bed_channel = ids.get("/bed").copied();
+    let profile_channel = ids.get("/bed_profile").copied();
 
     let walls = SceneUpdate {
         deletions: Vec::new(),
