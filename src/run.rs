@@ -331,7 +331,7 @@ fn start_live(simulation: &mut Simulation, options: &RunOptions) -> Result<()> {
         &live.address,
         &format!("scour: {}", scene.name),
         metadata,
-        crate::recorder::flatten_scene(scene),
+        live_parameters(simulation),
     )?;
     eprintln!(
         "live: ws://{} (Foxglove: Open connection, Foxglove WebSocket)",
@@ -339,6 +339,51 @@ fn start_live(simulation: &mut Simulation, options: &RunOptions) -> Result<()> {
     );
     simulation.world_mut().insert_resource(Live(server));
     Ok(())
+}
+
+/// What `--live` clients can read: every scalar field of the scene by its dotted
+/// path (as the recording's `parameters` metadata), and under `resolved.` what the
+/// set-up derived from them: the particle counts, the reference densities of the
+/// E-MPS weights, the Courant and viscous-diffusion numbers and, with sand, the
+/// contact stiffnesses and the DEM's sub-steps.
+fn live_parameters(simulation: &Simulation) -> std::collections::BTreeMap<String, String> {
+    let source = simulation.source();
+    let mut parameters = crate::recorder::flatten_scene(&source.scene);
+    let mut put = |name: &str, value: f64| {
+        parameters.insert(format!("resolved.{name}"), format!("{value:e}"));
+    };
+    let counts = simulation.initial_counts();
+    for phase in Phase::ALL {
+        put(
+            &format!("particles.{}", phase.name()),
+            counts[phase as usize] as f64,
+        );
+    }
+    put("courant_number", crate::setup::courant_number(source));
+    put("diffusion_number", crate::setup::diffusion_number(source));
+    let world = simulation.world();
+    if let Some(emps) = world.get_resource::<scour_systems::emps::EmpsParameters>() {
+        put("n0", emps.reference.n0);
+        put("ng0", emps.reference.ng0);
+        put("n0_laplacian", emps.reference.n0_laplacian);
+        put("lambda0_m2", emps.reference.lambda0);
+    }
+    if let (Some(sand), Some(dem)) = (
+        &source.scene.materials.sand,
+        world.get_resource::<scour_systems::dem::DemState>(),
+    ) {
+        let p = &dem.properties;
+        let timing = crate::effects::dem_timing(
+            p,
+            sand.steps_per_contact,
+            source.scene.numerics.time_step_s,
+        );
+        put("dem.grain_mass_kg", p.mass);
+        put("dem.grain_normal_stiffness_n_m", p.grain.normal_stiffness);
+        put("dem.wall_normal_stiffness_n_m", p.wall.normal_stiffness);
+        put("dem.substeps", timing.substeps as f64);
+    }
+    parameters
 }
 
 /// Saves the run: the recording's messages first (when `flush_recording`: a periodic

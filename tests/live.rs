@@ -262,6 +262,19 @@ fn a_live_client_receives_what_the_run_records() {
     assert_eq!(parameters["name"], "weir_case1");
     assert_eq!(parameters["numerics.time_step_s"], 5e-5);
     assert_eq!(parameters["numerics.particle_spacing_m"], 0.005);
+    // What the set-up derived: the particles at t = 0, the Courant number c dt / l0.
+    let row = &rows[0].1;
+    for phase in ["fluid", "wall", "dummy_wall", "solid"] {
+        assert_eq!(
+            parameters[format!("resolved.particles.{phase}")].as_f64(),
+            Some(row[&format!("n_{phase}")]),
+            "{phase}"
+        );
+    }
+    let courant = parameters["resolved.courant_number"].as_f64().unwrap();
+    assert!((courant - 15.0 * 5e-5 / 0.005).abs() < 1e-12, "{courant}");
+    assert!(parameters["resolved.n0"].as_f64().unwrap() > 0.0);
+    assert!(parameters["resolved.dem.substeps"].as_f64().unwrap() >= 1.0);
 }
 
 /// A client that subscribes and stops reading loses frames (counted), and one that
