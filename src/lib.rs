@@ -41,6 +41,7 @@ pub mod series;
 pub mod setup;
 pub mod simulation;
 pub mod study;
+pub mod weir_experiment;
 
 pub use scour_systems as physics;
 

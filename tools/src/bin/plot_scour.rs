@@ -3,9 +3,13 @@
 //! - `DIR/bed_profile.{png,svg}`: the bed surface at chosen times over the initial bed,
 //!   from `DIR/bed_profile.csv`;
 //! - `DIR/scour.{png,svg}`: scour depth `z_d` and length `L` against time, from
-//!   `DIR/metrics.csv`, with the experiment's values marked (24 s: 2.8 cm / 16.0 cm;
-//!   25 s: 2.3 cm / 18.5 cm; 3 min: 8.5 cm / 54.0 cm) as horizontal lines, since the
-//!   experiment's times lie far beyond a 20 s simulation.
+//!   `DIR/metrics.csv`, with the experiment's values (24 s: 2.8 cm / 16.0 cm; 25 s:
+//!   2.3 cm / 18.5 cm; 3 min: 8.5 cm / 54.0 cm) at the simulated times they stand
+//!   for: the experiment's time over the factor `k` of the run's sand
+//!   ([`scour::weir_experiment`]; 6.57 for the paper's grains, so 3.65 s, 3.81 s and
+//!   27.4 s). A point beyond the run's end is drawn as a horizontal line, labelled
+//!   with its time. The scene is the run's (`summary.json`'s `scene_file`) unless
+//!   `--scene` names another; without sand of known `R` every point is a line.
 //!
 //! - with `--compare OTHER_DIR` (repeatable): `DIR/bed_comparison.{png,svg}`, the last
 //!   bed surface of each run over the initial bed (labels from `--labels`, else the
@@ -38,6 +42,10 @@ struct Args {
     /// Labels of the compared runs, this one first.
     #[arg(long, value_delimiter = ',')]
     labels: Vec<String>,
+    /// The run's scene, for the experiment's time scale (default: the scene file
+    /// that summary.json names).
+    #[arg(long)]
+    scene: Option<PathBuf>,
 }
 
 type Profile = Vec<(f64, f64, f64)>;
@@ -64,12 +72,30 @@ fn read_profiles(run: &Path) -> Result<BTreeMap<u64, Profile>> {
     Ok(profiles)
 }
 
-/// The experiment (paper, section 2.2): (label, z_d m, L m).
-const EXPERIMENT: [(&str, f64, f64); 3] = [
-    ("exp. 24 s", 0.028, 0.160),
-    ("exp. 25 s", 0.023, 0.185),
-    ("exp. 3 min", 0.085, 0.540),
-];
+/// The time-scale factor of the run's sand (experiment time per simulated time),
+/// from `scene` or the scene that `run/summary.json` names; `None`, with a notice,
+/// where there is none.
+fn time_scale(run: &Path, scene: Option<&Path>) -> Option<f64> {
+    let path = match scene {
+        Some(path) => path.to_owned(),
+        None => {
+            let summary: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).ok()?)
+                    .ok()?;
+            PathBuf::from(summary["scene_file"].as_str()?)
+        }
+    };
+    let factor = scour::scene::SceneSource::load(&path)
+        .ok()
+        .and_then(|source| scour::weir_experiment::scene_time_scale_factor(&source.scene));
+    if factor.is_none() {
+        eprintln!(
+            "notice: no sand of known specific gravity in {}: the experiment is drawn as lines",
+            path.display()
+        );
+    }
+    factor
+}
 
 fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>)> {
     let table = scour::series::TimeSeries::read_csv(path)?;
@@ -136,7 +162,18 @@ fn main() -> Result<()> {
         column(&header, "scour_length_m")?,
     );
     let series: Vec<(f64, f64, f64)> = rows.iter().map(|r| (r[t], r[depth], r[length])).collect();
-    save(&ScourSize { series: &series }, &args.run, "scour")?;
+    let factor = time_scale(&args.run, args.scene.as_deref());
+    if let Some(k) = factor {
+        println!("time scale: the experiment's t is the simulation's t / {k:.3}");
+    }
+    save(
+        &ScourSize {
+            series: &series,
+            factor,
+        },
+        &args.run,
+        "scour",
+    )?;
     Ok(())
 }
 
@@ -171,9 +208,11 @@ impl Figure for Profiles<'_> {
     }
 }
 
-/// Scour depth and length against time.
+/// Scour depth and length against time, and the experiment at the simulated times
+/// it stands for (`factor`: experiment time per simulated time).
 struct ScourSize<'a> {
     series: &'a [(f64, f64, f64)],
+    factor: Option<f64>,
 }
 
 impl Figure for ScourSize<'_> {
@@ -181,7 +220,7 @@ impl Figure for ScourSize<'_> {
     where
         B::ErrorType: 'static,
     {
-        draw_scour(area, self.series)
+        draw_scour(area, self.series, self.factor)
     }
 }
 
@@ -251,6 +290,7 @@ where
 fn draw_scour<B: DrawingBackend>(
     area: DrawingArea<B, Shift>,
     series: &[(f64, f64, f64)],
+    factor: Option<f64>,
 ) -> Result<()>
 where
     B::ErrorType: 'static,
@@ -284,21 +324,41 @@ where
             .map_err(|e| anyhow::anyhow!("{e}"))?
             .label("simulation")
             .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLUE));
-        for (k, experiment) in EXPERIMENT.iter().enumerate() {
+        for (k, observation) in scour::weir_experiment::OBSERVATIONS.iter().enumerate() {
             let value = if experiment_index == 1 {
-                experiment.1
+                observation.scour_depth_m
             } else {
-                experiment.2
+                observation.scour_length_m
             };
             let color = Palette99::pick(k + 3).to_rgba();
-            chart
-                .draw_series(LineSeries::new(
-                    [(0.0, value), (end, value)],
-                    color.stroke_width(1),
-                ))
-                .map_err(|e| anyhow::anyhow!("{e}"))?
-                .label(experiment.0)
-                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color));
+            let when = if observation.time_s < 60.0 {
+                format!("{} s", observation.time_s)
+            } else {
+                format!("{} min", observation.time_s / 60.0)
+            };
+            match factor.map(|k| observation.time_s / k) {
+                Some(at) if at <= end => {
+                    chart
+                        .draw_series([Circle::new((at, value), 6, color.filled())])
+                        .map_err(|e| anyhow::anyhow!("{e}"))?
+                        .label(format!("exp. {when} (at {at:.2} s)"))
+                        .legend(move |(x, y)| Circle::new((x + 10, y), 5, color.filled()));
+                }
+                scaled => {
+                    let label = match scaled {
+                        Some(at) => format!("exp. {when} (at {at:.1} s, after the run)"),
+                        None => format!("exp. {when}"),
+                    };
+                    chart
+                        .draw_series(LineSeries::new(
+                            [(0.0, value), (end, value)],
+                            color.stroke_width(1),
+                        ))
+                        .map_err(|e| anyhow::anyhow!("{e}"))?
+                        .label(label)
+                        .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color));
+                }
+            }
         }
         chart
             .configure_series_labels()
