@@ -137,6 +137,12 @@ fn metrics_rows(run: &Path) -> Vec<(u64, std::collections::BTreeMap<String, f64>
         .collect()
 }
 
+/// A fresh directory's run folder and client result file.
+fn run_and_client_files(name: &str) -> (std::path::PathBuf, std::path::PathBuf) {
+    let dir = scratch_dir(name);
+    (dir.join("run"), dir.join("client.json"))
+}
+
 fn assert_outputs_equal(run: &Path, reference: &Path) {
     for file in OUTPUTS {
         assert!(
@@ -152,9 +158,7 @@ fn assert_outputs_equal(run: &Path, reference: &Path) {
 /// outputs are those of a run without `--live`.
 #[test]
 fn a_live_client_receives_what_the_run_records() {
-    let dir = scratch_dir("live_follow");
-    let out = dir.join("run");
-    let result = dir.join("client.json");
+    let (out, result) = run_and_client_files("live_follow");
     let run = LiveRun::start(&[
         "run",
         "--quiet",
@@ -350,9 +354,7 @@ fn stalled_and_rude_clients_change_nothing() {
 /// show): `--live-wait` must wait for that, not for a subscription to `/status`.
 #[test]
 fn a_resumed_run_is_served_live() {
-    let dir = scratch_dir("live_resume");
-    let out = dir.join("run");
-    let result = dir.join("client.json");
+    let (out, result) = run_and_client_files("live_resume");
     let status = scour()
         .args(["run", "--quiet", "--until", "0.15", "--out"])
         .arg(&out)
@@ -384,9 +386,7 @@ fn a_resumed_run_is_served_live() {
 /// on `/status` and in the server's last status message.
 #[test]
 fn an_unstable_run_tells_the_viewer_why() {
-    let dir = scratch_dir("live_unstable");
-    let out = dir.join("run");
-    let result = dir.join("client.json");
+    let (out, result) = run_and_client_files("live_unstable");
     let scene = repo_path("scenes/dam_break.ron");
     let run = LiveRun::start(&[
         "run",
@@ -424,9 +424,7 @@ fn an_unstable_run_tells_the_viewer_why() {
 /// Ctrl-C (SIGINT) ends a live run with `interrupted` on `/status`.
 #[test]
 fn an_interrupted_run_tells_the_viewer() {
-    let dir = scratch_dir("live_interrupted");
-    let out = dir.join("run");
-    let result = dir.join("client.json");
+    let (out, result) = run_and_client_files("live_interrupted");
     let run = LiveRun::start(&[
         "run",
         "--quiet",
