@@ -24,11 +24,12 @@ fn stderr(output: &Output) -> String {
     String::from_utf8_lossy(&output.stderr).into_owned()
 }
 
-#[test]
-fn a_tiny_study_runs_end_to_end() {
-    let out = scratch_dir("study_tiny");
+/// Runs the shipped study `file` with two jobs into a fresh directory `name`, which
+/// must succeed: the directory and `study.csv`.
+fn run_shipped_study(name: &str, file: &str) -> (std::path::PathBuf, String) {
+    let out = scratch_dir(name);
     let output = study(&[
-        repo_path("tools/studies/ci_tiny.ron").to_str().unwrap(),
+        repo_path(file).to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
         "--jobs",
@@ -36,6 +37,12 @@ fn a_tiny_study_runs_end_to_end() {
     ]);
     assert!(output.status.success(), "{}", stderr(&output));
     let csv = std::fs::read_to_string(out.join("study.csv")).unwrap();
+    (out, csv)
+}
+
+#[test]
+fn a_tiny_study_runs_end_to_end() {
+    let (out, csv) = run_shipped_study("study_tiny", "tools/studies/ci_tiny.ron");
     let rows: Vec<&str> = csv.lines().collect();
     assert_eq!(rows.len(), 3, "{csv}");
     for row in &rows[1..] {
@@ -302,18 +309,7 @@ fn a_matrix_is_the_product_of_its_axes_the_last_fastest() {
 
 #[test]
 fn a_tiny_matrix_reports_the_weir_values_and_draws_the_destruction_limit_chart() {
-    let out = scratch_dir("study_matrix_tiny");
-    let output = study(&[
-        repo_path("tools/studies/weir_matrix_tiny.ron")
-            .to_str()
-            .unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--jobs",
-        "2",
-    ]);
-    assert!(output.status.success(), "{}", stderr(&output));
-    let csv = std::fs::read_to_string(out.join("study.csv")).unwrap();
+    let (out, csv) = run_shipped_study("study_matrix_tiny", "tools/studies/weir_matrix_tiny.ron");
     let rows: Vec<&str> = csv.lines().skip(1).collect();
     assert_eq!(rows.len(), 4, "{csv}");
     for row in &rows {
