@@ -209,7 +209,7 @@ pub fn record_frame(
     let RecorderState::Open { sender, .. } = &*state else {
         return;
     };
-    let time_ns = (clock.time_s * 1e9).round() as u64;
+    let time_ns = time_ns(clock.time_s);
     if progress.frames.is_multiple_of(recorder.particles_every) {
         let _ = sender.send(Record::Particles {
             time_ns,
@@ -356,6 +356,11 @@ fn metrics_json(metrics: &Metrics) -> String {
         .filter_map(|(c, v)| serde_json::Number::from_f64(*v).map(|n| (c.clone(), n.into())))
         .collect();
     serde_json::Value::Object(row).to_string()
+}
+
+/// Simulated time in ns, the stamp of every message (the live ones too).
+pub fn time_ns(time_s: f64) -> u64 {
+    (time_s * 1e9).round() as u64
 }
 
 fn timestamp(time_ns: u64) -> Timestamp {

@@ -16,6 +16,7 @@ use crate::checkpoint::{self, Checkpoint, RunState};
 use crate::live::{Live, LiveServer};
 use crate::outputs::TextOutputs;
 use crate::plugin::Registry;
+use crate::recorder::time_ns;
 use crate::run_info::{RunOutcome, SettlingReport};
 use crate::simulation::{OutputClock, Simulation};
 use scour_systems::components::Phase;
@@ -82,6 +83,17 @@ pub enum RunStatus {
     Unstable,
     /// Stopped by SIGINT.
     Interrupted,
+}
+
+impl RunStatus {
+    /// Its name, as `summary.json`, the recording and `/status` write it.
+    pub fn name(self) -> &'static str {
+        match self {
+            RunStatus::Completed => "completed",
+            RunStatus::Unstable => "unstable",
+            RunStatus::Interrupted => "interrupted",
+        }
+    }
 }
 
 /// Contents of `summary.json`.
@@ -210,11 +222,6 @@ pub fn peak_memory_bytes() -> Option<u64> {
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
     let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kib * 1024)
-}
-
-/// Simulated time in ns, as the recording stamps it.
-fn time_ns(time_s: f64) -> u64 {
-    (time_s * 1e9).round() as u64
 }
 
 fn format_duration(seconds: f64) -> String {
@@ -549,10 +556,7 @@ fn run_loop(
         live_frames_dropped: None,
     };
     simulation.finish(RunOutcome {
-        status: serde_json::to_value(status)?
-            .as_str()
-            .unwrap_or("completed")
-            .to_owned(),
+        status: status.name().to_owned(),
         steps: summary.steps,
         time_s: summary.simulated_time_s,
         diagnosis: summary
@@ -570,10 +574,7 @@ fn run_loop(
             summary.steps - session_first_step,
             started.get().elapsed().as_secs_f64(),
         );
-        status_message.state = serde_json::to_value(status)?
-            .as_str()
-            .unwrap_or("completed")
-            .to_owned();
+        status_message.state = status.name().to_owned();
         status_message.eta_s = None;
         status_message.diagnosis = summary
             .diagnosis

@@ -160,7 +160,7 @@ impl Connection {
         writer: &mut Writer,
         outbound: Outbound,
     ) -> Result<(), Error> {
-        let Outbound::Data {
+        let Outbound {
             channel,
             time_ns,
             payload,

@@ -105,15 +105,12 @@ impl StatusMessage {
     }
 }
 
-/// A message on its way to one client.
+/// A channel's message at a simulated time (ns), on its way to one client.
 #[derive(Clone)]
-enum Outbound {
-    /// A channel's message at a simulated time (ns).
-    Data {
-        channel: u32,
-        time_ns: u64,
-        payload: Arc<[u8]>,
-    },
+struct Outbound {
+    channel: u32,
+    time_ns: u64,
+    payload: Arc<[u8]>,
 }
 
 /// A connected client, as the publishers see it.
@@ -167,7 +164,6 @@ pub struct LiveServer {
     address: SocketAddr,
     shared: Arc<Shared>,
     acceptor: Mutex<Option<JoinHandle<()>>>,
-    status_channel: u32,
 }
 
 /// The run's live server, for the recorder and the run loop.
@@ -218,7 +214,6 @@ impl LiveServer {
             address: bound,
             shared: shared.clone(),
             acceptor: Mutex::new(None),
-            status_channel: 0,
         };
         let status_channel = server.add_channel(
             STATUS_TOPIC,
@@ -233,10 +228,7 @@ impl LiveServer {
             .context("--live: cannot start the server thread")?;
         *server.acceptor.lock().expect("live lock") = Some(acceptor);
         debug_assert_eq!(status_channel, STATUS_CHANNEL);
-        Ok(Arc::new(Self {
-            status_channel,
-            ..server
-        }))
+        Ok(Arc::new(server))
     }
 
     /// The address it listens on.
@@ -288,7 +280,7 @@ impl LiveServer {
             {
                 continue;
             }
-            let message = Outbound::Data {
+            let message = Outbound {
                 channel,
                 time_ns,
                 payload: payload.clone(),
@@ -305,7 +297,7 @@ impl LiveServer {
     /// Publishes a `/status` message.
     pub fn publish_status(&self, time_ns: u64, status: &StatusMessage) {
         let text = serde_json::to_string(status).expect("a status serialises");
-        self.publish(self.status_channel, time_ns, text.as_bytes());
+        self.publish(STATUS_CHANNEL, time_ns, text.as_bytes());
     }
 
     /// The run's `/status` while it goes: `steps_this_invocation` steps and the
@@ -424,9 +416,8 @@ fn accept(listener: TcpListener, shared: Arc<Shared>) {
                         });
                 }
             }
-            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
-                std::thread::sleep(Duration::from_millis(20));
-            }
+            // None waiting (the listener does not block), or a connection that
+            // failed before it was accepted.
             Err(_) => std::thread::sleep(Duration::from_millis(20)),
         }
     }
