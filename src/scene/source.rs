@@ -57,8 +57,9 @@ impl SceneSource {
     }
 
     /// Applies `KEY=VALUE` overrides: `KEY` is the dotted path of a scalar field
-    /// (list items by index, e.g. `probes.0.at.1`), `VALUE` a RON scalar of the
-    /// field's type.
+    /// (list items by index, e.g. `probes.0.at.1`) or of an enum (`coupling.release`),
+    /// `VALUE` a RON scalar of the field's type, or a variant with its fields
+    /// (`Displacement(fraction: 0.5)`, `ContactLoss`).
     pub fn apply_overrides(&mut self, assignments: &[String]) -> Result<(), SceneError> {
         if assignments.is_empty() {
             return Ok(());
@@ -125,15 +126,50 @@ fn lookup_mut<'a>(
         }
         walked.push_str(part);
     }
-    if node.is_object() || node.is_array() {
+    if node.is_array() || (node.is_object() && !is_enum(node)) {
         return Err(format!("`{path}` is not a scalar field"));
     }
     Ok(node)
 }
 
+/// An enum variant with fields, as serde writes it: one entry named by the variant.
+fn is_enum(node: &serde_json::Value) -> bool {
+    matches!(node, serde_json::Value::Object(map)
+        if map.len() == 1 && map.keys().all(|k| k.starts_with(char::is_uppercase)))
+}
+
+/// `Variant(field: value, …)` as serde's value of an enum variant with fields, or
+/// `None` when `text` is not of that form (a unit variant is a plain name).
+fn parse_variant(text: &str) -> Option<Result<serde_json::Value, String>> {
+    let (name, rest) = text.split_once('(')?;
+    let name = name.trim();
+    let is_name = name.starts_with(char::is_uppercase)
+        && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
+    if !is_name || !rest.trim_end().ends_with(')') {
+        return None;
+    }
+    let fields = format!("({rest}");
+    Some(
+        ron::from_str::<serde_json::Value>(&fields)
+            .map(|value| {
+                serde_json::Value::Object([(name.to_owned(), value)].into_iter().collect())
+            })
+            .map_err(|e| format!("cannot read the fields of `{name}`: {}", e.code)),
+    )
+}
+
 /// Parses `text` as a value of the same type as `current`.
 fn parse_like(current: &serde_json::Value, text: &str) -> Result<serde_json::Value, String> {
     use serde_json::Value;
+    // An enum: another variant, with its fields or (a plain name) without.
+    if matches!(current, Value::String(_)) || is_enum(current) {
+        if let Some(variant) = parse_variant(text) {
+            return variant;
+        }
+        if is_enum(current) {
+            return Ok(Value::String(text.trim_matches('"').to_owned()));
+        }
+    }
     match current {
         Value::Bool(_) => text
             .parse::<bool>()
@@ -216,5 +252,57 @@ mod tests {
         assert_eq!(locate_field(text, "numerics.sound_speed_m_s"), None);
         let walls = "walls: [\n Wall(name: \"a\", points: []),\n Wall(name: \"b\", points: []),\n]";
         assert_eq!(locate_field(walls, "walls.1.points"), Some(3));
+    }
+
+    fn weir_case1() -> SceneSource {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/weir_case1.ron");
+        SceneSource::load(&path).expect("the shipped scene loads")
+    }
+
+    #[test]
+    fn an_enum_takes_another_variant_with_its_fields_and_back() {
+        use crate::scene::Release;
+        let mut source = weir_case1();
+        assert_eq!(source.scene.coupling.release, Release::ContactLoss);
+        source
+            .apply_overrides(&["coupling.release=Displacement(fraction: 0.5)".into()])
+            .unwrap();
+        assert_eq!(
+            source.scene.coupling.release,
+            Release::Displacement { fraction: 0.5 }
+        );
+        source
+            .apply_overrides(&["coupling.release.fraction=0.25".into()])
+            .unwrap();
+        assert_eq!(
+            source.scene.coupling.release,
+            Release::Displacement { fraction: 0.25 }
+        );
+        source
+            .apply_overrides(&["coupling.release=ContactLoss".into()])
+            .unwrap();
+        assert_eq!(source.scene.coupling.release, Release::ContactLoss);
+        // A variant that does not exist, and fields that are not RON, are refused.
+        for (bad, needle) in [
+            (
+                "coupling.release=Distance(fraction: 0.5)",
+                "unknown variant `Distance`",
+            ),
+            (
+                "coupling.release=Displacement(fraction: )",
+                "cannot read the fields",
+            ),
+            (
+                "coupling.release=Displacement(share: 0.5)",
+                "unknown field `share`",
+            ),
+        ] {
+            let error = weir_case1().apply_overrides(&[bad.into()]).unwrap_err();
+            assert!(error.to_string().contains(needle), "{bad}: {error}");
+        }
+        // A string field keeps a text with brackets as it is.
+        let mut source = weir_case1();
+        source.apply_overrides(&["name=case (b)".into()]).unwrap();
+        assert_eq!(source.scene.name, "case (b)");
     }
 }
