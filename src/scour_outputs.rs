@@ -6,6 +6,9 @@
 //! grain diameters downstream of the sand's upstream end, which is the apron's
 //! downstream end below a weir: the depth at which the scour undermines the apron
 //! (Yamamoto et al. 2018: groundsills fail from their downstream-end blocks).
+//! `DIR/water_surface.csv` (`time_s, x_m, water_y_m`) gives the water surface at
+//! the same times in bins of one spacing over the whole domain (a bin without
+//! water has no row), for figures of the bed under the flow.
 
 use std::fmt::Write;
 
@@ -23,7 +26,7 @@ use scour_systems::geometry::bounding_box;
 use scour_systems::particles::ParticleBuffers;
 use scour_systems::real::{Real, Vector};
 use scour_systems::scour::{
-    BedProfile, bed_surface, hole_flank_angles, lowering_between, scour_size,
+    BedProfile, bed_surface, hole_flank_angles, lowering_between, scour_size, water_surface,
 };
 
 /// Width of the window at the apron's end for `apron_scour_depth_m`, in grain
@@ -42,6 +45,14 @@ pub struct Scour {
     pub initial: Option<BedProfile>,
     /// The surface at the latest output.
     pub current: Option<BedProfile>,
+}
+
+/// Bins of the water surface: the domain's width in particle spacings.
+#[derive(Resource, Clone, Copy, Debug)]
+pub struct WaterSurfaceBins {
+    x_min: Real,
+    bin_width: Real,
+    bins: usize,
 }
 
 /// `scour_metrics`: bed surface, scour depth and length, `bed_profile.csv`.
@@ -82,6 +93,12 @@ impl Plugin for ScourMetricsEffect {
             initial: None,
             current: None,
         });
+        let (x_min, x_max) = (scene.domain.min_m.0, scene.domain.max_m.0);
+        builder.world.insert_resource(WaterSurfaceBins {
+            x_min,
+            bin_width,
+            bins: ((x_max - x_min) / bin_width).ceil() as usize,
+        });
         builder
             .checkpoint::<Scour>()
             .add_metric("scour_depth_m")
@@ -91,7 +108,10 @@ impl Plugin for ScourMetricsEffect {
             .add_metric("scour_downstream_flank_deg");
         builder
             .add_systems(Stage::Measure, measure_scour)
-            .add_systems(Stage::Record, write_bed_profile);
+            .add_systems(
+                Stage::Record,
+                (write_bed_profile, write_water_surface).chain(),
+            );
     }
 }
 
@@ -152,6 +172,39 @@ pub fn write_bed_profile(
         &directory.0,
         "bed_profile.csv",
         "time_s,x_m,bed_y_m,initial_bed_y_m",
+        &rows,
+    ) {
+        eprintln!("warning: {e:#}");
+    }
+}
+
+/// System: appends the water surface to `DIR/water_surface.csv`.
+pub fn write_water_surface(
+    particles: Res<ParticleBuffers>,
+    bins: Res<WaterSurfaceBins>,
+    directory: Option<Res<OutputDirectory>>,
+    clock: Res<StepClock>,
+    mut outputs: ResMut<TextOutputs>,
+) {
+    let Some(directory) = directory else { return };
+    let surface = water_surface(
+        &particles,
+        bins.bin_width,
+        bins.x_min,
+        bins.bin_width,
+        bins.bins,
+    );
+    let mut rows = String::new();
+    for (k, y) in surface.iter().enumerate() {
+        if let Some(y) = y {
+            let x = bins.x_min + (k as Real + 0.5) * bins.bin_width;
+            let _ = writeln!(rows, "{},{x},{y}", clock.time_s);
+        }
+    }
+    if let Err(e) = outputs.append(
+        &directory.0,
+        "water_surface.csv",
+        "time_s,x_m,water_y_m",
         &rows,
     ) {
         eprintln!("warning: {e:#}");

@@ -6,7 +6,8 @@
 //! - the jet forms (the water leaves the crest faster than it enters) and the bed under
 //!   it erodes (releases grow, a hole appears);
 //! - a bed under still water stays bed-bound for 2 s, every coupling effect on;
-//! - Case 2, coarse and short: all outputs exist and the hole deepens.
+//! - Case 2 over 2.5 s: all outputs exist, the hole deepens, its flanks stay below
+//!   the angle of repose.
 
 mod common;
 
@@ -15,6 +16,7 @@ use std::process::Command;
 use common::{
     assert_water_balance, repo_path, run_outputs, scene, scratch_dir, simulate, with_threads,
 };
+use scour::series::TimeSeries;
 
 #[test]
 fn weir_case1_balances_the_water_exactly_and_the_jet_erodes_the_bed() {
@@ -52,11 +54,20 @@ fn bed_under_still_water_stays_bed_bound_for_two_seconds() {
     assert!(series.column("scour_depth_m").iter().all(|&z| z < 0.0025));
 }
 
+/// The angle of repose of the weir's sand with its rolling resistance: 33.4° over
+/// three packings of `scenes/angle_of_repose.ron` (tests/rolling_resistance.rs).
+const ANGLE_OF_REPOSE_DEG: f64 = 33.4;
+
+/// Case 2 over 2.5 s (16 s of the experiment by the time scale of its sand,
+/// docs/weir-cases.md), the scene as shipped: every output written, the water
+/// balance exact at every output, the hole deepening, and its flanks no steeper
+/// than the sand's angle of repose plus 5° at any output. The upstream flank forms
+/// below the apron after about 2 s (24–26°).
 #[test]
-fn weir_case2_short_run_writes_every_output_and_the_hole_deepens() {
+fn weir_case2_hole_deepens_with_flanks_below_the_angle_of_repose() {
     let out = scratch_dir("weir_case2").join("run");
     let status = Command::new(env!("CARGO_BIN_EXE_scour"))
-        .args(["run", "--quiet", "--until", "0.5", "--out"])
+        .args(["run", "--quiet", "--until", "2.5", "--out"])
         .arg(&out)
         .arg(repo_path("scenes/weir_case2.ron"))
         .status()
@@ -66,6 +77,7 @@ fn weir_case2_short_run_writes_every_output_and_the_hole_deepens() {
         "metrics.csv",
         "summary.json",
         "bed_profile.csv",
+        "water_surface.csv",
         "recording.mcap",
     ] {
         assert!(
@@ -73,29 +85,68 @@ fn weir_case2_short_run_writes_every_output_and_the_hole_deepens() {
             "{file} missing"
         );
     }
-    let metrics = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
-    let header: Vec<&str> = metrics.lines().next().unwrap().split(',').collect();
-    let depth_column = header.iter().position(|c| *c == "scour_depth_m").unwrap();
-    let depth: Vec<f64> = metrics
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').nth(depth_column).unwrap().parse().unwrap())
-        .collect();
+    let series = TimeSeries::read_csv(&out.join("metrics.csv")).unwrap();
+    assert_water_balance(&series, "weir Case 2");
+    let depth = series.column("scour_depth_m");
+    let time = series.column("time_s");
+    let at = |t: f64| depth[time.iter().position(|&s| s >= t - 1e-9).unwrap()];
     println!(
-        "scour depth: {:?}",
-        depth.iter().step_by(2).collect::<Vec<_>>()
+        "scour depth at 0.5, 1, 2, 2.5 s: {:.4} {:.4} {:.4} {:.4} m",
+        at(0.5),
+        at(1.0),
+        at(2.0),
+        at(2.5)
     );
     assert!(
-        depth[0] == 0.0 && *depth.last().unwrap() > 0.005,
+        depth[0] == 0.0 && at(0.5) > 0.005 && at(2.5) > at(0.5) + 0.005,
         "the hole does not deepen"
     );
+    let limit = ANGLE_OF_REPOSE_DEG + 5.0;
+    for name in ["scour_upstream_flank_deg", "scour_downstream_flank_deg"] {
+        let flank = series.column(name);
+        let steepest = flank
+            .iter()
+            .filter(|a| a.is_finite())
+            .fold(0.0_f64, |m, &a| m.max(a));
+        println!(
+            "{name}: steepest {steepest:.1}°, at 2.5 s {:.1}°",
+            flank.last().unwrap()
+        );
+        assert!(
+            flank.iter().all(|a| !a.is_finite() || *a <= limit),
+            "{name} steeper than {limit}°: {steepest:.1}°"
+        );
+    }
     let profile = std::fs::read_to_string(out.join("bed_profile.csv")).unwrap();
     assert_eq!(
         profile.lines().next().unwrap(),
         "time_s,x_m,bed_y_m,initial_bed_y_m"
     );
-    // One row per bin (5 mm over the 0.79 m bed) per output time (0, 0.05, ..., 0.5 s).
-    assert_eq!(profile.lines().count() - 1, 158 * 11);
+    // One row per bin (5 mm over the 0.79 m bed) per output time (0, 0.05, ..., 2.5 s).
+    assert_eq!(profile.lines().count() - 1, 158 * 51);
+    // The water surface, from the inlet over the weir to the outfall, at every output.
+    let surface = std::fs::read_to_string(out.join("water_surface.csv")).unwrap();
+    assert_eq!(surface.lines().next().unwrap(), "time_s,x_m,water_y_m");
+    let last: Vec<(f64, f64)> = surface
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            (v[0], v[1], v[2])
+        })
+        .filter(|&(t, _, _)| (t - 2.5).abs() < 1e-9)
+        .map(|(_, x, y)| (x, y))
+        .collect();
+    let over = |x0: f64, x1: f64| last.iter().filter(|(x, _)| (x0..x1).contains(x)).count();
+    assert!(
+        over(-0.1, 0.03) > 20 && over(0.13, 0.92) > 120,
+        "the water surface misses the approach or the bed"
+    );
+    // Over the crest, the water stands above it (y = 0.02 m).
+    assert!(
+        last.iter()
+            .any(|&(x, y)| (0.0..0.03).contains(&x) && y > 0.025)
+    );
 }
 
 /// A coupled run with inflow, outflow, DEM and bed release writes the same bytes with
@@ -103,26 +154,17 @@ fn weir_case2_short_run_writes_every_output_and_the_hole_deepens() {
 #[test]
 fn weir_case1_outputs_are_byte_identical_with_one_and_two_threads() {
     let dir = scratch_dir("weir_threads");
+    let files = [
+        "metrics.csv",
+        "bed_profile.csv",
+        "water_surface.csv",
+        "recording.mcap",
+    ];
     let [one, two] = [1, 2].map(|threads| {
         let out = dir.join(format!("threads{threads}"));
-        run_outputs(
-            "scenes/weir_case1.ron",
-            0.3,
-            threads,
-            &out,
-            &["metrics.csv", "bed_profile.csv", "recording.mcap"],
-        )
+        run_outputs("scenes/weir_case1.ron", 0.3, threads, &out, &files)
     });
-    assert!(
-        one[0] == two[0],
-        "metrics.csv differs between 1 and 2 threads"
-    );
-    assert!(
-        one[1] == two[1],
-        "bed_profile.csv differs between 1 and 2 threads"
-    );
-    assert!(
-        one[2] == two[2],
-        "recording.mcap differs between 1 and 2 threads"
-    );
+    for (k, file) in files.iter().enumerate() {
+        assert!(one[k] == two[k], "{file} differs between 1 and 2 threads");
+    }
 }

@@ -9,7 +9,10 @@
 //!   packed surface does not count);
 //! - flank angles of the hole: on each side of the deepest point, within the hole, the
 //!   least-squares slope of the surface over the bins whose depth lies between 20 %
-//!   and 80 % of `z_d` (the rim and the rounded bottom left out).
+//!   and 80 % of `z_d` (the rim and the rounded bottom left out);
+//! - water surface: in bins along x, the top (`y + l0/2`) of the highest water
+//!   particle (a splash above the surface counts; a figure takes the median over
+//!   outputs).
 
 use crate::components::Phase;
 use crate::geometry::least_squares_line;
@@ -64,6 +67,31 @@ pub fn bed_surface(
         floor,
         surface,
     }
+}
+
+/// The water surface over `bins` bins of `bin_width` (m) from `x_min` (m): the top of
+/// the highest water particle of spacing `l0` (m) in each, `None` in a bin without
+/// water.
+pub fn water_surface(
+    particles: &ParticleBuffers,
+    l0: Real,
+    x_min: Real,
+    bin_width: Real,
+    bins: usize,
+) -> Vec<Option<Real>> {
+    let mut surface: Vec<Option<Real>> = vec![None; bins];
+    for i in 0..particles.len() {
+        if particles.phase[i] != Phase::Fluid {
+            continue;
+        }
+        let k = ((particles.position[i].x - x_min) / bin_width).floor();
+        if k >= 0.0 && (k as usize) < bins {
+            let top = particles.position[i].y + 0.5 * l0;
+            let slot = &mut surface[k as usize];
+            *slot = Some(slot.map_or(top, |y| y.max(top)));
+        }
+    }
+    surface
 }
 
 /// Scour depth `z_d` and length `L` (m) of `current` against `initial`, with the
@@ -237,5 +265,18 @@ mod tests {
         p.position[2] = crate::real::Vector::new(0.0075, 0.02);
         let bed = bed_surface(&p, 0.005, 0.0, 0.005, 3, -0.04);
         assert_eq!(bed.surface, vec![-0.04, 0.0, -0.04]);
+    }
+
+    #[test]
+    fn water_surface_is_the_top_of_the_highest_water_particle() {
+        let mut p = ParticleBuffers::default();
+        p.resize(4);
+        p.phase = vec![Phase::Fluid, Phase::Fluid, Phase::Solid, Phase::Wall];
+        p.position[0] = crate::real::Vector::new(0.0075, 0.01);
+        p.position[1] = crate::real::Vector::new(0.0080, 0.02);
+        p.position[2] = crate::real::Vector::new(0.0125, 0.05); // a grain: not water
+        p.position[3] = crate::real::Vector::new(0.0025, 0.05); // a wall: not water
+        let surface = water_surface(&p, 0.005, 0.0, 0.005, 3);
+        assert_eq!(surface, vec![None, Some(0.0225), None]);
     }
 }
