@@ -240,7 +240,7 @@ fn every_scene_the_docs_name_passes_scour_check() {
 }
 
 #[test]
-fn every_study_the_docs_name_and_every_shipped_study_loads() {
+fn every_study_the_docs_name_and_every_shipped_study_loads_and_its_points_build() {
     let studies = named_in_docs("tools/studies/");
     assert!(studies.len() >= 5, "studies named: {studies:?}");
     let root = repo_path("");
@@ -258,8 +258,12 @@ fn every_study_the_docs_name_and_every_shipped_study_loads() {
         unnamed.is_empty(),
         "shipped studies no page names: {unnamed:?}"
     );
+    // Every point of every study builds: a parameter path, an enum variant or an
+    // added effect that a change of the scenes broke is found here, not on a cluster.
+    let registry = scour::plugin::Registry::with_builtin_effects();
     for study in &studies {
-        scour::study::load(&repo_path(study)).unwrap_or_else(|e| panic!("{study}: {e:#}"));
+        scour::study::check(&repo_path(study), &registry)
+            .unwrap_or_else(|e| panic!("{study}: {e:#}"));
     }
 }
 

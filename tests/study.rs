@@ -192,6 +192,7 @@ fn a_quantity_the_scene_cannot_measure_is_refused() {
 
 fn point(spacing_m: f64, error: f64, wall_time_s: f64) -> PointResult {
     PointResult {
+        parameter: None,
         label: format!("{spacing_m}"),
         settings: String::new(),
         spacing_m,

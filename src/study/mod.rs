@@ -41,6 +41,7 @@ mod local;
 mod plots;
 mod quantity;
 mod report;
+pub mod sensitivity;
 pub mod slurm;
 
 use quantity::check_quantity;
@@ -79,6 +80,23 @@ pub struct Study {
     pub matrix: Vec<Axis>,
     /// The quantity of interest and its reference.
     pub quantity: Quantity,
+    /// A one-at-a-time sensitivity study: the report adds the tornado chart
+    /// ([`sensitivity`]).
+    #[serde(default)]
+    pub sensitivity: Option<Sensitivity>,
+}
+
+/// The reference runs of a one-at-a-time sensitivity study, by their labels: the
+/// other points name the `parameter` they vary.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sensitivity {
+    /// The run at the scene's values.
+    pub baseline: String,
+    /// Runs that differ from it at round-off only: their spread is the chaotic flow's,
+    /// against which a parameter's effect is read.
+    #[serde(default)]
+    pub ensemble: Vec<String>,
 }
 
 /// One axis of a matrix: a scene parameter and its values.
@@ -141,6 +159,7 @@ impl Study {
                         .collect(),
                     effects: Vec::new(),
                     parameters: Default::default(),
+                    parameter: None,
                 },
                 coordinates,
             ));
@@ -155,6 +174,10 @@ impl Study {
 pub struct StudyPoint {
     /// Label in tables and figures.
     pub label: String,
+    /// In a sensitivity study, the parameter that this point varies (its bar in the
+    /// tornado chart).
+    #[serde(default)]
+    pub parameter: Option<String>,
     /// `KEY=VALUE` overrides, as `--set` takes them.
     #[serde(default)]
     pub set: Vec<String>,
@@ -222,6 +245,7 @@ struct Planned {
     /// Index in the study file (names the point's directory).
     index: usize,
     label: String,
+    parameter: Option<String>,
     overrides: Vec<String>,
     source: SceneSource,
     spacing_m: f64,
@@ -233,6 +257,8 @@ struct Planned {
 pub struct PointResult {
     /// Label.
     pub label: String,
+    /// The parameter it varies, in a sensitivity study.
+    pub parameter: Option<String>,
     /// Its overrides and added effects, as one text.
     pub settings: String,
     /// Particle spacing (m).
@@ -291,6 +317,10 @@ fn plan(study: &Study, study_path: &Path, registry: &Registry) -> Result<Vec<Pla
     if points.is_empty() {
         bail!("{}: the study has no points", study_path.display());
     }
+    if let Some(section) = &study.sensitivity {
+        sensitivity::check(study, section)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", study_path.display()))?;
+    }
     let scene_path = study_path
         .parent()
         .unwrap_or(Path::new("."))
@@ -312,6 +342,7 @@ fn plan(study: &Study, study_path: &Path, registry: &Registry) -> Result<Vec<Pla
         planned.push(Planned {
             index,
             label: point.label.clone(),
+            parameter: point.parameter.clone(),
             overrides: overrides
                 .into_iter()
                 .chain(point.effects.iter().map(|e| format!("+{e}")))
@@ -326,6 +357,13 @@ fn plan(study: &Study, study_path: &Path, registry: &Registry) -> Result<Vec<Pla
         });
     }
     Ok(planned)
+}
+
+/// Loads a study and checks every point (its scene builds and can measure the
+/// quantity) without running any; the number of points.
+pub fn check(study_path: &Path, registry: &Registry) -> Result<usize> {
+    let study = load(study_path)?;
+    Ok(plan(&study, study_path, registry)?.len())
 }
 
 /// Options of a study run.
@@ -468,6 +506,7 @@ pub fn run_study(
         };
         results.push(PointResult {
             label: point.label.clone(),
+            parameter: point.parameter.clone(),
             settings: point.overrides.join(" "),
             spacing_m: point.spacing_m,
             error: values
@@ -490,6 +529,7 @@ pub fn run_study(
     std::fs::write(options.out_dir.join("study.md"), &markdown)?;
     plots::plot(&options.out_dir, &study.name, &results)?;
     destruction_limit::draw(&options.out_dir, &study, &results)?;
+    sensitivity::draw(&options.out_dir, &study, &results)?;
     Ok(Some(results))
 }
 

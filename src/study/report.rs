@@ -189,5 +189,6 @@ pub(super) fn markdown(study: &Study, results: &[PointResult]) -> String {
         );
     }
     md += &super::destruction_limit::markdown(study, results);
+    md += &super::sensitivity::markdown(study, results);
     md
 }
