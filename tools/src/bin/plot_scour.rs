@@ -11,6 +11,15 @@
 //!   with its time. The scene is the run's (`summary.json`'s `scene_file`) unless
 //!   `--scene` names another; without sand of known `R` every point is a line.
 //!
+//! - `DIR/section.{png,svg}`, where the run wrote `water_surface.csv`: the flume in
+//!   section at the simulated times of the experiment's 24 s, 3 min and 10 min
+//!   (`--section-times`, experiment seconds), as a river engineer draws it: the walls
+//!   (weir, apron, floor), the initial bed, the bed and the water surface at each
+//!   time (the median over the outputs within ±0.25 s: the jet splashes), and the
+//!   experiment's `z_d` and `L` at 24 s and 3 min as a box from the apron's end (the
+//!   paper gives their size, not their position). Times after the run's end are left
+//!   out, with a notice.
+//!
 //! - with `--compare OTHER_DIR` (repeatable): `DIR/bed_comparison.{png,svg}`, the last
 //!   bed surface of each run over the initial bed (labels from `--labels`, else the
 //!   directory names).
@@ -42,10 +51,14 @@ struct Args {
     /// Labels of the compared runs, this one first.
     #[arg(long, value_delimiter = ',')]
     labels: Vec<String>,
-    /// The run's scene, for the experiment's time scale (default: the scene file
-    /// that summary.json names).
+    /// The run's scene, for the experiment's time scale and the walls (default: the
+    /// scene file that summary.json names).
     #[arg(long)]
     scene: Option<PathBuf>,
+    /// Experiment times (s) of the section figure, drawn at the simulated times they
+    /// stand for.
+    #[arg(long, value_delimiter = ',', default_value = "24,180,600")]
+    section_times: Vec<f64>,
 }
 
 type Profile = Vec<(f64, f64, f64)>;
@@ -72,10 +85,8 @@ fn read_profiles(run: &Path) -> Result<BTreeMap<u64, Profile>> {
     Ok(profiles)
 }
 
-/// The time-scale factor of the run's sand (experiment time per simulated time),
-/// from `scene` or the scene that `run/summary.json` names; `None`, with a notice,
-/// where there is none.
-fn time_scale(run: &Path, scene: Option<&Path>) -> Option<f64> {
+/// The run's scene: `scene`, or the scene file that `run/summary.json` names.
+fn run_scene(run: &Path, scene: Option<&Path>) -> Option<(PathBuf, scour::scene::Scene)> {
     let path = match scene {
         Some(path) => path.to_owned(),
         None => {
@@ -85,16 +96,70 @@ fn time_scale(run: &Path, scene: Option<&Path>) -> Option<f64> {
             PathBuf::from(summary["scene_file"].as_str()?)
         }
     };
-    let factor = scour::scene::SceneSource::load(&path)
-        .ok()
-        .and_then(|source| scour::weir_experiment::scene_time_scale_factor(&source.scene));
+    let scene = scour::scene::SceneSource::load(&path).ok()?.scene;
+    Some((path, scene))
+}
+
+/// The time-scale factor of the run's sand (experiment time per simulated time);
+/// `None`, with a notice, where there is none.
+fn time_scale(scene: Option<&(PathBuf, scour::scene::Scene)>) -> Option<f64> {
+    let factor =
+        scene.and_then(|(_, scene)| scour::weir_experiment::scene_time_scale_factor(scene));
     if factor.is_none() {
         eprintln!(
-            "notice: no sand of known specific gravity in {}: the experiment is drawn as lines",
-            path.display()
+            "notice: no scene with sand of known specific gravity{}: the experiment is drawn as lines",
+            scene.map_or(String::new(), |(path, _)| format!(" ({})", path.display()))
         );
     }
     factor
+}
+
+/// The water surface of a run by output time (µs): `(x, y)` (m).
+fn read_water_surface(run: &Path) -> Result<BTreeMap<u64, Vec<(f64, f64)>>> {
+    let (header, rows) = read_csv(&run.join("water_surface.csv"))?;
+    let (t, x, y) = (
+        column(&header, "time_s")?,
+        column(&header, "x_m")?,
+        column(&header, "water_y_m")?,
+    );
+    let mut surfaces: BTreeMap<u64, Vec<(f64, f64)>> = BTreeMap::new();
+    for r in &rows {
+        surfaces
+            .entry((r[t] * 1e6).round() as u64)
+            .or_default()
+            .push((r[x], r[y]));
+    }
+    Ok(surfaces)
+}
+
+/// Per bin (by its centre), the median water surface over the outputs within
+/// `half_window_s` of `time_s`.
+fn median_surface(
+    surfaces: &BTreeMap<u64, Vec<(f64, f64)>>,
+    time_s: f64,
+    half_window_s: f64,
+) -> Vec<(f64, f64)> {
+    let from = ((time_s - half_window_s).max(0.0) * 1e6).round() as u64;
+    let to = ((time_s + half_window_s) * 1e6).round() as u64;
+    // Bins by their centre in µm, so that equal centres group exactly.
+    let mut bins: BTreeMap<i64, Vec<f64>> = BTreeMap::new();
+    for rows in surfaces.range(from..=to).map(|(_, r)| r) {
+        for &(x, y) in rows {
+            bins.entry((x * 1e6).round() as i64).or_default().push(y);
+        }
+    }
+    bins.into_iter()
+        .map(|(x, mut ys)| {
+            ys.sort_by(f64::total_cmp);
+            let n = ys.len();
+            let median = if n % 2 == 1 {
+                ys[n / 2]
+            } else {
+                0.5 * (ys[n / 2 - 1] + ys[n / 2])
+            };
+            (x as f64 * 1e-6, median)
+        })
+        .collect()
 }
 
 fn read_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>)> {
@@ -162,9 +227,52 @@ fn main() -> Result<()> {
         column(&header, "scour_length_m")?,
     );
     let series: Vec<(f64, f64, f64)> = rows.iter().map(|r| (r[t], r[depth], r[length])).collect();
-    let factor = time_scale(&args.run, args.scene.as_deref());
+    let scene = run_scene(&args.run, args.scene.as_deref());
+    let factor = time_scale(scene.as_ref());
     if let Some(k) = factor {
         println!("time scale: the experiment's t is the simulation's t / {k:.3}");
+    }
+    match (factor, &scene, args.run.join("water_surface.csv").exists()) {
+        (Some(k), Some((_, scene)), true) => {
+            let surfaces = read_water_surface(&args.run)?;
+            let end = *available.last().expect("not empty") as f64 * 1e-6;
+            let mut times = Vec::new();
+            for &experiment in &args.section_times {
+                let at = experiment / k;
+                if at > end + 1e-9 {
+                    eprintln!(
+                        "notice: the experiment's {experiment} s is the simulation's {at:.2} s, after the run's end ({end:.2} s): not drawn"
+                    );
+                    continue;
+                }
+                let nearest = *available
+                    .iter()
+                    .min_by_key(|&&a| (a as i64 - (at * 1e6) as i64).abs())
+                    .expect("not empty");
+                times.push(SectionTime {
+                    experiment_s: experiment,
+                    bed: &profiles[&nearest],
+                    water: median_surface(&surfaces, nearest as f64 * 1e-6, 0.25),
+                    simulated_s: nearest as f64 * 1e-6,
+                });
+            }
+            let figure = Section {
+                walls: scene
+                    .wall_polylines()
+                    .iter()
+                    .map(|w| w.iter().map(|p| (p.x, p.y)).collect())
+                    .collect(),
+                initial: &profiles[&available[0]],
+                times,
+                factor: k,
+            };
+            save(&figure, &args.run, "section")?;
+        }
+        (_, _, false) => eprintln!(
+            "notice: {} has no water_surface.csv: no section figure",
+            args.run.display()
+        ),
+        _ => {}
     }
     save(
         &ScourSize {
@@ -221,6 +329,159 @@ impl Figure for ScourSize<'_> {
         B::ErrorType: 'static,
     {
         draw_scour(area, self.series, self.factor)
+    }
+}
+
+/// One time of the section figure.
+struct SectionTime<'a> {
+    experiment_s: f64,
+    simulated_s: f64,
+    bed: &'a Profile,
+    water: Vec<(f64, f64)>,
+}
+
+/// The flume in section: walls, initial bed, bed and water at the chosen times, the
+/// experiment's holes.
+struct Section<'a> {
+    walls: Vec<Vec<(f64, f64)>>,
+    initial: &'a Profile,
+    times: Vec<SectionTime<'a>>,
+    factor: f64,
+}
+
+/// "24 s", "3 min".
+fn experiment_time(seconds: f64) -> String {
+    if seconds < 60.0 {
+        format!("{seconds} s")
+    } else {
+        format!("{} min", seconds / 60.0)
+    }
+}
+
+impl Figure for Section<'_> {
+    fn draw<B: DrawingBackend>(&self, area: DrawingArea<B, Shift>) -> Result<()>
+    where
+        B::ErrorType: 'static,
+    {
+        let e = |e: DrawingAreaErrorKind<B::ErrorType>| anyhow::anyhow!("{e}");
+        area.fill(&WHITE).map_err(e)?;
+        let points = self.walls.iter().flatten();
+        let (x0, x1) = points
+            .clone()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                (a.min(p.0), b.max(p.0))
+            });
+        let (y0, y1) = points.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p.1), b.max(p.1))
+        });
+        let water_top = self
+            .times
+            .iter()
+            .flat_map(|t| t.water.iter().map(|p| p.1))
+            .fold(y0, f64::max);
+        let top = water_top.min(y1) + 0.01;
+        let mut chart = ChartBuilder::on(&area)
+            .caption(
+                format!(
+                    "bed and water surface at the experiment's times (simulated t = experiment t / {:.2})",
+                    self.factor
+                ),
+                ("sans-serif", 22),
+            )
+            .margin(15)
+            .x_label_area_size(40)
+            .y_label_area_size(70)
+            .build_cartesian_2d(x0 - 0.01..x1 + 0.01, y0 - 0.01..top)
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .x_desc("x (m), from the weir's upstream face")
+            .y_desc("y (m), from the apron")
+            .draw()
+            .map_err(e)?;
+        let wall = RGBColor(90, 90, 90);
+        for (k, polyline) in self.walls.iter().enumerate() {
+            let series = chart
+                .draw_series(LineSeries::new(polyline.clone(), wall.stroke_width(4)))
+                .map_err(e)?;
+            if k == 0 {
+                series.label("weir, apron and floor").legend(move |(x, y)| {
+                    PathElement::new([(x, y), (x + 20, y)], wall.stroke_width(4))
+                });
+            }
+        }
+        chart
+            .draw_series(DashedLineSeries::new(
+                self.initial.iter().map(|p| (p.0, p.2)),
+                6,
+                4,
+                BLACK.stroke_width(1),
+            ))
+            .map_err(e)?
+            .label("initial bed")
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK));
+        // The experiment's hole from the apron's end: the sand's upstream edge.
+        let apron_end = self.initial.first().map_or(0.0, |p| {
+            p.0 - 0.5 * (self.initial.get(1).map_or(0.0, |q| q.0 - p.0))
+        });
+        let bed_level = self.initial.first().map_or(0.0, |p| p.2);
+        for (k, t) in self.times.iter().enumerate() {
+            let color = Palette99::pick(k).to_rgba();
+            let when = experiment_time(t.experiment_s);
+            chart
+                .draw_series(LineSeries::new(
+                    t.bed.iter().map(|p| (p.0, p.1)),
+                    color.stroke_width(3),
+                ))
+                .map_err(e)?
+                .label(format!(
+                    "bed, experiment {when} (simulated {:.2} s)",
+                    t.simulated_s
+                ))
+                .legend(move |(x, y)| {
+                    PathElement::new([(x, y), (x + 20, y)], color.stroke_width(3))
+                });
+            chart
+                .draw_series(LineSeries::new(t.water.clone(), color.stroke_width(1)))
+                .map_err(e)?
+                .label(format!("water surface, {when} (median over ±0.25 s)"))
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color));
+            let observed = scour::weir_experiment::OBSERVATIONS
+                .iter()
+                .find(|o| (o.time_s - t.experiment_s).abs() < 1e-9);
+            if let Some(o) = observed {
+                let (x_a, x_b) = (apron_end, apron_end + o.scour_length_m);
+                let (y_a, y_b) = (bed_level - o.scour_depth_m, bed_level);
+                chart
+                    .draw_series(DashedLineSeries::new(
+                        [(x_a, y_b), (x_a, y_a), (x_b, y_a), (x_b, y_b)],
+                        4,
+                        3,
+                        color.stroke_width(2),
+                    ))
+                    .map_err(e)?
+                    .label(format!(
+                        "experiment {when}: z_d {:.1} cm, L {:.1} cm (from the apron's end)",
+                        o.scour_depth_m * 100.0,
+                        o.scour_length_m * 100.0
+                    ))
+                    .legend(move |(x, y)| {
+                        PathElement::new(
+                            [(x, y), (x + 8, y), (x + 12, y), (x + 20, y)],
+                            color.stroke_width(2),
+                        )
+                    });
+            }
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE)
+            .border_style(BLACK)
+            .draw()
+            .map_err(e)?;
+        area.present().map_err(e)?;
+        Ok(())
     }
 }
 
