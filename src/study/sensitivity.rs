@@ -1,7 +1,7 @@
 //! A one-at-a-time sensitivity study (`sensitivity: Sensitivity(baseline: …,
 //! ensemble: […])` with `WeirScour`): each point names the `parameter` it varies,
 //! and the report gives, per parameter, the change of `z_d` and `L` from the
-//! baseline run, sorted by its size: a tornado chart (`tornado.svg`), and its table
+//! baseline run, sorted by its size: a tornado chart (`tornado.svg` and `.png`), and its table
 //! in `study.md`.
 //!
 //! The flow is chaotic, so a change is read against the ensemble's: runs that differ
@@ -13,6 +13,7 @@
 use std::path::Path;
 
 use anyhow::{Result, anyhow};
+use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::{PointResult, Quantity, Sensitivity, Study};
@@ -219,16 +220,30 @@ pub fn markdown(study: &Study, results: &[PointResult]) -> String {
     md
 }
 
-/// Writes `tornado.svg` into `directory`: one panel per compared value, the
-/// parameters sorted by their largest change, a bar per point from the baseline to
-/// its value, and the ensemble's range as a grey band. Nothing without a tornado.
+/// Writes `tornado.svg` and `tornado.png` into `directory`: one panel per compared
+/// value, the parameters sorted by their largest change, a bar per point from the
+/// baseline to its value, and the ensemble's range as a grey band. Nothing without a
+/// tornado.
 pub fn draw(directory: &Path, study: &Study, results: &[PointResult]) -> Result<()> {
     let Some(tornado) = tornado(study, results) else {
         return Ok(());
     };
+    let size = (1200, 110 + 52 * tornado.parameters.len() as u32);
+    chart(
+        &tornado,
+        SVGBackend::new(&directory.join("tornado.svg"), size).into_drawing_area(),
+    )?;
+    chart(
+        &tornado,
+        BitMapBackend::new(&directory.join("tornado.png"), size).into_drawing_area(),
+    )
+}
+
+fn chart<B: DrawingBackend>(tornado: &Tornado, area: DrawingArea<B, Shift>) -> Result<()>
+where
+    B::ErrorType: 'static,
+{
     let rows = tornado.parameters.len();
-    let path = directory.join("tornado.svg");
-    let area = SVGBackend::new(&path, (1200, 110 + 52 * rows as u32)).into_drawing_area();
     area.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
     let panels = area.split_evenly((1, COMPARED.len()));
     let colors = [
@@ -243,7 +258,8 @@ pub fn draw(directory: &Path, study: &Study, results: &[PointResult]) -> Result<
             tornado.ensemble[k].0.abs().max(tornado.ensemble[k].1.abs()),
             f64::max,
         ) * CM;
-        let reach = if reach > 0.0 { reach * 1.35 } else { 1.0 };
+        // Room beside the longest bar for its label.
+        let reach = if reach > 0.0 { reach * 1.8 } else { 1.0 };
         let mut chart = ChartBuilder::on(panel)
             .caption(
                 format!(
@@ -259,6 +275,7 @@ pub fn draw(directory: &Path, study: &Study, results: &[PointResult]) -> Result<
             .map_err(|e| anyhow!("{e}"))?;
         chart
             .configure_mesh()
+            .light_line_style(WHITE)
             .disable_y_mesh()
             .y_labels(0)
             .x_desc(format!("Δ{name} (cm)"))
@@ -285,7 +302,7 @@ pub fn draw(directory: &Path, study: &Study, results: &[PointResult]) -> Result<
             chart
                 .draw_series([Text::new(
                     effect.parameter.clone(),
-                    (-reach * 0.97, y + 0.42),
+                    (-reach * 0.97, y + 0.48),
                     ("sans-serif", 14),
                 )])
                 .map_err(|e| anyhow!("{e}"))?;
@@ -295,7 +312,8 @@ pub fn draw(directory: &Path, study: &Study, results: &[PointResult]) -> Result<
                 if !d.is_finite() {
                     continue;
                 }
-                let top = y + 0.25 - 0.5 * j as f64 / n;
+                // Below the parameter's name, which takes the row's top quarter.
+                let top = y + 0.15 - 0.55 * j as f64 / n;
                 let bottom = top - 0.45 / n;
                 let color = colors[j % colors.len()];
                 chart
@@ -312,7 +330,7 @@ pub fn draw(directory: &Path, study: &Study, results: &[PointResult]) -> Result<
                 let x = if d >= 0.0 {
                     at
                 } else {
-                    d - reach * 0.02 - label.chars().count() as f64 * reach * 0.0135
+                    d - reach * 0.02 - label.chars().count() as f64 * reach * 0.021
                 };
                 chart
                     .draw_series([Text::new(label, (x, top + 0.02), ("sans-serif", 12))])
