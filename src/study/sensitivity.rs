@@ -23,6 +23,11 @@ use super::{PointResult, Quantity, Sensitivity, Study};
 const COMPARED: [(usize, &str); 2] = [(0, "z_d"), (1, "L")];
 const CM: f64 = 100.0;
 
+/// A change within this of the ensemble's range counts as inside it (m): `z_d` and
+/// `L` step by grain layers and bins of millimetres, so that a run on the same layer
+/// as the ensemble's extreme differs from it by the grains' positions only.
+pub const EDGE_M: f64 = 1e-3;
+
 /// One point's change from the baseline (m), per compared value.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Change {
@@ -80,10 +85,11 @@ impl Tornado {
         order
     }
 
-    /// Whether a change of value `k` lies outside the ensemble's range.
+    /// Whether a change of value `k` lies outside the ensemble's range by more than
+    /// [`EDGE_M`].
     pub fn beyond_ensemble(&self, k: usize, delta: f64) -> bool {
         let (lo, hi) = self.ensemble[k];
-        delta < lo || delta > hi
+        delta < lo - EDGE_M || delta > hi + EDGE_M
     }
 }
 
@@ -185,7 +191,7 @@ pub fn markdown(study: &Study, results: &[PointResult]) -> String {
          Changes from `{}` (z_d {:.1} cm, L {:.1} cm), sorted by the largest change of z_d. \
          The ensemble ({} runs at round-off, the baseline included) spans z_d {} to {} cm \
          and L {} to {} cm about it: a change inside that range cannot be told from the \
-         flow's chaos by one run (beyond it: *).\n\n\
+         flow's chaos by one run (beyond it by more than 1 mm: *).\n\n\
          | parameter | point | Δz_d (cm) | ΔL (cm) |\n|---|---|---:|---:|\n",
         sensitivity.baseline,
         tornado.baseline[0] * CM,
@@ -419,6 +425,8 @@ mod tests {
         assert_eq!(t.order(0), [1, 0]);
         assert_eq!(t.order(1), [1, 0]);
         assert!(t.beyond_ensemble(0, 0.03) && !t.beyond_ensemble(0, 0.0015));
+        // On the edge of the range, within a millimetre: inside.
+        assert!(!t.beyond_ensemble(0, 0.0029) && t.beyond_ensemble(0, 0.0031));
         let md = markdown(&study(), &results);
         let b = md
             .find("| b | b+ | +3.0 * | -5.0 * |")
