@@ -16,7 +16,7 @@
 //! `k = √(R_s d_s³) / √(R_e d_e³)`,
 //!
 //! 6.57 for the paper's grains: the experiment's 24 s, 25 s, 3 min and 10 min are
-//! 3.65 s, 3.81 s, 27.4 s and 91.3 s of simulation. What this assumes: a transport
+//! 3.65 s, 3.81 s, 27.4 s and 91.35 s of simulation. What this assumes: a transport
 //! law of the form `q* = f(θ)` the same for both sands (the grain Reynolds numbers
 //! `u* d/ν` differ, about 30 against 200 at u* = 4 cm/s, where the Shields curve is
 //! nearly flat), the same bed porosity `p`, a flow that the bed's
@@ -84,7 +84,7 @@ mod tests {
 
     /// The paper's grains: 5 mm, R = 0.25, against the 0.76 mm sand with R = 1.65:
     /// k = √(0.25 · 5³ / (1.65 · 0.76³)) = 6.568, so that the experiment's 24 s,
-    /// 25 s, 3 min and 10 min are 3.65, 3.81, 27.4 and 91.3 s simulated (#32 gives
+    /// 25 s, 3 min and 10 min are 3.65, 3.81, 27.4 and 91.35 s simulated (#32 gives
     /// 3.6–3.8 s, about 27 s and about 91 s).
     #[test]
     fn the_papers_grains_run_six_and_a_half_times_faster() {
