@@ -54,6 +54,29 @@ fn bed_under_still_water_stays_bed_bound_for_two_seconds() {
     assert!(series.column("scour_depth_m").iter().all(|&z| z < 0.0025));
 }
 
+/// The `WallReaction` bed forcing under the same still water: with its filter at
+/// 0.2 s the bed keeps every grain for 2 s; at the default 0.02 s the pressure's slow
+/// noise lifts most of it (467 of 536 released in 2 s), which is why `Paper` stays
+/// the default forcing (docs/validation.md, bed forcing).
+#[test]
+fn bed_under_still_water_keeps_its_grains_with_the_wall_reaction_filtered_over_0_2_s() {
+    let mut source = scene("scenes/bed_still_water.ron");
+    source
+        .apply_overrides(&[
+            "coupling.bed_forcing=WallReaction".into(),
+            "coupling.bed_forcing_filter_s=0.2".into(),
+        ])
+        .unwrap();
+    let (_, series) = with_threads(2, || simulate(source, 2.0));
+    let bound = series.column("n_bed_bound");
+    assert!(
+        bound.iter().all(|&n| n == bound[0]),
+        "grains left a bed under still water: {} of {}",
+        bound.last().unwrap(),
+        bound[0]
+    );
+}
+
 /// The angle of repose of the weir's sand with its rolling resistance: 33.4° over
 /// three packings of `scenes/angle_of_repose.ron` (tests/rolling_resistance.rs).
 const ANGLE_OF_REPOSE_DEG: f64 = 33.4;
