@@ -168,14 +168,13 @@ pub fn write_bed_profile(
     {
         let _ = writeln!(rows, "{},{x},{y},{y0}", clock.time_s);
     }
-    if let Err(e) = outputs.append(
+    append_or_warn(
+        &mut outputs,
         &directory.0,
         "bed_profile.csv",
         "time_s,x_m,bed_y_m,initial_bed_y_m",
         &rows,
-    ) {
-        eprintln!("warning: {e:#}");
-    }
+    );
 }
 
 /// System: appends the water surface to `DIR/water_surface.csv`.
@@ -201,12 +200,25 @@ pub fn write_water_surface(
             let _ = writeln!(rows, "{},{x},{y}", clock.time_s);
         }
     }
-    if let Err(e) = outputs.append(
+    append_or_warn(
+        &mut outputs,
         &directory.0,
         "water_surface.csv",
         "time_s,x_m,water_y_m",
         &rows,
-    ) {
+    );
+}
+
+/// Appends `rows` to an output file; a failed write is a warning, not the run's end
+/// (the run's state and its other outputs are still good).
+fn append_or_warn(
+    outputs: &mut TextOutputs,
+    directory: &std::path::Path,
+    name: &str,
+    header: &str,
+    rows: &str,
+) {
+    if let Err(e) = outputs.append(directory, name, header, rows) {
         eprintln!("warning: {e:#}");
     }
 }
