@@ -34,21 +34,22 @@ const PROFILE_ABSCISSAE_M: [f64; 9] = [0.12, 0.14, 0.16, 0.18, 0.20, 0.22, 0.24,
 fn run_tank(
     spacing: f64,
     until_s: f64,
-    corrected_gradient: Option<&str>,
+    effect: Option<(&str, &str)>,
 ) -> (
     scour::simulation::Simulation,
     scour::series::TimeSeries,
     Vec<(f64, f64)>,
 ) {
-    run_perturbed_tank(spacing, until_s, corrected_gradient, 0)
+    run_perturbed_tank(spacing, until_s, effect, 0)
 }
 
-/// [`run_tank`] with the kinematic viscosity `k × 1e-7` of itself higher: a member of
+/// [`run_tank`] (with `effect`, a name and its parameter section, added to the
+/// scene's) with the kinematic viscosity `k × 1e-7` of itself higher: a member of
 /// an ensemble ([`ENSEMBLE`]).
 fn run_perturbed_tank(
     spacing: f64,
     until_s: f64,
-    corrected_gradient: Option<&str>,
+    effect: Option<(&str, &str)>,
     k: usize,
 ) -> (
     scour::simulation::Simulation,
@@ -63,15 +64,12 @@ fn run_perturbed_tank(
         ])
         .unwrap();
     perturb_viscosity(&mut source, k);
-    if let Some(section) = corrected_gradient {
+    if let Some((effect, section)) = effect {
+        source.scene.effects.push(effect.into());
         source
             .scene
-            .effects
-            .push("corrected_pressure_gradient".into());
-        source.scene.parameters.insert(
-            "corrected_pressure_gradient".into(),
-            ron::from_str(section).unwrap(),
-        );
+            .parameters
+            .insert(effect.into(), ron::from_str(section).unwrap());
     }
     let name = |x: f64, y: f64| format!("p_{:03}_{:03}", (y * 100.0).round(), (x * 100.0).round());
     for y in PROFILE_HEIGHTS_M {
@@ -217,6 +215,39 @@ fn still_tank_pressure_profile_at_20_mm() {
     }
 }
 
+/// With `particle_shifting` (Xu, Stansby & Laurence 2009, its defaults: `C = 0.04`,
+/// the velocities carried by the Taylor step) the tank keeps the paper's tolerances:
+/// the bottom pressure within 10 % of `ρ g (h − y)`, every particle in the tank, the
+/// kinetic energy over 2.5–3 s below a quarter of the start-up's (0.13 of it measured;
+/// 0.18 without shifting at this spacing, where the coarse tank settles more slowly
+/// than at 10 mm); and the shifts stay below their cap of a tenth of a spacing. (At
+/// 10 mm, 4 s: the bottom probe 3.1 % low over 2–3 s against 3.6 % without shifting;
+/// the kinetic energy at 4 s 0.0032 J/m against 0.0083.)
+#[test]
+fn still_tank_with_particle_shifting_stays_hydrostatic_at_20_mm() {
+    let spacing = 0.02;
+    let (simulation, series, profile) = run_tank(
+        spacing,
+        3.0,
+        Some(("particle_shifting", "(coefficient: 0.04)")),
+    );
+    report_profile(spacing, &profile);
+    assert_bottom_pressure_within(&series, 0.10);
+    let early = series.mean_between("kinetic_energy_j", 0.0, 0.5).unwrap();
+    let late = series.mean_between("kinetic_energy_j", 2.5, 3.01).unwrap();
+    println!("kinetic energy: {early:.3e} J/m over 0-0.5 s, {late:.3e} J/m over 2.5-3 s");
+    assert!(
+        late < 0.25 * early,
+        "kinetic energy does not decay: {early} -> {late}"
+    );
+    let shift = series.column("max_shift_m");
+    let largest = shift.iter().copied().fold(0.0, f64::max);
+    println!("largest shift of an output step: {largest:.3e} m");
+    assert!(largest > 0.0 && largest <= 0.1 * spacing + 1e-15);
+    assert!(series.column("n_escaped_total").iter().all(|&n| n == 0.0));
+    assert!(simulation.instability().is_none());
+}
+
 /// Fluid positions of a finished run.
 fn fluid_positions(
     simulation: &mut scour::simulation::Simulation,
@@ -273,8 +304,12 @@ fn still_tank_with_the_corrected_gradient_comes_within_3_percent_at_10_mm() {
     let spacing = 0.01;
     let members: Vec<(f64, Vec<f64>)> = (0..ENSEMBLE)
         .map(|k| {
-            let (mut simulation, series, profile) =
-                run_perturbed_tank(spacing, 3.0, Some(r#"(form: "isotropic")"#), k);
+            let (mut simulation, series, profile) = run_perturbed_tank(
+                spacing,
+                3.0,
+                Some(("corrected_pressure_gradient", r#"(form: "isotropic")"#)),
+                k,
+            );
             let late = series.mean_between("kinetic_energy_j", 2.5, 3.01).unwrap();
             let early = series.mean_between("kinetic_energy_j", 0.0, 0.5).unwrap();
             assert!(

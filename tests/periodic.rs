@@ -202,6 +202,23 @@ fn still_water_over_an_endless_floor_stays_still_and_hydrostatic() {
 /// being antisymmetric across the seam as anywhere. It crosses the seam twice.
 #[test]
 fn a_free_block_crossing_the_seam_keeps_its_mass_and_momentum() {
+    free_block_keeps_its_mass_and_momentum("", "");
+}
+
+/// [`a_free_block_crossing_the_seam_keeps_its_mass_and_momentum`] with
+/// `particle_shifting` that leaves the velocities as they are: the shifts move
+/// particles, never momentum (their largest shift is printed, and must be nonzero).
+#[test]
+fn a_free_block_with_particle_shifting_keeps_its_mass_and_momentum() {
+    free_block_keeps_its_mass_and_momentum(
+        r#", "particle_shifting""#,
+        r#"parameters: {"particle_shifting": (coefficient: 0.1, carry_velocity: false)},"#,
+    );
+}
+
+/// The free band of the tests above, with `effects` added to its effects and
+/// `parameters` to its scene.
+fn free_block_keeps_its_mass_and_momentum(effects: &str, parameters: &str) {
     let text = r#"Scene(
         name: "periodic_block",
         domain: Domain(min_m: (0.0, -0.30), max_m: (0.10, 0.35)),
@@ -213,10 +230,12 @@ fn a_free_block_crossing_the_seam_keeps_its_mass_and_momentum() {
         ],
         end_time_s: 0.5,
         output: Output(interval_s: 0.05),
-        effects: ["periodic_x", "viscosity", "emps_pressure", "stability_monitor"],
-    )"#;
-    let source =
-        SceneSource::parse(std::path::Path::new("periodic_block.ron"), text.into()).unwrap();
+        PARAMETERS
+        effects: ["periodic_x", "viscosity", "emps_pressure", "stability_monitor" EFFECTS],
+    )"#
+    .replace("PARAMETERS", parameters)
+    .replace(" EFFECTS", effects);
+    let source = SceneSource::parse(std::path::Path::new("periodic_block.ron"), text).unwrap();
     let momentum = |simulation: &Simulation| {
         let p = simulation.world().resource::<ParticleBuffers>();
         let mut sum = Vector::ZERO;
@@ -232,8 +251,15 @@ fn a_free_block_crossing_the_seam_keeps_its_mass_and_momentum() {
     let mut simulation = Simulation::new(source, &Registry::with_builtin_effects()).unwrap();
     let (start, _, particles) = momentum(&simulation);
     let mut strayed: f64 = 0.0;
+    let mut shifted: f64 = 0.0;
     while simulation.time_s() < 0.5 {
         simulation.step();
+        if let Some(shifting) = simulation
+            .world()
+            .get_resource::<scour_systems::emps::ParticleShifting>()
+        {
+            shifted = shifted.max(shifting.largest);
+        }
         let (sum, magnitude, count) = momentum(&simulation);
         assert_eq!(
             count,
@@ -252,6 +278,10 @@ fn a_free_block_crossing_the_seam_keeps_its_mass_and_momentum() {
         "{particles} particles; sum of the velocities at the start {start} m/s, at the end {end} m/s; largest drift {strayed:.2e} of the sum of the speeds ({magnitude:.1} m/s)"
     );
     assert!(strayed < 1e-12, "momentum drifts by {strayed:.2e}");
+    if !effects.is_empty() {
+        println!("largest shift of a step: {shifted:.3e} m");
+        assert!(shifted > 0.0, "the shifting never moved a particle");
+    }
 }
 
 /// Parses `scene` as the file `periodic.ron` and validates it into a simulation.

@@ -1,6 +1,6 @@
 //! Effects of the water model: `gravity`, `viscosity` (eq. 12), `emps_pressure`
 //! (eqs. 8–11) and its variant `corrected_pressure_gradient`, and the turbulence
-//! closure `turbulence`.
+//! closure `turbulence` and the `particle_shifting` of the arrangement.
 
 use bevy_ecs::prelude::*;
 
@@ -12,7 +12,8 @@ use crate::schedule::Stage;
 use scour_systems::clock::Discretisation;
 use scour_systems::emps::eddy_viscosity::{self, Closure, Columns, Turbulence};
 use scour_systems::emps::khayyer_gotoh2011_gradient::CorrectionForm;
-use scour_systems::emps::{self, CorrectedGradient, EmpsParameters};
+use scour_systems::emps::xu2009_shifting::Shifting;
+use scour_systems::emps::{self, CorrectedGradient, EmpsParameters, ParticleShifting};
 use scour_systems::gravity::{Gravity, apply_gravity};
 use scour_systems::neighbors::NeighborGrid;
 use scour_systems::particles::ParticleBuffers;
@@ -301,4 +302,109 @@ impl Plugin for TurbulenceEffect {
 pub fn measure_eddy_viscosity(turbulence: Res<Turbulence>, mut metrics: ResMut<Metrics>) {
     let largest = turbulence.eddy.iter().copied().fold(0.0, f64::max);
     metrics.set("max_eddy_viscosity_m2_s", largest);
+}
+
+/// `parameters: {"particle_shifting": (coefficient: 0.04, surface_threshold: 0.97,
+/// max_fraction: 0.1)}` ([`scour_systems::emps::xu2009_shifting`]).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ShiftingParameters {
+    /// `C` of `δr = C α R` (Xu et al. 2009 took 0.01–0.1).
+    pub coefficient: f64,
+    /// `β`: water whose number density is below `β n0` is free surface and stays put.
+    pub surface_threshold: f64,
+    /// Largest shift of a step, in particle spacings.
+    pub max_fraction: f64,
+    /// Whether the velocity is carried to the new place by a Taylor step (Xu et al.);
+    /// without it every particle keeps its velocity, and the momentum its value.
+    pub carry_velocity: bool,
+}
+
+impl Default for ShiftingParameters {
+    fn default() -> Self {
+        Self {
+            coefficient: 0.04,
+            surface_threshold: 0.97,
+            max_fraction: 0.1,
+            carry_velocity: true,
+        }
+    }
+}
+
+impl EffectParameters for ShiftingParameters {
+    fn validate(&self) -> Result<(), (&'static str, String)> {
+        if !(self.coefficient > 0.0 && self.coefficient <= 1.0) {
+            return Err((
+                "coefficient",
+                format!("must lie in (0, 1], got {}", self.coefficient),
+            ));
+        }
+        if !(self.surface_threshold > 0.0 && self.surface_threshold <= 1.0) {
+            return Err((
+                "surface_threshold",
+                format!("must lie in (0, 1], got {}", self.surface_threshold),
+            ));
+        }
+        if !(self.max_fraction > 0.0 && self.max_fraction <= 0.5) {
+            return Err((
+                "max_fraction",
+                format!("must lie in (0, 0.5], got {}", self.max_fraction),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// `particle_shifting`: after the corrector, each interior water particle moves away
+/// from its closest neighbours (Xu, Stansby & Laurence 2009), its velocity carried
+/// along ([`scour_systems::emps::xu2009_shifting`]).
+pub struct ParticleShiftingEffect;
+
+impl Plugin for ParticleShiftingEffect {
+    fn effect(&self) -> &'static str {
+        "particle_shifting"
+    }
+    fn summary(&self) -> &'static str {
+        "particle shifting of Xu, Stansby & Laurence (2009) after the corrector, velocities carried by a Taylor step"
+    }
+    fn requires(&self) -> &'static [&'static str] {
+        &["emps_pressure"]
+    }
+    fn parameters(&self) -> Option<ParameterSection> {
+        Some(ParameterSection::of::<ShiftingParameters>())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        let parameters: ShiftingParameters = builder.parameters();
+        let l0 = builder.scene.numerics.particle_spacing_m;
+        let radius = builder
+            .world
+            .resource::<EmpsParameters>()
+            .gradient_weight
+            .re;
+        builder.world.insert_resource(ParticleShifting {
+            shifting: Shifting {
+                coefficient: parameters.coefficient,
+                radius,
+                surface_threshold: parameters.surface_threshold,
+                max_fraction: parameters.max_fraction,
+                spacing: l0,
+            },
+            carry_velocity: parameters.carry_velocity,
+            shift: Vec::new(),
+            velocity: Vec::new(),
+            largest: 0.0,
+        });
+        builder.add_metric("max_shift_m");
+        builder
+            .add_systems(
+                Stage::Pressure,
+                emps::shift_particles.after(emps::solve_pressure),
+            )
+            .add_systems(Stage::Measure, measure_shift);
+    }
+}
+
+/// System: the largest shift of the last step (m).
+pub fn measure_shift(shifting: Res<ParticleShifting>, mut metrics: ResMut<Metrics>) {
+    metrics.set("max_shift_m", shifting.largest);
 }

@@ -9,6 +9,7 @@
 //! | `turbulence` (`parameters`) | (`apply_viscosity` with `ν + ν_t`: mixing length or Smagorinsky), `measure_eddy_viscosity` | viscous forces, measure |
 //! | `emps_pressure` | `solve_pressure` (eqs. 8–11) | pressure |
 //! | `corrected_pressure_gradient` (`parameters`) | (`solve_pressure` with the corrective matrix of Khayyer & Gotoh 2011) | pressure |
+//! | `particle_shifting` (`parameters`) | `shift_particles` (Xu, Stansby & Laurence 2009), `measure_shift` | pressure (after the corrector), measure |
 //! | `stability_monitor` | `check_speed_bounds` (particle Courant bound, runaway speed), `check_particle_placement` (wall penetration, clustering) | check |
 //! | `adaptive_time_step` (`parameters`) | `choose_time_step` (Courant, viscous, DEM bounds) | check |
 //! | `bed_as_wall` | (bed-bound grains are walls for the water, eq. 8 scaling `n0/ns0`) | gather |
@@ -44,7 +45,8 @@ pub use coupling::{
 };
 pub use fluid::{
     CorrectedGradientParameters, CorrectedPressureGradientEffect, EmpsPressureEffect,
-    GravityEffect, TurbulenceEffect, TurbulenceParameters, ViscosityEffect, measure_eddy_viscosity,
+    GravityEffect, ParticleShiftingEffect, ShiftingParameters, TurbulenceEffect,
+    TurbulenceParameters, ViscosityEffect, measure_eddy_viscosity, measure_shift,
 };
 pub use sand::{
     DemContactsEffect, DemTiming, ROLLING_COEFFICIENT_FOR_REPOSE, RollingResistanceEffect,
@@ -93,6 +95,7 @@ pub fn register_builtin(registry: &mut Registry) {
         .register(crate::scour_outputs::ScourMetricsEffect)
         .register(PeriodicXEffect)
         .register(TurbulenceEffect)
+        .register(ParticleShiftingEffect)
         .register(UniformFlowMetricsEffect)
         .register(TailgateEffect);
 }

@@ -10,6 +10,7 @@
 //! | [`laplacian_viscosity`] | Laplacian model of the viscous term | 12 |
 //! | [`eddy_viscosity`] | turbulence closures (mixing length, Smagorinsky) in the viscous term (optional effect) | 12 with `ν + ν_t` |
 //! | [`oochi2010_time_step`] | predictor–corrector of the E-MPS step | 2 |
+//! | [`xu2009_shifting`] | particle shifting of Xu, Stansby & Laurence (2009) (optional effect) | after 2 |
 
 pub mod eddy_viscosity;
 pub mod khayyer_gotoh2011_gradient;
@@ -18,11 +19,12 @@ pub mod number_density;
 pub mod oochi2010_pressure;
 pub mod oochi2010_time_step;
 pub mod reference;
+pub mod xu2009_shifting;
 
 use bevy_ecs::prelude::*;
 
 use crate::kernels::{GradientWeight, NumberDensityWeight};
-use crate::real::{Matrix, Real};
+use crate::real::{Matrix, Real, Vector};
 pub use reference::ReferenceDensities;
 
 /// Number of space dimensions, `d` in eqs. 11–12 (vertical 2D).
@@ -59,6 +61,21 @@ pub struct CorrectedGradient {
     pub min_eigenvalue: Real,
     /// `L_i` of every particle, in sorted order.
     pub matrices: Vec<Matrix>,
+}
+
+/// The particle shifting chosen by the scene ([`xu2009_shifting`]) and its scratch.
+#[derive(Resource, Clone, Debug)]
+pub struct ParticleShifting {
+    /// Its constants.
+    pub shifting: xu2009_shifting::Shifting,
+    /// Whether velocities are carried by the Taylor step.
+    pub carry_velocity: bool,
+    /// The shifts of the step (m), in sorted order.
+    pub shift: Vec<Vector>,
+    /// The carried velocities (m/s).
+    pub velocity: Vec<Vector>,
+    /// The largest shift of the last step (m), for the metrics.
+    pub largest: Real,
 }
 
 use crate::clock::StepClock;
@@ -187,6 +204,49 @@ pub fn solve_pressure(
         &mut p.velocity,
         &mut p.position,
     );
+}
+
+/// System, after the corrector: shifts the water particles
+/// ([`xu2009_shifting`]) with `α = U_max Δt`, carrying their velocities along.
+pub fn shift_particles(
+    mut particles: ResMut<ParticleBuffers>,
+    mut neighbors: ResMut<NeighborGrid>,
+    emps: Res<EmpsParameters>,
+    clock: Res<StepClock>,
+    mut shifting: ResMut<ParticleShifting>,
+) {
+    let p = &mut *particles;
+    // The corrector moved the fluid: keep the grid exact for the shifts.
+    refresh_neighbor_grid(p, &mut neighbors);
+    let grid = &neighbors.grid;
+    let s = &mut *shifting;
+    s.shift.resize(p.len(), Vector::ZERO);
+    let alpha = xu2009_shifting::largest_fluid_speed(&p.role, &p.velocity) * clock.dt_s;
+    xu2009_shifting::shifts(
+        grid,
+        &p.position,
+        &p.role,
+        &p.number_density,
+        emps.reference.n0,
+        s.shifting,
+        alpha,
+        &mut s.shift,
+    );
+    s.largest = crate::parallel::arg_max(s.shift.len(), |i| s.shift[i].length_squared())
+        .map_or(0.0, |(_, squared)| squared.sqrt());
+    if s.carry_velocity {
+        xu2009_shifting::apply(
+            grid,
+            &s.shift,
+            emps.gradient_weight,
+            &p.role,
+            &mut p.position,
+            &mut p.velocity,
+            &mut s.velocity,
+        );
+    } else {
+        xu2009_shifting::move_positions(&s.shift, &mut p.position);
+    }
 }
 
 /// Eq. 11 under `normalisation` into the pressure acceleration of every particle, in
