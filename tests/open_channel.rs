@@ -166,3 +166,30 @@ fn scour_check_prints_the_period_the_bed_forcing_and_the_closure() {
         ],
     );
 }
+
+/// Eq. 8's scaling of a bed grain by `n0/ns0` has a floor of spacing: the channel at
+/// `l0 = d/2` (where one grain at the water's closest approach weighs 8 n0, and the run
+/// threw a water particle off at 20 m/s at its 14th step) is refused, naming the
+/// spacing and the finest one admitted; the shipped `l0 = d` weighs 0.16 n0.
+#[test]
+fn a_spacing_below_the_bed_scaling_s_floor_is_refused() {
+    use scour::effects::single_grain_weight;
+    assert!((single_grain_weight(0.005, 0.005, 2.1) - 0.156).abs() < 1e-3);
+    assert!((single_grain_weight(0.005, 0.0025, 2.1) - 8.0).abs() < 0.01);
+    let mut source = common::scene("scenes/open_channel.ron");
+    source
+        .apply_overrides(&[
+            "numerics.particle_spacing_m=0.0025".into(),
+            "numerics.time_step_s=2.5e-5".into(),
+        ])
+        .unwrap();
+    let error = match Simulation::new(source, &Registry::with_builtin_effects()) {
+        Ok(_) => panic!("the channel at d/2 was accepted"),
+        Err(e) => e.to_string(),
+    };
+    println!("{error}");
+    assert!(error.contains("open_channel.ron:"), "{error}");
+    assert!(error.contains("numerics.particle_spacing_m"), "{error}");
+    assert!(error.contains("8.00 n0"), "{error}");
+    assert!(error.contains("at least 0.0028 m"), "{error}");
+}

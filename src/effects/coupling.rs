@@ -47,9 +47,34 @@ pub fn packed_number_density(scene: &crate::scene::Scene) -> f64 {
     hexagonal_lattice_sum(diameter, weight.re, |r| weight.weight(r))
 }
 
+/// The weight in a water particle's number density of one bed grain at the water's
+/// closest approach `(d + l0)/2`, `(n0/ns0) w((d + l0)/2)`, in units of `n0`, for the
+/// grain diameter `diameter` (m) and the spacing `spacing` (m) at the scene's
+/// number-density radius. Eq. 8 spreads a lattice wall's density over the grains of
+/// a hexagonal bed; as the radius shrinks towards `d` (a spacing below the grain's)
+/// `ns0` counts fewer and fewer grains, the scale `n0/ns0` grows without bound, and
+/// one grain weighs more than the whole rest density (8 n0 at `l0 = d/2` with the
+/// radius 2.1 l0: 0.16 n0 at `l0 = d`, 0.65 n0 at 0.6 d).
+pub fn single_grain_weight(diameter: Real, spacing: Real, radius_factor: Real) -> Real {
+    let weight = NumberDensityWeight {
+        re: radius_factor * spacing,
+    };
+    let n0 = scour_systems::emps::reference::square_lattice_sum(spacing, weight.re, |r| {
+        weight.weight(r)
+    });
+    let ns0 = hexagonal_lattice_sum(diameter, weight.re, |r| weight.weight(r));
+    let closest = 0.5 * (diameter + spacing);
+    if ns0 <= 0.0 {
+        return Real::INFINITY;
+    }
+    (n0 / ns0) * weight.weight(closest).max(0.0) / n0
+}
+
 /// `bed_as_wall`: bed-bound grains are wall particles for the water, their number
 /// density scaled by `n0/ns0` so that the packed bed looks as dense as a lattice wall
-/// (eq. 8).
+/// (eq. 8). Refused where one grain would weigh more than `n0` in the water beside
+/// it ([`single_grain_weight`]): there the bed's first pressure throws the water off
+/// (the open channel at `l0 = d/2` ran away at its 14th step).
 pub struct BedAsWallEffect;
 
 impl Plugin for BedAsWallEffect {
@@ -60,7 +85,28 @@ impl Plugin for BedAsWallEffect {
         "bed-bound grains are walls for the water, scaled by n0/ns0 (eq. 8)"
     }
     fn check(&self, scene: &SceneContext) -> Result<(), String> {
-        requires_fluid_and_sand(scene, self.effect())
+        requires_fluid_and_sand(scene, self.effect())?;
+        let (Some(sand), numerics) = (&scene.scene.materials.sand, &scene.scene.numerics) else {
+            return Ok(());
+        };
+        let (d, l0, factor) = (
+            sand.diameter_m,
+            numerics.particle_spacing_m,
+            numerics.number_density_radius_factor,
+        );
+        let weight = single_grain_weight(d, l0, factor);
+        if weight <= 1.0 {
+            return Ok(());
+        }
+        // The finest spacing that eq. 8's scaling admits, to a hundredth of d.
+        let finest = (30..=100)
+            .map(|k| k as Real / 100.0 * d)
+            .find(|&l| single_grain_weight(d, l, factor) <= 1.0)
+            .unwrap_or(d);
+        Err(format!(
+            "with grains of d = {d} m and `numerics.particle_spacing_m` = {l0} m, eq. 8 scales a bed grain by n0/ns0 so far that one grain at the water's closest approach (d + l0)/2 weighs {weight:.2} n0 in its number density, more than the rest density itself: the bed's pressure would throw the water off at once. Use a spacing of at least {finest:.4} m ({:.2} d) or a larger `numerics.number_density_radius_factor`",
+            finest / d
+        ))
     }
     fn build(&self, builder: &mut SimulationBuilder) {
         let n0 = builder.world.resource::<EmpsParameters>().reference.n0;

@@ -41,7 +41,7 @@ pub use core::Core;
 pub use coupling::{
     BedAsWallEffect, BedReleaseEffect, DragEffect, LiftEffect, NearBedCorrectionEffect,
     RedepositionEffect, RedepositionParameters, measure_bed, measure_redeposition,
-    packed_number_density,
+    packed_number_density, single_grain_weight,
 };
 pub use fluid::{
     CorrectedGradientParameters, CorrectedPressureGradientEffect, EmpsPressureEffect,

@@ -84,6 +84,10 @@ struct Args {
     /// `smagorinsky`, or several.
     #[arg(long, value_delimiter = ',', default_value = "none")]
     turbulence: Vec<String>,
+    /// Dam break with the `particle_shifting` effect: `none`, `keep` (the velocities
+    /// kept), `carry` (carried by the Taylor step), or several.
+    #[arg(long, value_delimiter = ',', default_value = "none")]
+    shifting: Vec<String>,
 }
 
 const COLUMN_WIDTH_M: f64 = 0.146;
@@ -254,20 +258,28 @@ fn neighbor_builds(simulation: &Simulation) -> u64 {
 }
 
 fn dam_break(args: &Args) -> anyhow::Result<()> {
+    if let Some(bad) = args
+        .shifting
+        .iter()
+        .find(|s| !matches!(s.as_str(), "none" | "keep" | "carry"))
+    {
+        anyhow::bail!("--shifting: `{bad}` is none of none, keep, carry");
+    }
     println!(
-        "| fluid particles | all particles | lists | turbulence | threads | steps | ms/step | particle-steps/s (all) | fluid particle-steps/s | peak bytes/particle | live bytes/particle | neighbour builds in the steps | ms/build | stages (share of the step) | timed from t (s) |"
+        "| fluid particles | all particles | lists | turbulence | shifting | threads | steps | ms/step | particle-steps/s (all) | fluid particle-steps/s | peak bytes/particle | live bytes/particle | neighbour builds in the steps | ms/build | stages (share of the step) | timed from t (s) |"
     );
-    println!("|---:|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|");
+    println!("|---:|---:|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|");
     for &target in &args.sizes {
         // The column holds (L/l0) × (2L/l0) particles.
         let per_width = (target as f64 / 2.0).sqrt().round();
         let spacing = COLUMN_WIDTH_M / per_width;
         let dt = COURANT * spacing / SOUND_SPEED_M_S;
-        for ((&lists, &threads), turbulence) in args
+        for (((&lists, &threads), turbulence), shifting) in args
             .neighbor_lists
             .iter()
             .flat_map(|lists| args.threads.iter().map(move |threads| (lists, threads)))
             .flat_map(|pair| args.turbulence.iter().map(move |t| (pair, t)))
+            .flat_map(|triple| args.shifting.iter().map(move |s| (triple, s)))
         {
             let overrides = vec![
                 format!("numerics.particle_spacing_m={spacing}"),
@@ -286,6 +298,14 @@ fn dam_break(args: &Args) -> anyhow::Result<()> {
                             "turbulence".into(),
                             ron::from_str(&format!("(model: {turbulence:?})"))
                                 .expect("a model name"),
+                        );
+                    }
+                    if shifting != "none" {
+                        scene.effects.push("particle_shifting".into());
+                        scene.parameters.insert(
+                            "particle_shifting".into(),
+                            ron::from_str(&format!("(carry_velocity: {})", shifting == "carry"))
+                                .expect("a section"),
                         );
                     }
                 },
@@ -315,7 +335,7 @@ fn dam_break(args: &Args) -> anyhow::Result<()> {
             let (seconds, all, fluid, builds, stages, build_seconds, from_s) = measurement;
             let lists = if lists { "on" } else { "off" };
             println!(
-                "| {fluid} | {all} | {} | {turbulence} | {threads} | {steps} | {:.3} | {:.3e} | {:.3e} | {:.0} | {:.0} | {builds} | {:.3} | {stages} | {from_s:.3} |",
+                "| {fluid} | {all} | {} | {turbulence} | {shifting} | {threads} | {steps} | {:.3} | {:.3e} | {:.3e} | {:.0} | {:.0} | {builds} | {:.3} | {stages} | {from_s:.3} |",
                 lists,
                 seconds * 1e3 / steps as f64,
                 all as f64 * steps as f64 / seconds,
