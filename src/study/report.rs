@@ -61,6 +61,23 @@ pub fn cheapest_within(results: &[PointResult], tolerance: f64) -> Option<&Point
         .min_by(|a, b| a.wall_time_s.total_cmp(&b.wall_time_s))
 }
 
+/// `text` as one CSV field (RFC 4180): as it is, or in quotes with its quotes doubled
+/// where it holds a comma, a quote or a line break (a label such as
+/// `S = 0.02, mu_r 0`).
+fn csv_field(text: &str) -> String {
+    if text.contains([',', '"', '\n', '\r']) {
+        quoted(text)
+    } else {
+        text.to_owned()
+    }
+}
+
+/// `text` in quotes, its quotes doubled: the settings, always quoted (they hold the
+/// JSON of parameter sections).
+fn quoted(text: &str) -> String {
+    format!("\"{}\"", text.replace('"', "\"\""))
+}
+
 pub(super) fn write_csv(path: &Path, results: &[PointResult]) -> Result<()> {
     let mut out = std::io::BufWriter::new(std::fs::File::create(path)?);
     writeln!(
@@ -70,9 +87,9 @@ pub(super) fn write_csv(path: &Path, results: &[PointResult]) -> Result<()> {
     for r in results {
         writeln!(
             out,
-            "{},\"{}\",{},{},{},{},{},{},{},{},{}",
-            r.label,
-            r.settings,
+            "{},{},{},{},{},{},{},{},{},{},{}",
+            csv_field(&r.label),
+            quoted(&r.settings),
             r.spacing_m,
             r.error,
             r.error_to_finest,
@@ -191,4 +208,22 @@ pub(super) fn markdown(study: &Study, results: &[PointResult]) -> String {
     md += &super::destruction_limit::markdown(study, results);
     md += &super::sensitivity::markdown(study, results);
     md
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A label with a comma and settings with the JSON of a parameter section stay
+    /// one field each (RFC 4180: quoted, quotes doubled).
+    #[test]
+    fn labels_and_settings_are_single_csv_fields() {
+        assert_eq!(csv_field("S = 0.02"), "S = 0.02");
+        assert_eq!(csv_field("S = 0.02, mu_r 0"), "\"S = 0.02, mu_r 0\"");
+        assert_eq!(
+            quoted(r#"rolling_resistance: {"coefficient":0.0}"#),
+            r#""rolling_resistance: {""coefficient"":0.0}""#
+        );
+        assert_eq!(quoted("a=1 b=2"), "\"a=1 b=2\"");
+    }
 }
