@@ -145,7 +145,7 @@ impl Plugin for UniformFlowMetricsEffect {
     }
 }
 
-/// System: the columns of the table of [`self`](crate::effects::uniform_flow), and the
+/// System: the columns of the table in this module's documentation, and the
 /// profile's samples once its average has started.
 pub fn measure_uniform_flow(
     particles: Res<ParticleBuffers>,

@@ -352,7 +352,7 @@ impl LiveServer {
     /// The end of the run: publishes the final `/status`, has every client send what
     /// its queue holds and a `status` message with the end (an error where the run
     /// did not complete), closes the connections, and stops. Waits at most
-    /// [`FINISH_GRACE`] for the clients: a stalled one is cut off.
+    /// two seconds (`FINISH_GRACE`) for the clients: a stalled one is cut off.
     pub fn finish(&self, time_ns: u64, status: &StatusMessage) {
         self.publish_status(time_ns, status);
         let level = if status.state == "completed" {
