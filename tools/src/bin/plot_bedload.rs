@@ -45,8 +45,11 @@ struct Point {
     high: f64,
 }
 
-/// The floor of the q* axis: the threshold of transport is 1e-3.
+/// The floor of the q* axis, a tenth of the onset.
 const Q_FLOOR: f64 = 1e-4;
+
+/// The bedload number taken as the onset of transport.
+const ONSET: f64 = 1e-3;
 
 fn main() -> Result<()> {
     let args = Args::parse();
@@ -224,6 +227,13 @@ where
         .label("a factor 2 either side")
         .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLUE.mix(0.4)));
     chart.draw_series(LineSeries::new(band(2.0), BLUE.mix(0.4)))?;
+    chart
+        .draw_series(LineSeries::new(
+            [(0.0, ONSET), (theta_max, ONSET)],
+            BLACK.mix(0.5),
+        ))?
+        .label("onset, q* = 1e-3 (open markers: below 1e-4)")
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK.mix(0.5)));
     let colours = [RED, BLACK, GREEN, MAGENTA, CYAN];
     for (k, (name, points)) in series.iter().enumerate() {
         let colour = colours[k % colours.len()];
