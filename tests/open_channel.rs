@@ -193,3 +193,24 @@ fn a_spacing_below_the_bed_scaling_s_floor_is_refused() {
     assert!(error.contains("8.00 n0"), "{error}");
     assert!(error.contains("at least 0.0028 m"), "{error}");
 }
+
+/// The wall-reaction forcing with a turbulence closure (`scenes/bedload.ron`: the eddy
+/// viscosity of the water beside the bed computed once per particle, in parallel, the
+/// marks set by the grains in any order) runs with 1 and 2 threads to the same bytes.
+#[test]
+fn the_wall_reaction_with_a_closure_is_the_same_on_one_and_two_threads() {
+    let run = |threads: usize| {
+        let dir = scratch_dir(&format!("bedload_{threads}"));
+        let status = std::process::Command::new(env!("CARGO_BIN_EXE_scour"))
+            .args(["run", "--quiet", "--until", "0.2", "--threads"])
+            .arg(threads.to_string())
+            .arg("--out")
+            .arg(&dir)
+            .arg(repo_path("scenes/bedload.ron"))
+            .status()
+            .expect("scour runs");
+        assert!(status.success());
+        std::fs::read(dir.join("metrics.csv")).unwrap()
+    };
+    assert!(run(1) == run(2), "1 and 2 threads differ");
+}

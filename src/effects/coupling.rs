@@ -166,6 +166,7 @@ fn coupling<'a>(builder: &'a mut SimulationBuilder) -> Mut<'a, CouplingParameter
                 filter_s: scene.coupling.bed_forcing_filter_s,
                 filtered: Vec::new(),
                 columns: bed_columns(scene),
+                eddy: Default::default(),
             });
         builder
             .checkpoint::<LocalFluidSamples>()

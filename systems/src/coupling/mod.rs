@@ -78,6 +78,11 @@ pub struct BedReaction {
     pub filtered: Vec<Vector>,
     /// Columns of the bed surface (refreshed every step; saved for their extent).
     pub columns: crate::emps::eddy_viscosity::Columns,
+    /// Scratch of the step with a turbulence closure: the eddy viscosity (m²/s) of
+    /// each water particle within the Laplacian radius of a bed-bound grain, once
+    /// per particle rather than once per grain beside it.
+    #[serde(skip)]
+    pub eddy: wall_reaction::NearWallEddy,
 }
 
 /// The unit normal of the bed surface (towards the water) of `columns` above
@@ -213,9 +218,22 @@ pub fn transfer_fluid_forces(
         );
     }
     let BedReaction {
-        filtered, columns, ..
+        filtered,
+        columns,
+        eddy,
+        ..
     } = state;
     let columns = &*columns;
+    let eddy = match (reaction, turbulence) {
+        (Some((emps, _)), Some(turbulence)) if active => {
+            eddy.compute(grid, p, emps, turbulence, |i| {
+                p.phase[i] == crate::components::Phase::Solid
+                    && p.role[i] == crate::particles::FluidRole::Wall
+            });
+            Some(&eddy.viscosity[..])
+        }
+        _ => None,
+    };
     dem.external_force
         .par_iter_mut()
         .with_min_len(MIN_PARTICLES_PER_TASK)
@@ -242,7 +260,7 @@ pub fn transfer_fluid_forces(
                 && p.role[slot] == crate::particles::FluidRole::Wall
             {
                 // A bed-bound grain: the reaction along the bed, the lift across.
-                let push = wall_reaction::wall_reaction(grid, p, emps, turbulence, spacing, slot);
+                let push = wall_reaction::wall_reaction(grid, p, emps, eddy, spacing, slot);
                 let normal = bed_normal(columns, p.position[slot].x);
                 *mean += (wall_reaction::tangential_part(push, normal) * diameter - *mean) * relax;
                 let lift_only = CouplingParameters {

@@ -34,11 +34,14 @@ use crate::real::{Real, Vector};
 /// The reaction (N per metre of width) of the wall forces that the wall particle in
 /// slot `g` exerts on its water neighbours, from eqs. 11 and 12 as the solver applies
 /// them (the module's formula).
+///
+/// `eddy` holds the eddy viscosity of every water neighbour of the wall particles
+/// where a turbulence closure runs ([`NearWallEddy`]), by slot; `None` without one.
 pub fn wall_reaction(
     grid: &CellGrid,
     particles: &ParticleBuffers,
     emps: &EmpsParameters,
-    turbulence: Option<&Turbulence>,
+    eddy: Option<&[Real]>,
     spacing: Real,
     g: usize,
 ) -> Vector {
@@ -50,31 +53,100 @@ pub fn wall_reaction(
     let pg = particles.pressure[g];
     let mut force = Vector::ZERO;
     // Eq. 11: the offsets are r_i − r_g, so r_g − r_i is their opposite.
-    grid.for_each_neighbor(position, g, gradient.re, |i, offset, r| {
-        if particles.role[i] == FluidRole::Fluid {
-            let w_over_r2 = gradient.weight_over_r_squared(r);
-            force -= offset * (pressure_factor * (pg + particles.pressure[i]) * w_over_r2);
-        }
+    // Only water neighbours react: the filter spares the roots of the grain's many
+    // grain and wall neighbours.
+    let water = |i: usize| particles.role[i] == FluidRole::Fluid;
+    grid.for_each_neighbor_among(position, g, gradient.re, water, |i, offset, r| {
+        let w_over_r2 = gradient.weight_over_r_squared(r);
+        force -= offset * (pressure_factor * (pg + particles.pressure[i]) * w_over_r2);
     });
     // Eq. 12, with the eddy viscosity of each water neighbour where a closure runs.
     let laplacian = emps.laplacian_weight;
     let viscous_factor = mass * 2.0 * crate::emps::DIMENSIONS
         / (emps.reference.lambda0 * emps.reference.n0_laplacian);
     let ug = velocity[g];
-    grid.for_each_neighbor(position, g, laplacian.re, |i, _, r| {
-        if particles.role[i] != FluidRole::Fluid {
-            return;
-        }
-        let eddy = turbulence.map_or(0.0, |t| eddy_viscosity_of(grid, particles, emps, t, i));
+    grid.for_each_neighbor_among(position, g, laplacian.re, water, |i, _, r| {
+        let eddy = eddy.map_or(0.0, |e| e[i]);
         let w = crate::kernels::Weight::weight(&laplacian, r);
         force += (velocity[i] - ug) * (viscous_factor * (emps.kinematic_viscosity + eddy) * w);
     });
     force
 }
 
-/// The eddy viscosity (m²/s) of water particle `i` from the closure, computed on the
-/// spot from its neighbours (the closure's own buffer follows the slot order of the
-/// viscous pass, which a later re-sort may have changed).
+/// The eddy viscosity of the water beside the wall particles, at the state of the
+/// reaction (the closure's own buffer holds the viscous pass's, in the slot order of
+/// that pass, which a later re-sort may have changed): each water particle within the
+/// Laplacian radius of a wall particle once, however many walls it neighbours (a
+/// grain of the bed surface has a dozen water neighbours, each of which neighbours
+/// several grains). Scratch, sized to the buffers at each step.
+#[derive(Debug, Default)]
+pub struct NearWallEddy {
+    /// Whether slot `i` is water beside a wall particle (set by the walls in
+    /// parallel: a union, whatever the order).
+    pub needed: Vec<std::sync::atomic::AtomicBool>,
+    /// The eddy viscosity of those slots (m²/s); zero elsewhere.
+    pub viscosity: Vec<Real>,
+}
+
+impl Clone for NearWallEddy {
+    /// Scratch: a clone starts empty, and the next step fills it.
+    fn clone(&self) -> Self {
+        Self::default()
+    }
+}
+
+impl NearWallEddy {
+    /// Marks the water within the Laplacian radius of every slot that `wall` selects,
+    /// then computes the closure's eddy viscosity of each marked slot (each its own
+    /// slot), both in parallel.
+    pub fn compute(
+        &mut self,
+        grid: &CellGrid,
+        particles: &ParticleBuffers,
+        emps: &EmpsParameters,
+        turbulence: &Turbulence,
+        wall: impl Fn(usize) -> bool + Sync,
+    ) {
+        use rayon::prelude::*;
+        use std::sync::atomic::{AtomicBool, Ordering};
+        let n = particles.len();
+        self.needed.clear();
+        self.needed.resize_with(n, || AtomicBool::new(false));
+        self.viscosity.resize(n, 0.0);
+        let laplacian = emps.laplacian_weight.re;
+        let water = |i: usize| particles.role[i] == FluidRole::Fluid;
+        let needed = &self.needed;
+        (0..n)
+            .into_par_iter()
+            .with_min_len(crate::parallel::MIN_PARTICLES_PER_TASK)
+            .filter(|&g| wall(g))
+            .for_each(|g| {
+                grid.for_each_neighbor_among(
+                    &particles.position,
+                    g,
+                    laplacian,
+                    water,
+                    |i, _, _| {
+                        needed[i].store(true, Ordering::Relaxed);
+                    },
+                );
+            });
+        self.viscosity
+            .par_iter_mut()
+            .with_min_len(crate::parallel::MIN_PARTICLES_PER_TASK)
+            .enumerate()
+            .for_each(|(i, nu)| {
+                *nu = if needed[i].load(Ordering::Relaxed) {
+                    eddy_viscosity_of(grid, particles, emps, turbulence, i)
+                } else {
+                    0.0
+                };
+            });
+    }
+}
+
+/// The eddy viscosity (m²/s) of water particle `i` from the closure, computed from
+/// its neighbours at the current state.
 fn eddy_viscosity_of(
     grid: &CellGrid,
     particles: &ParticleBuffers,
