@@ -119,6 +119,19 @@ fn assert_bottom_pressure_within(series: &scour::series::TimeSeries, tolerance: 
     assert_bottom_within(bottom, tolerance);
 }
 
+/// The kinetic energy over 2.5–3 s below `fraction` of its mean over the first half
+/// second; returns the former (J/m).
+fn assert_kinetic_energy_decays(series: &scour::series::TimeSeries, fraction: f64) -> f64 {
+    let early = series.mean_between("kinetic_energy_j", 0.0, 0.5).unwrap();
+    let late = series.mean_between("kinetic_energy_j", 2.5, 3.01).unwrap();
+    println!("kinetic energy: {early:.3e} J/m over 0-0.5 s, {late:.3e} J/m over 2.5-3 s");
+    assert!(
+        late < fraction * early,
+        "kinetic energy does not decay: {early} -> {late}"
+    );
+    late
+}
+
 /// `bottom` (Pa) against `ρ g (0.30 − 0.02)`, within `tolerance` (relative).
 fn assert_bottom_within(bottom: f64, tolerance: f64) {
     let exact = RHO_G * (DEPTH_M - 0.02);
@@ -142,13 +155,7 @@ fn still_tank_settles_to_hydrostatic_pressure_at_10_mm() {
     assert_bottom_pressure_within(&series, 0.10);
 
     // Kinetic energy decays: the last half second holds a small fraction of the first.
-    let early = series.mean_between("kinetic_energy_j", 0.0, 0.5).unwrap();
-    let late = series.mean_between("kinetic_energy_j", 2.5, 3.01).unwrap();
-    println!("kinetic energy: {early:.3e} J/m over 0-0.5 s, {late:.3e} J/m over 2.5-3 s");
-    assert!(
-        late < 0.1 * early,
-        "kinetic energy does not decay: {early} -> {late}"
-    );
+    let late = assert_kinetic_energy_decays(&series, 0.1);
     assert!(
         series.mean_between("kinetic_energy_j", 2.0, 2.5).unwrap() > late * 0.9,
         "decay stalls or grows"
@@ -233,13 +240,7 @@ fn still_tank_with_particle_shifting_stays_hydrostatic_at_20_mm() {
     );
     report_profile(spacing, &profile);
     assert_bottom_pressure_within(&series, 0.10);
-    let early = series.mean_between("kinetic_energy_j", 0.0, 0.5).unwrap();
-    let late = series.mean_between("kinetic_energy_j", 2.5, 3.01).unwrap();
-    println!("kinetic energy: {early:.3e} J/m over 0-0.5 s, {late:.3e} J/m over 2.5-3 s");
-    assert!(
-        late < 0.25 * early,
-        "kinetic energy does not decay: {early} -> {late}"
-    );
+    assert_kinetic_energy_decays(&series, 0.25);
     let shift = series.column("max_shift_m");
     let largest = shift.iter().copied().fold(0.0, f64::max);
     println!("largest shift of an output step: {largest:.3e} m");

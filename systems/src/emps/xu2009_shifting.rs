@@ -225,20 +225,23 @@ mod tests {
         pos[moved].x += 0.2 * L0;
         let (grid, pos) = sorted(&pos, 2.1 * L0);
         let i = at(&pos, Vector::new(0.042, 0.04));
-        let role = vec![FluidRole::Fluid; pos.len()];
-        let density = vec![1.0; pos.len()];
-        let mut shift = vec![Vector::ZERO; pos.len()];
         let alpha = 1e-4;
-        shifts(
-            &grid,
-            &pos,
-            &role,
-            &density,
-            1.0,
-            shifting(),
-            alpha,
-            &mut shift,
-        );
+        let shift_of = |role: &[FluidRole], density: &[Real]| {
+            let mut shift = vec![Vector::ZERO; pos.len()];
+            shifts(
+                &grid,
+                &pos,
+                role,
+                density,
+                1.0,
+                shifting(),
+                alpha,
+                &mut shift,
+            );
+            shift[i]
+        };
+        let (role, density) = (vec![FluidRole::Fluid; pos.len()], vec![1.0; pos.len()]);
+        let shift = shift_of(&role, &density);
         // By hand: every neighbour within 2.1 l0 of (4.2, 4) l0 on the lattice.
         let (mut push, mut distance, mut count) = (Vector::ZERO, 0.0, 0);
         for p in lattice(9) {
@@ -252,41 +255,16 @@ mod tests {
         }
         let mean = distance / count as Real;
         let expected = push * (mean * mean) * (0.04 * alpha);
-        assert!(
-            (shift[i] - expected).length() < 1e-15,
-            "{} vs {expected}",
-            shift[i]
-        );
+        assert!((shift - expected).length() < 1e-15, "{shift} vs {expected}");
         // Away from (5, 4) l0, the neighbour it came close to.
-        assert!(shift[i].x < 0.0 && shift[i].y.abs() < 1e-15, "{}", shift[i]);
+        assert!(shift.x < 0.0 && shift.y.abs() < 1e-15, "{shift}");
         // Walls and surface particles keep their place.
-        let mut role = role;
-        role[i] = FluidRole::Wall;
-        shifts(
-            &grid,
-            &pos,
-            &role,
-            &density,
-            1.0,
-            shifting(),
-            alpha,
-            &mut shift,
-        );
-        assert_eq!(shift[i], Vector::ZERO);
-        role[i] = FluidRole::Fluid;
-        let mut density = density;
-        density[i] = 0.9;
-        shifts(
-            &grid,
-            &pos,
-            &role,
-            &density,
-            1.0,
-            shifting(),
-            alpha,
-            &mut shift,
-        );
-        assert_eq!(shift[i], Vector::ZERO);
+        let mut wall = role.clone();
+        wall[i] = FluidRole::Wall;
+        assert_eq!(shift_of(&wall, &density), Vector::ZERO);
+        let mut surface = density;
+        surface[i] = 0.9;
+        assert_eq!(shift_of(&role, &surface), Vector::ZERO);
     }
 
     /// A huge `α` is capped at `max_fraction l0`.
