@@ -201,6 +201,28 @@ mod tests {
         }
     }
 
+    /// The shifts at `alpha` with every particle at `n0` (none at the free surface).
+    fn interior_shifts(
+        grid: &CellGrid,
+        pos: &[Vector],
+        role: &[FluidRole],
+        alpha: Real,
+    ) -> Vec<Vector> {
+        let density = vec![1.0; pos.len()];
+        let mut shift = vec![Vector::ZERO; pos.len()];
+        shifts(
+            grid,
+            pos,
+            role,
+            &density,
+            1.0,
+            shifting(),
+            alpha,
+            &mut shift,
+        );
+        shift
+    }
+
     fn at(pos: &[Vector], point: Vector) -> usize {
         pos.iter()
             .position(|x| (*x - point).length() < 1e-9)
@@ -275,19 +297,7 @@ mod tests {
         pos[moved].x += 0.3 * L0;
         let (grid, pos) = sorted(&pos, 2.1 * L0);
         let i = at(&pos, Vector::new(0.043, 0.04));
-        let role = vec![FluidRole::Fluid; pos.len()];
-        let density = vec![1.0; pos.len()];
-        let mut shift = vec![Vector::ZERO; pos.len()];
-        shifts(
-            &grid,
-            &pos,
-            &role,
-            &density,
-            1.0,
-            shifting(),
-            1.0,
-            &mut shift,
-        );
+        let shift = interior_shifts(&grid, &pos, &vec![FluidRole::Fluid; pos.len()], 1.0);
         assert!((shift[i].length() - 0.1 * L0).abs() < 1e-15);
     }
 
@@ -364,18 +374,7 @@ mod tests {
                     }
                 })
                 .collect();
-            let density = vec![1.0; pos.len()];
-            let mut shift = vec![Vector::ZERO; pos.len()];
-            shifts(
-                &grid,
-                &pos,
-                &role,
-                &density,
-                1.0,
-                shifting(),
-                2e-3,
-                &mut shift,
-            );
+            let shift = interior_shifts(&grid, &pos, &role, 2e-3);
             for (p, s) in pos.iter_mut().zip(&shift) {
                 *p += *s;
             }
