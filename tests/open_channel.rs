@@ -214,3 +214,24 @@ fn the_wall_reaction_with_a_closure_is_the_same_on_one_and_two_threads() {
     };
     assert!(run(1) == run(2), "1 and 2 threads differ");
 }
+
+/// A smoothing radius beyond the Laplacian radius (which the neighbour lists cover)
+/// is refused, naming the field and the largest radius admitted.
+#[test]
+fn a_smoothing_beyond_the_laplacian_radius_is_refused() {
+    for value in ["3.2", "-1"] {
+        let mut source = common::scene("scenes/bedload.ron");
+        source
+            .apply_overrides(&[format!("coupling.bed_forcing_smoothing_d={value}")])
+            .unwrap();
+        let error = match Simulation::new(source, &Registry::with_builtin_effects()) {
+            Ok(_) => panic!("a smoothing of {value} d was accepted"),
+            Err(e) => e.to_string(),
+        };
+        assert!(
+            error.contains("coupling.bed_forcing_smoothing_d"),
+            "{error}"
+        );
+        assert!(error.contains("[0, 3.100] grain diameters"), "{error}");
+    }
+}

@@ -54,17 +54,20 @@ fn bed_under_still_water_stays_bed_bound_for_two_seconds() {
     assert!(series.column("scour_depth_m").iter().all(|&z| z < 0.0025));
 }
 
-/// The `WallReaction` bed forcing under the same still water: with its filter at
-/// 0.2 s the bed keeps every grain for 2 s; at the default 0.02 s the pressure's slow
-/// noise lifts most of it (467 of 536 released in 2 s), which is why `Paper` stays
-/// the default forcing (docs/validation.md, bed forcing).
+/// The `WallReaction` bed forcing under the same still water, at its default 0.02 s
+/// filter, spread over 3 grain diameters among the bed grains with its sum kept
+/// (`coupling.bed_forcing_smoothing_d`): the bed keeps every grain for 2 s. Each
+/// grain alone carries the pressure's noise, three times its submerged weight, and
+/// without the spreading 467 of the 536 leave in 2 s (docs/validation.md, bed
+/// forcing). A filter of 0.2 s also keeps this bed, but not the channel's share of
+/// its bed shear.
 #[test]
-fn bed_under_still_water_keeps_its_grains_with_the_wall_reaction_filtered_over_0_2_s() {
+fn bed_under_still_water_keeps_its_grains_with_the_wall_reaction_spread_over_3_d() {
     let mut source = scene("scenes/bed_still_water.ron");
     source
         .apply_overrides(&[
             "coupling.bed_forcing=WallReaction".into(),
-            "coupling.bed_forcing_filter_s=0.2".into(),
+            "coupling.bed_forcing_smoothing_d=3".into(),
         ])
         .unwrap();
     let (_, series) = with_threads(2, || simulate(source, 2.0));

@@ -167,6 +167,9 @@ fn coupling<'a>(builder: &'a mut SimulationBuilder) -> Mut<'a, CouplingParameter
                 filtered: Vec::new(),
                 columns: bed_columns(scene),
                 eddy: Default::default(),
+                smoothing_radius: scene.coupling.bed_forcing_smoothing_d
+                    * scene.materials.sand.as_ref().map_or(0.0, |s| s.diameter_m),
+                smoothing: Default::default(),
             });
         builder
             .checkpoint::<LocalFluidSamples>()

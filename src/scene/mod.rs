@@ -197,6 +197,11 @@ pub struct Coupling {
     /// reaction carries the pressure's acoustic noise.
     #[serde(default = "default_bed_forcing_filter")]
     pub bed_forcing_filter_s: Real,
+    /// Radius, in grain diameters, over which the `WallReaction` forcing is spread
+    /// among the bed-bound grains, conserving its sum (0, the default: each grain keeps
+    /// its own reaction). At most the Laplacian radius.
+    #[serde(default)]
+    pub bed_forcing_smoothing_d: Real,
 }
 
 fn default_bed_forcing_filter() -> Real {
@@ -229,6 +234,7 @@ impl Default for Coupling {
             release: Release::default(),
             bed_forcing: Default::default(),
             bed_forcing_filter_s: default_bed_forcing_filter(),
+            bed_forcing_smoothing_d: 0.0,
         }
     }
 }

@@ -368,6 +368,31 @@ fn validate_sand(source: &SceneSource) -> Result<(), SceneError> {
             format!("must be ≥ 0, got {}", coupling.bed_forcing_filter_s),
         );
     }
+    let smoothing = coupling.bed_forcing_smoothing_d;
+    let laplacian_m =
+        source.scene.numerics.laplacian_radius_factor * source.scene.numerics.particle_spacing_m;
+    let diameter_m = source
+        .scene
+        .materials
+        .sand
+        .as_ref()
+        .map_or(0.0, |s| s.diameter_m);
+    if !(smoothing.is_finite()
+        && smoothing >= 0.0
+        && smoothing * diameter_m <= laplacian_m * (1.0 + 1e-12))
+    {
+        return bad(
+            "coupling.bed_forcing_smoothing_d",
+            format!(
+                "must lie in [0, {:.3}] grain diameters (up to the Laplacian radius, {laplacian_m:.4} m, which the neighbour lists cover), got {smoothing}",
+                if diameter_m > 0.0 {
+                    laplacian_m / diameter_m
+                } else {
+                    0.0
+                }
+            ),
+        );
+    }
     if !(coupling.fluid_velocity_radius_factor > 1.0
         && coupling.fluid_velocity_radius_factor <= 6.0)
     {

@@ -83,6 +83,14 @@ pub struct BedReaction {
     /// per particle rather than once per grain beside it.
     #[serde(skip)]
     pub eddy: wall_reaction::NearWallEddy,
+    /// Radius (m) of the conservative smoothing of the reaction among the bed-bound
+    /// grains ([`wall_reaction::smooth_conservatively`]); 0: none.
+    #[serde(default)]
+    pub smoothing_radius: Real,
+    /// Scratch of the smoothing: each slot's reaction along the bed (N), the
+    /// smoothing's sums, and the smoothed reaction.
+    #[serde(skip)]
+    pub smoothing: (Vec<Vector>, Vec<Real>, Vec<Vector>),
 }
 
 /// The unit normal of the bed surface (towards the water) of `columns` above
@@ -221,6 +229,8 @@ pub fn transfer_fluid_forces(
         filtered,
         columns,
         eddy,
+        smoothing_radius,
+        smoothing: (raw, sums, smoothed),
         ..
     } = state;
     let columns = &*columns;
@@ -231,6 +241,43 @@ pub fn transfer_fluid_forces(
                     && p.role[i] == crate::particles::FluidRole::Wall
             });
             Some(&eddy.viscosity[..])
+        }
+        _ => None,
+    };
+    // The bed-tangential reaction of a bed-bound grain (N, per grain: times `d`).
+    let along_bed = |slot: usize, emps: &crate::emps::EmpsParameters, spacing: Real| {
+        let push = wall_reaction::wall_reaction(grid, p, emps, eddy, spacing, slot);
+        let normal = bed_normal(columns, p.position[slot].x);
+        wall_reaction::tangential_part(push, normal) * diameter
+    };
+    let bed_bound = |i: usize| {
+        p.phase[i] == crate::components::Phase::Solid
+            && p.role[i] == crate::particles::FluidRole::Wall
+    };
+    let smoothed = match reaction {
+        Some((emps, spacing)) if active && *smoothing_radius > 0.0 => {
+            raw.resize(p.len(), Vector::ZERO);
+            raw.par_iter_mut()
+                .with_min_len(MIN_PARTICLES_PER_TASK)
+                .enumerate()
+                .for_each(|(i, f)| {
+                    *f = if bed_bound(i) {
+                        along_bed(i, emps, spacing)
+                    } else {
+                        Vector::ZERO
+                    };
+                });
+            smoothed.resize(p.len(), Vector::ZERO);
+            wall_reaction::smooth_conservatively(
+                grid,
+                &p.position,
+                bed_bound,
+                *smoothing_radius,
+                raw,
+                sums,
+                smoothed,
+            );
+            Some(&smoothed[..])
         }
         _ => None,
     };
@@ -260,9 +307,8 @@ pub fn transfer_fluid_forces(
                 && p.role[slot] == crate::particles::FluidRole::Wall
             {
                 // A bed-bound grain: the reaction along the bed, the lift across.
-                let push = wall_reaction::wall_reaction(grid, p, emps, eddy, spacing, slot);
-                let normal = bed_normal(columns, p.position[slot].x);
-                *mean += (wall_reaction::tangential_part(push, normal) * diameter - *mean) * relax;
+                let target = smoothed.map_or_else(|| along_bed(slot, emps, spacing), |f| f[slot]);
+                *mean += (target - *mean) * relax;
                 let lift_only = CouplingParameters {
                     drag: false,
                     ..*parameters

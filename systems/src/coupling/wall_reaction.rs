@@ -171,6 +171,59 @@ fn eddy_viscosity_of(
     )
 }
 
+/// Spreads the per-slot forces `raw` (zero but at the slots `bound` selects) among the
+/// bound slots within `radius` (m) of each other, conserving their sum:
+///
+/// ```text
+/// F'_g = Σ_h W(r_gh) F_h / S_h,   S_h = Σ_k W(r_hk),   W(r) = 1 − r/radius,
+/// ```
+///
+/// over the bound `h` (and `k`) within the radius, `g` and `h` themselves included
+/// (`W(0) = 1`). `W` is symmetric, so `Σ_g W(r_gh) = S_h` and `Σ_g F'_g = Σ_h F_h`: a
+/// bed's total forcing, the bed shear, is what it was, and each grain's share is an
+/// average over its neighbourhood, in which the pressure noise of single grains
+/// (three times their submerged weight under still water) averages out. Gather form
+/// in two passes (the sums, then the shares): each slot writes its own.
+pub fn smooth_conservatively(
+    grid: &CellGrid,
+    position: &[Vector],
+    bound: impl Fn(usize) -> bool + Sync,
+    radius: Real,
+    raw: &[Vector],
+    sums: &mut Vec<Real>,
+    out: &mut [Vector],
+) {
+    use rayon::prelude::*;
+    let weight = |r: Real| (1.0 - r / radius).max(0.0);
+    let bound = &bound;
+    sums.resize(raw.len(), 1.0);
+    sums.par_iter_mut()
+        .with_min_len(crate::parallel::MIN_PARTICLES_PER_TASK)
+        .enumerate()
+        .for_each(|(h, sum)| {
+            *sum = 1.0;
+            if bound(h) {
+                grid.for_each_neighbor_among(position, h, radius, bound, |_, _, r| {
+                    *sum += weight(r);
+                });
+            }
+        });
+    let sums = &*sums;
+    out.par_iter_mut()
+        .with_min_len(crate::parallel::MIN_PARTICLES_PER_TASK)
+        .enumerate()
+        .for_each(|(g, f)| {
+            *f = Vector::ZERO;
+            if !bound(g) {
+                return;
+            }
+            *f = raw[g] / sums[g];
+            grid.for_each_neighbor_among(position, g, radius, bound, |h, _, r| {
+                *f += raw[h] * (weight(r) / sums[h]);
+            });
+        });
+}
+
 /// The bed-tangential part of `force`: without its component along `normal`, the
 /// unit vector from the bed towards the water.
 #[inline]
@@ -181,6 +234,83 @@ pub fn tangential_part(force: Vector, normal: Vector) -> Vector {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The smoothing keeps the sum of the forces to round-off, leaves the slots that
+    /// are not bound at zero, spreads a single grain's force over its neighbours
+    /// within the radius (and no farther), and changes nothing at a zero radius's
+    /// limit (a grain alone keeps its force).
+    #[test]
+    fn the_smoothing_conserves_the_bed_s_total_and_spreads_within_its_radius() {
+        let d = 0.005;
+        // A row of 40 grains and, above it, 10 that are not bound.
+        let mut pos: Vec<Vector> = (0..40).map(|k| Vector::new(k as Real * d, 0.0)).collect();
+        pos.extend((0..10).map(|k| Vector::new(k as Real * d, 2.0 * d)));
+        let mut grid = CellGrid::new(Vector::splat(-0.02), Vector::new(0.22, 0.05), 3.1 * d, 0.0);
+        let order = grid.build(&pos).to_vec();
+        let pos: Vec<Vector> = order.iter().map(|&k| pos[k as usize]).collect();
+        let bound: Vec<bool> = pos.iter().map(|p| p.y < d).collect();
+        let mut next = crate::dem::uniform_sequence(5);
+        let raw: Vec<Vector> = (0..pos.len())
+            .map(|i| {
+                if bound[i] {
+                    Vector::new(next() - 0.3, next() - 0.5)
+                } else {
+                    Vector::ZERO
+                }
+            })
+            .collect();
+        let (mut sums, mut out) = (Vec::new(), vec![Vector::splat(9.0); pos.len()]);
+        smooth_conservatively(
+            &grid,
+            &pos,
+            |i| bound[i],
+            3.0 * d,
+            &raw,
+            &mut sums,
+            &mut out,
+        );
+        let total = |f: &[Vector]| f.iter().fold(Vector::ZERO, |a, b| a + *b);
+        assert!(
+            (total(&out) - total(&raw)).length() < 1e-14,
+            "{} vs {}",
+            total(&out),
+            total(&raw)
+        );
+        for i in (0..pos.len()).filter(|&i| !bound[i]) {
+            assert_eq!(out[i], Vector::ZERO);
+        }
+        // One grain's force alone, in the middle of the row.
+        let middle = pos
+            .iter()
+            .position(|p| (*p - Vector::new(20.0 * d, 0.0)).length() < 1e-12)
+            .unwrap();
+        let mut spike = vec![Vector::ZERO; pos.len()];
+        spike[middle] = Vector::new(1.0, 0.0);
+        smooth_conservatively(
+            &grid,
+            &pos,
+            |i| bound[i],
+            3.0 * d,
+            &spike,
+            &mut sums,
+            &mut out,
+        );
+        // Its own share and two neighbours either side (W = 2/3, 1/3), none at 3 d.
+        let sum_at_middle = 1.0 + 2.0 * (2.0 / 3.0 + 1.0 / 3.0);
+        assert!((out[middle].x - 1.0 / sum_at_middle).abs() < 1e-15);
+        for (k, w) in [(1.0, 2.0 / 3.0), (2.0, 1.0 / 3.0), (3.0, 0.0)] {
+            let at = pos
+                .iter()
+                .position(|p| (*p - Vector::new((20.0 + k) * d, 0.0)).length() < 1e-12)
+                .unwrap();
+            assert!(
+                (out[at].x - w / sum_at_middle).abs() < 1e-15,
+                "{k}: {}",
+                out[at].x
+            );
+        }
+        assert!((total(&out).x - 1.0).abs() < 1e-15);
+    }
     use crate::emps::laplacian_viscosity::add_viscous_acceleration;
     use crate::emps::oochi2010_pressure::{ReferenceNormalisation, pressure_acceleration};
     use crate::emps::reference::ReferenceDensities;
