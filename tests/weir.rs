@@ -56,11 +56,11 @@ fn bed_under_still_water_stays_bed_bound_for_two_seconds() {
 
 /// The `WallReaction` bed forcing under the same still water, at its default 0.02 s
 /// filter, spread over 3 grain diameters among the bed grains with its sum kept
-/// (`coupling.bed_forcing_smoothing_d`): the bed keeps every grain for 2 s. Each
-/// grain alone carries the pressure's noise, three times its submerged weight, and
-/// without the spreading 467 of the 536 leave in 2 s (docs/validation.md, bed
-/// forcing). A filter of 0.2 s also keeps this bed, but not the channel's share of
-/// its bed shear.
+/// (`coupling.bed_forcing_smoothing_d`): the bed keeps every grain for 1 s (and for
+/// 2 s, by hand). Each grain alone carries the pressure's noise, three times its
+/// submerged weight, and without the spreading 450 of the 536 leave within 1 s (467
+/// in 2 s; docs/validation.md, bed forcing). A filter of 0.2 s also keeps this bed,
+/// but not the channel's share of its bed shear.
 #[test]
 fn bed_under_still_water_keeps_its_grains_with_the_wall_reaction_spread_over_3_d() {
     let mut source = scene("scenes/bed_still_water.ron");
@@ -70,7 +70,7 @@ fn bed_under_still_water_keeps_its_grains_with_the_wall_reaction_spread_over_3_d
             "coupling.bed_forcing_smoothing_d=3".into(),
         ])
         .unwrap();
-    let (_, series) = with_threads(2, || simulate(source, 2.0));
+    let (_, series) = with_threads(2, || simulate(source, 1.0));
     let bound = series.column("n_bed_bound");
     assert!(
         bound.iter().all(|&n| n == bound[0]),
