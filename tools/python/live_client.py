@@ -213,24 +213,30 @@ def follow(uri, out, lazy=False):
     )
 
 
-def subscribe_all(ws):
-    """Reads until /particles is advertised, subscribing to what is advertised."""
+def subscribe_all(ws, seen=()):
+    """Reads until /particles is advertised, subscribing to what is advertised:
+    first to the advertisements in `seen`, which the caller read before."""
     next_id = 0
     topics = set()
     deadline = time.time() + 60
+    pending = list(seen)
     while "/particles" not in topics:
         if time.time() > deadline:
             fail("/particles was never advertised")
-        message = ws.recv(timeout=60)
-        if isinstance(message, str):
+        if pending:
+            value = pending.pop(0)
+        else:
+            message = ws.recv(timeout=60)
+            if not isinstance(message, str):
+                continue
             value = json.loads(message)
-            if value.get("op") == "advertise":
-                subscriptions = []
-                for channel in value["channels"]:
-                    topics.add(channel["topic"])
-                    subscriptions.append({"id": next_id, "channelId": channel["id"]})
-                    next_id += 1
-                ws.send(json.dumps({"op": "subscribe", "subscriptions": subscriptions}))
+        if value.get("op") == "advertise":
+            subscriptions = []
+            for channel in value["channels"]:
+                topics.add(channel["topic"])
+                subscriptions.append({"id": next_id, "channelId": channel["id"]})
+                next_id += 1
+            ws.send(json.dumps({"op": "subscribe", "subscriptions": subscriptions}))
     return next_id
 
 
@@ -268,6 +274,10 @@ def rude(uri, out):
         for request in requests:
             ws.send(request)
         statuses = []
+        # The channels may be advertised while the replies come (a run that has
+        # already written its first frame advertises /particles at once): kept, to
+        # subscribe to them after.
+        advertised = []
         deadline = time.time() + 30
         while len(statuses) < len(requests) and time.time() < deadline:
             message = ws.recv(timeout=30)
@@ -275,9 +285,11 @@ def rude(uri, out):
                 value = json.loads(message)
                 if value.get("op") == "status":
                     statuses.append(value)
+                elif value.get("op") == "advertise":
+                    advertised.append(value)
         if len(statuses) < len(requests):
             fail(f"{len(statuses)} status replies to {len(requests)} bad requests")
-        subscribe_all(ws)
+        subscribe_all(ws, advertised)
         got = None
         deadline = time.time() + 60
         while got is None and time.time() < deadline:
