@@ -214,16 +214,16 @@ pub fn transfer_fluid_forces(
     };
     // Allocates only for a transfer without the state (a plug-in's own schedule).
     state.filtered.resize(dem.grains(), Vector::ZERO);
+    let bed_bound = |i: usize| {
+        p.phase[i] == crate::components::Phase::Solid
+            && p.role[i] == crate::particles::FluidRole::Wall
+    };
     if active {
         // The bed's own surface: the tops of the bed-bound grains (a wall beside the
         // bed, a tank's side, would be a cliff).
-        let grain = |i: usize| p.phase[i] == crate::components::Phase::Solid;
-        state.columns.measure(
-            &p.position,
-            &p.role,
-            |i| grain(i) && p.role[i] == crate::particles::FluidRole::Wall,
-            |i| p.position[i].y + 0.5 * diameter,
-        );
+        state.columns.measure(&p.position, &p.role, bed_bound, |i| {
+            p.position[i].y + 0.5 * diameter
+        });
     }
     let BedReaction {
         filtered,
@@ -236,10 +236,7 @@ pub fn transfer_fluid_forces(
     let columns = &*columns;
     let eddy = match (reaction, turbulence) {
         (Some((emps, _)), Some(turbulence)) if active => {
-            eddy.compute(grid, p, emps, turbulence, |i| {
-                p.phase[i] == crate::components::Phase::Solid
-                    && p.role[i] == crate::particles::FluidRole::Wall
-            });
+            eddy.compute(grid, p, emps, turbulence, bed_bound);
             Some(&eddy.viscosity[..])
         }
         _ => None,
@@ -249,10 +246,6 @@ pub fn transfer_fluid_forces(
         let push = wall_reaction::wall_reaction(grid, p, emps, eddy, spacing, slot);
         let normal = bed_normal(columns, p.position[slot].x);
         wall_reaction::tangential_part(push, normal) * diameter
-    };
-    let bed_bound = |i: usize| {
-        p.phase[i] == crate::components::Phase::Solid
-            && p.role[i] == crate::particles::FluidRole::Wall
     };
     let smoothed = match reaction {
         Some((emps, spacing)) if active && *smoothing_radius > 0.0 => {
