@@ -196,9 +196,24 @@ fn a_spacing_below_the_bed_scaling_s_floor_is_refused() {
 
 /// The wall-reaction forcing with a turbulence closure (`scenes/bedload.ron`: the eddy
 /// viscosity of the water beside the bed computed once per particle, in parallel, the
-/// marks set by the grains in any order) runs with 1 and 2 threads to the same bytes.
+/// marks set by the grains in any order), spread over 3 d and with the near-bed
+/// bursts of `bed_fluctuation` (drawn by grain and step), runs with 1 and 2 threads to
+/// the same bytes.
 #[test]
-fn the_wall_reaction_with_a_closure_is_the_same_on_one_and_two_threads() {
+fn the_wall_reaction_with_a_closure_and_bursts_is_the_same_on_one_and_two_threads() {
+    let text = std::fs::read_to_string(repo_path("scenes/bedload.ron")).unwrap();
+    let text = text
+        .replace(
+            "coupling: Coupling(bed_forcing: WallReaction)",
+            "coupling: Coupling(bed_forcing: WallReaction, bed_forcing_smoothing_d: 3.0)",
+        )
+        .replace(
+            "\"redeposition\",",
+            "\"redeposition\", \"bed_fluctuation\",",
+        );
+    assert!(text.contains("bed_forcing_smoothing_d") && text.contains("bed_fluctuation"));
+    let scene = scratch_dir("bedload_bursts").join("bedload_bursts.ron");
+    std::fs::write(&scene, text).unwrap();
     let run = |threads: usize| {
         let dir = scratch_dir(&format!("bedload_{threads}"));
         let status = std::process::Command::new(env!("CARGO_BIN_EXE_scour"))
@@ -206,13 +221,49 @@ fn the_wall_reaction_with_a_closure_is_the_same_on_one_and_two_threads() {
             .arg(threads.to_string())
             .arg("--out")
             .arg(&dir)
-            .arg(repo_path("scenes/bedload.ron"))
+            .arg(&scene)
             .status()
             .expect("scour runs");
         assert!(status.success());
         std::fs::read(dir.join("metrics.csv")).unwrap()
     };
     assert!(run(1) == run(2), "1 and 2 threads differ");
+}
+
+/// Exposure weights without a spreading radius would do nothing: refused, naming the
+/// field.
+#[test]
+fn exposure_weights_without_a_spreading_are_refused() {
+    let mut source = common::scene("scenes/bedload.ron");
+    source
+        .apply_overrides(&["coupling.bed_forcing_exposure_weighted=true".into()])
+        .unwrap();
+    let error = match Simulation::new(source, &Registry::with_builtin_effects()) {
+        Ok(_) => panic!("exposure weights without a spreading were accepted"),
+        Err(e) => e.to_string(),
+    };
+    assert!(
+        error.contains("coupling.bed_forcing_exposure_weighted"),
+        "{error}"
+    );
+    assert!(error.contains("bed_forcing_smoothing_d"), "{error}");
+}
+
+/// `bed_fluctuation` modulates the `WallReaction` forcing; with the paper's drag it
+/// is refused, naming the effect and the field it needs.
+#[test]
+fn bed_fluctuation_without_the_wall_reaction_is_refused() {
+    let mut source = common::scene("scenes/bed_still_water.ron");
+    source.scene.effects.push("bed_fluctuation".into());
+    let error = match Simulation::new(source, &Registry::with_builtin_effects()) {
+        Ok(_) => panic!("bed_fluctuation was accepted with the paper's drag"),
+        Err(e) => e.to_string(),
+    };
+    assert!(error.contains("bed_fluctuation"), "{error}");
+    assert!(
+        error.contains("coupling.bed_forcing: WallReaction"),
+        "{error}"
+    );
 }
 
 /// A smoothing radius beyond the Laplacian radius (which the neighbour lists cover)

@@ -56,13 +56,17 @@ fn bed_under_still_water_stays_bed_bound_for_two_seconds() {
 
 /// The `WallReaction` bed forcing under the same still water, at its default 0.02 s
 /// filter, spread over 3 grain diameters among the bed grains with its sum kept
-/// (`coupling.bed_forcing_smoothing_d`): the bed keeps every grain for 1 s (and for
-/// 2 s, by hand). Each grain alone carries the pressure's noise, three times its
-/// submerged weight, and without the spreading 450 of the 536 leave within 1 s (467
-/// in 2 s; docs/validation.md, bed forcing). A filter of 0.2 s also keeps this bed,
-/// but not the channel's share of its bed shear.
+/// (`coupling.bed_forcing_smoothing_d`), with the near-bed bursts of effect
+/// `bed_fluctuation` on it: the bed keeps every grain for 1 s (and for 2 s, by hand,
+/// with and without the bursts). Each grain alone carries the pressure's noise, three
+/// times its submerged weight, and without the spreading 450 of the 536 leave within
+/// 1 s (467 in 2 s; docs/validation.md, bed forcing). The bursts scale with the
+/// forcing's mean over 0.5 s, which the noise averages out in; scaled with the
+/// filtered forcing itself, noise and all, they took the first grain at 0.25 s and
+/// 144 by 2 s. A filter of 0.2 s also keeps this bed, but not the channel's share of
+/// its bed shear.
 #[test]
-fn bed_under_still_water_keeps_its_grains_with_the_wall_reaction_spread_over_3_d() {
+fn bed_under_still_water_keeps_its_grains_with_the_spread_wall_reaction_and_its_bursts() {
     let mut source = scene("scenes/bed_still_water.ron");
     source
         .apply_overrides(&[
@@ -70,6 +74,7 @@ fn bed_under_still_water_keeps_its_grains_with_the_wall_reaction_spread_over_3_d
             "coupling.bed_forcing_smoothing_d=3".into(),
         ])
         .unwrap();
+    source.scene.effects.push("bed_fluctuation".into());
     let (_, series) = with_threads(2, || simulate(source, 1.0));
     let bound = series.column("n_bed_bound");
     assert!(

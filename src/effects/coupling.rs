@@ -1,5 +1,6 @@
 //! Effects of the fluid–sand coupling: `bed_as_wall` (eq. 8), `drag`, `lift`,
-//! `near_bed_correction` (eqs. 16–21), `bed_release`, and the plug-in `redeposition`.
+//! `near_bed_correction` (eqs. 16–21), `bed_release`, and the plug-ins `redeposition`
+//! and `bed_fluctuation`.
 
 use bevy_ecs::prelude::*;
 
@@ -9,6 +10,7 @@ use crate::plugin::{EffectParameters, ParameterSection, Plugin, SceneContext, Si
 use crate::schedule::Stage;
 use scour_systems::components::Phase;
 use scour_systems::coupling::bed_release::{BedRelease, ReleaseCriterion, release_from_bed};
+use scour_systems::coupling::nezu1993_fluctuation::BedFluctuation;
 use scour_systems::coupling::redeposition::{
     Redeposition, RestCriterion, grow_redeposited_grains, redeposit_grains,
 };
@@ -169,6 +171,7 @@ fn coupling<'a>(builder: &'a mut SimulationBuilder) -> Mut<'a, CouplingParameter
                 eddy: Default::default(),
                 smoothing_radius: scene.coupling.bed_forcing_smoothing_d
                     * scene.materials.sand.as_ref().map_or(0.0, |s| s.diameter_m),
+                exposure_weighted: scene.coupling.bed_forcing_exposure_weighted,
                 smoothing: Default::default(),
             });
         builder
@@ -414,4 +417,100 @@ pub fn measure_redeposition(redeposition: Res<Redeposition>, mut metrics: ResMut
     metrics.set("n_redeposited_total", redeposition.redeposited_total as f64);
     metrics.set("n_displaced_total", redeposition.displaced_total as f64);
     metrics.set("max_state_changes", redeposition.max_state_changes() as f64);
+}
+
+/// `parameters: {"bed_fluctuation": (intensity: 0.53, correlation_time_s: 0.02,
+/// mean_time_s: 0.5, seed: 0)}` ([`scour_systems::coupling::nezu1993_fluctuation`]).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BedFluctuationParameters {
+    /// `σ = u'_rms / ū` at a bed grain's centre: by default Nezu & Nakagawa's
+    /// `2.30 u*` over the log law's mean at `d/2` above its origin with `k_s = 2.5 d`.
+    pub intensity: f64,
+    /// Correlation time `T` of each grain's fluctuation (s).
+    pub correlation_time_s: f64,
+    /// Time (s) of the mean forcing that the bursts scale with: long enough for the
+    /// E-MPS reaction's grain-scale noise to average out.
+    pub mean_time_s: f64,
+    /// Seed of the draws.
+    pub seed: u64,
+}
+
+impl Default for BedFluctuationParameters {
+    fn default() -> Self {
+        Self {
+            intensity: scour_systems::coupling::nezu1993_fluctuation::nezu_nakagawa_intensity(
+                0.5 / 2.5,
+            ),
+            correlation_time_s: 0.02,
+            mean_time_s: 0.5,
+            seed: 0,
+        }
+    }
+}
+
+impl EffectParameters for BedFluctuationParameters {
+    fn validate(&self) -> Result<(), (&'static str, String)> {
+        if !(self.intensity.is_finite() && (0.0..=2.0).contains(&self.intensity)) {
+            return Err((
+                "intensity",
+                format!("must lie in [0, 2], got {}", self.intensity),
+            ));
+        }
+        if !(self.correlation_time_s.is_finite() && self.correlation_time_s > 0.0) {
+            return Err((
+                "correlation_time_s",
+                format!(
+                    "must be a positive time (s), got {}",
+                    self.correlation_time_s
+                ),
+            ));
+        }
+        if !(self.mean_time_s.is_finite() && self.mean_time_s > 0.0) {
+            return Err((
+                "mean_time_s",
+                format!("must be a positive time (s), got {}", self.mean_time_s),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// `bed_fluctuation`: the flow's near-bed bursts on the `WallReaction` forcing of
+/// each bed-bound grain, a random factor whose mean is one
+/// ([`scour_systems::coupling::nezu1993_fluctuation`]; not in the paper).
+pub struct BedFluctuationEffect;
+
+impl Plugin for BedFluctuationEffect {
+    fn effect(&self) -> &'static str {
+        "bed_fluctuation"
+    }
+    fn summary(&self) -> &'static str {
+        "near-bed turbulent fluctuation of the WallReaction bed forcing (Nezu & Nakagawa 1993 intensity, Langevin in time; not in the paper)"
+    }
+    fn requires(&self) -> &'static [&'static str] {
+        &["drag", "bed_as_wall"]
+    }
+    fn parameters(&self) -> Option<ParameterSection> {
+        Some(ParameterSection::of::<BedFluctuationParameters>())
+    }
+    fn check(&self, scene: &SceneContext) -> Result<(), String> {
+        if scene.scene.coupling.bed_forcing != scour_systems::coupling::BedForcing::WallReaction {
+            return Err(
+                "effect `bed_fluctuation` modulates the mean bed forcing of `coupling.bed_forcing: WallReaction`; the scene has the paper's drag, which samples the water's own velocity"
+                    .into(),
+            );
+        }
+        Ok(())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        let parameters: BedFluctuationParameters = builder.parameters();
+        builder.world.insert_resource(BedFluctuation::new(
+            parameters.intensity,
+            parameters.correlation_time_s,
+            parameters.mean_time_s,
+            parameters.seed,
+        ));
+        builder.checkpoint::<BedFluctuation>();
+    }
 }

@@ -16,6 +16,7 @@
 //! | `drag`, `lift`, `near_bed_correction` | `transfer_fluid_forces` (eqs. 16–21) | fluid-force transfer |
 //! | `bed_release` | `release_from_bed`, `measure_bed` | bed release, measure |
 //! | `redeposition` (plug-in, `parameters`) | `redeposit_grains`, `measure_redeposition` | bed release, measure |
+//! | `bed_fluctuation` (plug-in, `parameters`) | (`transfer_fluid_forces` with the near-bed fluctuation of Nezu & Nakagawa 1993) | fluid-force transfer |
 //! | `inflow` | `feed_inflow` | integrate |
 //! | `outflow` | `drain_outflow` | integrate |
 //! | `uniform_flow_metrics` (`parameters`) | `measure_uniform_flow`, `write_velocity_profile` | measure, record |
@@ -39,9 +40,9 @@ pub use boundaries::{
 };
 pub use core::Core;
 pub use coupling::{
-    BedAsWallEffect, BedReleaseEffect, DragEffect, LiftEffect, NearBedCorrectionEffect,
-    RedepositionEffect, RedepositionParameters, measure_bed, measure_redeposition,
-    packed_number_density, single_grain_weight,
+    BedAsWallEffect, BedFluctuationEffect, BedFluctuationParameters, BedReleaseEffect, DragEffect,
+    LiftEffect, NearBedCorrectionEffect, RedepositionEffect, RedepositionParameters, measure_bed,
+    measure_redeposition, packed_number_density, single_grain_weight,
 };
 pub use fluid::{
     CorrectedGradientParameters, CorrectedPressureGradientEffect, EmpsPressureEffect,
@@ -90,6 +91,7 @@ pub fn register_builtin(registry: &mut Registry) {
         .register(NearBedCorrectionEffect)
         .register(BedReleaseEffect)
         .register(RedepositionEffect)
+        .register(BedFluctuationEffect)
         .register(InflowEffect)
         .register(OutflowEffect)
         .register(crate::scour_outputs::ScourMetricsEffect)

@@ -202,6 +202,11 @@ pub struct Coupling {
     /// its own reaction). At most the Laplacian radius.
     #[serde(default)]
     pub bed_forcing_smoothing_d: Real,
+    /// Whether that spreading shares the forcing in proportion to each grain's
+    /// exposure to the water (its water number density, eq. 5) rather than evenly
+    /// among the bed-bound grains, buried ones included (false, the default).
+    #[serde(default)]
+    pub bed_forcing_exposure_weighted: bool,
 }
 
 fn default_bed_forcing_filter() -> Real {
@@ -235,6 +240,7 @@ impl Default for Coupling {
             bed_forcing: Default::default(),
             bed_forcing_filter_s: default_bed_forcing_filter(),
             bed_forcing_smoothing_d: 0.0,
+            bed_forcing_exposure_weighted: false,
         }
     }
 }

@@ -393,6 +393,12 @@ fn validate_sand(source: &SceneSource) -> Result<(), SceneError> {
             ),
         );
     }
+    if coupling.bed_forcing_exposure_weighted && smoothing == 0.0 {
+        return bad(
+            "coupling.bed_forcing_exposure_weighted",
+            "weights the spreading of the forcing, and `coupling.bed_forcing_smoothing_d` is 0 (no spreading): give it a radius".into(),
+        );
+    }
     if !(coupling.fluid_velocity_radius_factor > 1.0
         && coupling.fluid_velocity_radius_factor <= 6.0)
     {

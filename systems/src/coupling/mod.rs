@@ -10,6 +10,7 @@
 //! | [`bed_release`] | a grain leaves the bed (criterion of physics.md) | — |
 //! | [`redeposition`] | a released grain at rest on the bed re-joins it (plug-in) | — |
 //! | [`wall_reaction`] | the bed forcing consistent with the bed shear: a bed-bound grain takes the reaction of its wall forces on the water | 11, 12 (reaction) |
+//! | [`nezu1993_fluctuation`] | the near-bed turbulent fluctuation of the bed forcing (Nezu & Nakagawa 1993 intensity, Langevin in time) | — |
 //!
 //! Buoyancy is the paper's: the grain density is its specific gravity in water,
 //! `ρ_s = R ρ_w`, so that `m g` is already the submerged weight (`F_P` of eq. 3).
@@ -17,6 +18,7 @@
 pub mod bed_release;
 pub mod lift;
 pub mod local_fluid_velocity;
+pub mod nezu1993_fluctuation;
 pub mod redeposition;
 pub mod schiller_naumann_drag;
 pub mod wall_reaction;
@@ -87,10 +89,15 @@ pub struct BedReaction {
     /// grains ([`wall_reaction::smooth_conservatively`]); 0: none.
     #[serde(default)]
     pub smoothing_radius: Real,
+    /// Whether the smoothing shares the reaction in proportion to each grain's
+    /// exposure, the number density of the water around it (eq. 5 at the
+    /// number-density radius), rather than evenly among the bed-bound grains.
+    #[serde(default)]
+    pub exposure_weighted: bool,
     /// Scratch of the smoothing: each slot's reaction along the bed (N), the
-    /// smoothing's sums, and the smoothed reaction.
+    /// smoothing's sums, the smoothed reaction, and the exposures.
     #[serde(skip)]
-    pub smoothing: (Vec<Vector>, Vec<Real>, Vec<Vector>),
+    pub smoothing: (Vec<Vector>, Vec<Real>, Vec<Vector>, Vec<Real>),
 }
 
 /// The unit normal of the bed surface (towards the water) of `columns` above
@@ -176,6 +183,7 @@ pub fn transfer_fluid_forces(
     turbulence: Option<Res<crate::emps::eddy_viscosity::Turbulence>>,
     discretisation: Option<Res<crate::clock::Discretisation>>,
     reaction_state: Option<ResMut<BedReaction>>,
+    fluctuation: Option<ResMut<nezu1993_fluctuation::BedFluctuation>>,
     clock: Res<crate::clock::StepClock>,
 ) {
     refresh_neighbor_grid(&mut particles, &mut neighbors);
@@ -230,7 +238,8 @@ pub fn transfer_fluid_forces(
         columns,
         eddy,
         smoothing_radius,
-        smoothing: (raw, sums, smoothed),
+        exposure_weighted,
+        smoothing: (raw, sums, smoothed, exposure),
         ..
     } = state;
     let columns = &*columns;
@@ -261,12 +270,39 @@ pub fn transfer_fluid_forces(
                     };
                 });
             smoothed.resize(p.len(), Vector::ZERO);
+            let exposure = if *exposure_weighted {
+                let density = parameters.density_weight;
+                let water = |i: usize| p.role[i] == crate::particles::FluidRole::Fluid;
+                exposure.resize(p.len(), 0.0);
+                exposure
+                    .par_iter_mut()
+                    .with_min_len(MIN_PARTICLES_PER_TASK)
+                    .enumerate()
+                    .for_each(|(g, e)| {
+                        *e = 0.0;
+                        if bed_bound(g) {
+                            grid.for_each_neighbor_among(
+                                &p.position,
+                                g,
+                                density.re,
+                                water,
+                                |_, _, r| {
+                                    *e += crate::kernels::Weight::weight(&density, r);
+                                },
+                            );
+                        }
+                    });
+                Some(&exposure[..])
+            } else {
+                None
+            };
             wall_reaction::smooth_conservatively(
                 grid,
                 &p.position,
                 bed_bound,
                 *smoothing_radius,
                 raw,
+                exposure,
                 sums,
                 smoothed,
             );
@@ -326,4 +362,21 @@ pub fn transfer_fluid_forces(
                 sample.away_from_bed,
             );
         });
+    // The flow's bursts on the bed-bound grains' forcing (nezu1993_fluctuation).
+    if let Some(mut fluctuation) = fluctuation
+        && reaction.is_some()
+        && active
+    {
+        fluctuation.advance(dem.grains(), clock.step, clock.dt_s);
+        let slot_of_grain = &dem.slot_of_grain;
+        fluctuation.add_bursts(
+            &mut dem.external_force,
+            filtered,
+            |grain| {
+                let slot = slot_of_grain[grain];
+                slot != NO_SLOT && p.role[slot as usize] == crate::particles::FluidRole::Wall
+            },
+            clock.dt_s,
+        );
+    }
 }

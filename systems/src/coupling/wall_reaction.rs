@@ -175,36 +175,45 @@ fn eddy_viscosity_of(
 /// bound slots within `radius` (m) of each other, conserving their sum:
 ///
 /// ```text
-/// F'_g = Σ_h W(r_gh) F_h / S_h,   S_h = Σ_k W(r_hk),   W(r) = 1 − r/radius,
+/// F'_g = e_g Σ_h W(r_gh) F_h / S_h,   S_h = Σ_k W(r_hk) e_k,   W(r) = 1 − r/radius,
 /// ```
 ///
 /// over the bound `h` (and `k`) within the radius, `g` and `h` themselves included
-/// (`W(0) = 1`). `W` is symmetric, so `Σ_g W(r_gh) = S_h` and `Σ_g F'_g = Σ_h F_h`: a
-/// bed's total forcing, the bed shear, is what it was, and each grain's share is an
-/// average over its neighbourhood, in which the pressure noise of single grains
-/// (three times their submerged weight under still water) averages out. Gather form
-/// in two passes (the sums, then the shares): each slot writes its own.
+/// (`W(0) = 1`); `e` is each slot's `exposure` (1 everywhere without it). `W` is
+/// symmetric, so `Σ_g W(r_gh) e_g = S_h` and `Σ_g F'_g = Σ_h F_h`: a bed's total
+/// forcing, the bed shear, is what it was, and each grain's share is an average over
+/// its neighbourhood, in which the pressure noise of single grains (three times their
+/// submerged weight under still water) averages out. With exposures, the share goes
+/// to the grains the water reaches in proportion (a force with no exposed slot in
+/// reach stays where it is). Gather form in two passes (the sums, then the shares):
+/// each slot writes its own.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the grid, the slots, the radius, the inputs and the scratch of a numeric kernel over slices"
+)]
 pub fn smooth_conservatively(
     grid: &CellGrid,
     position: &[Vector],
     bound: impl Fn(usize) -> bool + Sync,
     radius: Real,
     raw: &[Vector],
+    exposure: Option<&[Real]>,
     sums: &mut Vec<Real>,
     out: &mut [Vector],
 ) {
     use rayon::prelude::*;
     let weight = |r: Real| (1.0 - r / radius).max(0.0);
     let bound = &bound;
+    let e = |i: usize| exposure.map_or(1.0, |e| e[i]);
     sums.resize(raw.len(), 1.0);
     sums.par_iter_mut()
         .with_min_len(crate::parallel::MIN_PARTICLES_PER_TASK)
         .enumerate()
         .for_each(|(h, sum)| {
-            *sum = 1.0;
+            *sum = e(h);
             if bound(h) {
-                grid.for_each_neighbor_among(position, h, radius, bound, |_, _, r| {
-                    *sum += weight(r);
+                grid.for_each_neighbor_among(position, h, radius, bound, |k, _, r| {
+                    *sum += weight(r) * e(k);
                 });
             }
         });
@@ -217,9 +226,16 @@ pub fn smooth_conservatively(
             if !bound(g) {
                 return;
             }
-            *f = raw[g] / sums[g];
+            let eg = e(g);
+            *f = if sums[g] > 0.0 {
+                raw[g] * (eg / sums[g])
+            } else {
+                raw[g]
+            };
             grid.for_each_neighbor_among(position, g, radius, bound, |h, _, r| {
-                *f += raw[h] * (weight(r) / sums[h]);
+                if sums[h] > 0.0 {
+                    *f += raw[h] * (weight(r) * eg / sums[h]);
+                }
             });
         });
 }
@@ -266,6 +282,7 @@ mod tests {
             |i| bound[i],
             3.0 * d,
             &raw,
+            None,
             &mut sums,
             &mut out,
         );
@@ -292,6 +309,7 @@ mod tests {
             |i| bound[i],
             3.0 * d,
             &spike,
+            None,
             &mut sums,
             &mut out,
         );
@@ -310,6 +328,59 @@ mod tests {
             );
         }
         assert!((total(&out).x - 1.0).abs() < 1e-15);
+    }
+
+    /// With exposures the spread keeps the sum, gives nothing to a slot of no
+    /// exposure, and shares in proportion to the exposure: two exposed grains beside
+    /// a buried one that carries the force take all of it, in the ratio of their
+    /// exposures times their weights.
+    #[test]
+    fn the_exposure_weighted_spread_gives_the_force_to_the_exposed_grains() {
+        let d = 0.005;
+        let pos = vec![
+            Vector::new(0.0, 0.0),
+            Vector::new(d, 0.0),
+            Vector::new(2.0 * d, 0.0),
+        ];
+        let mut grid = CellGrid::new(Vector::splat(-0.02), Vector::splat(0.04), 3.1 * d, 0.0);
+        let order = grid.build(&pos).to_vec();
+        let pos: Vec<Vector> = order.iter().map(|&k| pos[k as usize]).collect();
+        let slot = |x: Real| pos.iter().position(|p| (p.x - x).abs() < 1e-12).unwrap();
+        let (left, buried, right) = (slot(0.0), slot(d), slot(2.0 * d));
+        let mut exposure = vec![0.0; 3];
+        exposure[left] = 1.0;
+        exposure[right] = 3.0;
+        let mut raw = vec![Vector::ZERO; 3];
+        raw[buried] = Vector::new(1.0, 0.0);
+        let (mut sums, mut out) = (Vec::new(), vec![Vector::ZERO; 3]);
+        smooth_conservatively(
+            &grid,
+            &pos,
+            |_| true,
+            3.0 * d,
+            &raw,
+            Some(&exposure),
+            &mut sums,
+            &mut out,
+        );
+        // Both at d from the buried grain: W = 2/3 each, S = (2/3)(1 + 3).
+        assert_eq!(out[buried], Vector::ZERO);
+        assert!((out[left].x - 0.25).abs() < 1e-15, "{}", out[left].x);
+        assert!((out[right].x - 0.75).abs() < 1e-15, "{}", out[right].x);
+        // No exposure in reach: the force stays where it is.
+        let none = vec![0.0; 3];
+        smooth_conservatively(
+            &grid,
+            &pos,
+            |_| true,
+            3.0 * d,
+            &raw,
+            Some(&none),
+            &mut sums,
+            &mut out,
+        );
+        assert_eq!(out[buried], raw[buried]);
+        assert_eq!(out[left] + out[right], Vector::ZERO);
     }
     use crate::emps::laplacian_viscosity::add_viscous_acceleration;
     use crate::emps::oochi2010_pressure::{ReferenceNormalisation, pressure_acceleration};
