@@ -405,3 +405,37 @@ fn a_periodic_channel_resumed_across_its_checkpoint_equals_one_run() {
     let profile = std::fs::read_to_string(out.join("velocity_profile.csv")).unwrap();
     assert!(profile.lines().count() > 5, "{profile}");
 }
+
+/// The bedload channel with the near-bed bursts of `bed_fluctuation` (each grain's
+/// Ornstein–Uhlenbeck state and the forcing's means in the checkpoint; the draws by
+/// seed, grain and step), the wall reaction spread over 3 d by exposure, run to
+/// 0.05 s and resumed to 0.1 s, writes the `metrics.csv` of one run to 0.1 s.
+#[test]
+fn a_bedload_channel_with_bursts_resumed_across_its_checkpoint_equals_one_run() {
+    let channel = || {
+        let mut source = scene("scenes/bedload.ron");
+        source
+            .apply_overrides(&[
+                "coupling.bed_forcing_smoothing_d=3".into(),
+                "coupling.bed_forcing_exposure_weighted=true".into(),
+                "output.interval_s=0.01".into(),
+            ])
+            .unwrap();
+        source.scene.effects.push("bed_fluctuation".into());
+        source.scene.output.checkpoint_interval_s = Some(0.05);
+        source
+    };
+    let reference = scratch_dir("checkpoint_bursts_reference");
+    run_to(channel(), &reference, 0.1);
+    let out = scratch_dir("checkpoint_bursts_resumed");
+    run_to(channel(), &out, 0.05);
+    let summary = resume(
+        &Registry::with_builtin_effects(),
+        &options(out.clone(), 0.1),
+    )
+    .expect("the run resumes");
+    assert_eq!(summary.status, RunStatus::Completed);
+    let a = std::fs::read(reference.join("metrics.csv")).unwrap();
+    let b = std::fs::read(out.join("metrics.csv")).unwrap();
+    assert!(a == b, "metrics.csv of the resumed channel differs");
+}

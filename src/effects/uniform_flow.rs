@@ -13,6 +13,7 @@
 //! | `shields_number` | `τ_b / (ρ R g d)` |
 //! | `bed_grain_shear_pa` | the coupling's along-channel force on the bed-bound grains per `L d` |
 //! | `bedload_flux_m2_s`, `bedload_number` | `q_s`, `q*` of the grains off the bed |
+//! | `bed_bound_bedload_number` | `q*` of the grains still bed-bound (rolling in contact with the bed, or creeping) |
 //!
 //! The last three need sand (the coupling's, `drag`); `parameters:
 //! {"uniform_flow_metrics": (averaging_from_s: 2.0)}` sets when the profile's
@@ -32,8 +33,8 @@ use scour_systems::dem::DemState;
 use scour_systems::particles::ParticleBuffers;
 use scour_systems::real::Real;
 use scour_systems::uniform_flow::{
-    ChannelBins, VelocityProfile, bed_surface, bedload_flux, bedload_number, free_surface,
-    momentum_balance_shear, shields_number, water_velocity_sum,
+    ChannelBins, VelocityProfile, bed_bound_flux, bed_surface, bedload_flux, bedload_number,
+    free_surface, momentum_balance_shear, shields_number, water_velocity_sum,
 };
 
 /// `parameters: {"uniform_flow_metrics": (...)}`.
@@ -135,7 +136,12 @@ impl Plugin for UniformFlowMetricsEffect {
             builder.add_metric(column);
         }
         if sand.is_some() {
-            for column in ["bed_grain_shear_pa", "bedload_flux_m2_s", "bedload_number"] {
+            for column in [
+                "bed_grain_shear_pa",
+                "bedload_flux_m2_s",
+                "bedload_number",
+                "bed_bound_bedload_number",
+            ] {
                 builder.add_metric(column);
             }
         }
@@ -199,6 +205,11 @@ pub fn measure_uniform_flow(
         let q = bedload_flux(&particles, d, length);
         metrics.set("bedload_flux_m2_s", q);
         metrics.set("bedload_number", bedload_number(q, r, flow.gravity, d));
+        let bound = bed_bound_flux(&particles, d, length);
+        metrics.set(
+            "bed_bound_bedload_number",
+            bedload_number(bound, r, flow.gravity, d),
+        );
     } else {
         metrics.set("shields_number", Real::NAN);
     }

@@ -131,9 +131,21 @@ pub fn shields_number(tau: Real, density: Real, r: Real, g: Real, d: Real) -> Re
 /// Bedload flux (m²/s): `Σ (π d³/6) u_x` over the grains that are not bed-bound,
 /// per `L b`, `b = d`: `Σ (π d²/6) u_x / L`.
 pub fn bedload_flux(particles: &ParticleBuffers, diameter: Real, length: Real) -> Real {
+    grain_flux(particles, diameter, length, false)
+}
+
+/// The same flux of the grains that are still bed-bound (m²/s): those rolling from
+/// pocket to pocket without losing contact with the bed, and any creep of the bed.
+/// At rest they add nothing; on the mean it is the part of the transport that the
+/// release criterion does not see.
+pub fn bed_bound_flux(particles: &ParticleBuffers, diameter: Real, length: Real) -> Real {
+    grain_flux(particles, diameter, length, true)
+}
+
+fn grain_flux(particles: &ParticleBuffers, diameter: Real, length: Real, bound: bool) -> Real {
     let mut sum = 0.0;
     for i in 0..particles.len() {
-        if particles.phase[i] == Phase::Solid && !particles.bed_bound[i] {
+        if particles.phase[i] == Phase::Solid && particles.bed_bound[i] == bound {
             sum += particles.velocity[i].x;
         }
     }
@@ -266,6 +278,9 @@ mod tests {
         // Two grains of π d³/6 at 0.3 m/s summed, over 0.5 m × d.
         let expected = std::f64::consts::PI * d.powi(3) / 6.0 * 0.3 / (0.5 * d);
         assert!((q / expected - 1.0).abs() < 1e-14);
+        // The bed-bound one at 5 m/s alone in the other flux.
+        let bound = bed_bound_flux(&p, d, 0.5);
+        assert!((bound / (expected * 5.0 / 0.3) - 1.0).abs() < 1e-14);
         let q_star = bedload_number(q, 0.25, 9.81, d);
         assert!((q_star - expected / (0.25 * 9.81 * d.powi(3)).sqrt()).abs() < 1e-15);
     }
