@@ -284,6 +284,52 @@ fn free_block_keeps_its_mass_and_momentum(effects: &str, parameters: &str) {
     }
 }
 
+/// Water thrown out through the top of a periodic domain stops the run with a
+/// diagnosis that names it (a periodic channel has no ends; outside one, what leaves
+/// is counted: `tests/stability.rs`), and the outputs up to that step are written.
+#[test]
+fn water_leaving_a_periodic_domain_stops_the_run_with_a_diagnosis() {
+    let text = r#"Scene(
+        name: "periodic_thrown",
+        domain: Domain(min_m: (0.0, -0.05), max_m: (0.10, 0.08)),
+        numerics: Numerics(particle_spacing_m: 0.005, time_step_s: 5.0e-5, sound_speed_m_s: 15.0),
+        gravity_m_s2: (0.0, 0.0),
+        fluids: [
+            FluidRegion(name: "band", polygon: [(0.0, 0.0), (0.10, 0.0), (0.10, 0.05), (0.0, 0.05)],
+                velocity_m_s: (0.4, 1.0)),
+        ],
+        end_time_s: 0.5,
+        output: Output(interval_s: 0.01),
+        effects: ["periodic_x", "viscosity", "emps_pressure", "stability_monitor"],
+    )"#;
+    let source =
+        SceneSource::parse(std::path::Path::new("periodic_thrown.ron"), text.into()).unwrap();
+    let out = common::scratch_dir("periodic_thrown");
+    let mut simulation = Simulation::new(source, &Registry::with_builtin_effects()).unwrap();
+    let options = RunOptions {
+        out_dir: out.clone(),
+        until_s: None,
+        progress: Progress::Quiet,
+        threads: 1,
+        profile: false,
+        live: None,
+    };
+    let summary = run(&mut simulation, &options).expect("the run writes its outputs");
+    assert_eq!(summary.status, RunStatus::Unstable);
+    let diagnosis = summary.diagnosis.expect("a diagnosis");
+    assert_eq!(diagnosis.criterion, "left_periodic_domain");
+    assert_eq!(diagnosis.phase, Phase::Fluid);
+    // The band's top row, at 0.0475 m, rises at 1 m/s past 0.08 m after about 0.03 s.
+    assert!(diagnosis.position_m[1] > 0.08, "{diagnosis:?}");
+    assert!(
+        (0.02..0.05).contains(&diagnosis.time_s),
+        "{}",
+        diagnosis.time_s
+    );
+    let metrics = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    assert!(metrics.lines().count() > 2, "{metrics}");
+}
+
 /// Parses `scene` as the file `periodic.ron` and validates it into a simulation.
 fn build(text: &str) -> Result<Simulation, SceneError> {
     let source = SceneSource::parse(std::path::Path::new("periodic.ron"), text.into())?;

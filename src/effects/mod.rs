@@ -10,7 +10,7 @@
 //! | `emps_pressure` | `solve_pressure` (eqs. 8–11) | pressure |
 //! | `corrected_pressure_gradient` (`parameters`) | (`solve_pressure` with the corrective matrix of Khayyer & Gotoh 2011) | pressure |
 //! | `particle_shifting` (`parameters`) | `shift_particles` (Xu, Stansby & Laurence 2009), `measure_shift` | pressure (after the corrector), measure |
-//! | `stability_monitor` | `check_speed_bounds` (particle Courant bound, runaway speed), `check_particle_placement` (wall penetration, clustering) | check |
+//! | `stability_monitor` | `check_speed_bounds` (particle Courant bound, runaway speed), `check_particle_placement` (wall penetration, clustering), `check_periodic_domain_kept` (with `periodic_x`, a particle leaving through the top or bottom) | check |
 //! | `adaptive_time_step` (`parameters`) | `choose_time_step` (Courant, viscous, DEM bounds) | check |
 //! | `bed_as_wall` | (bed-bound grains are walls for the water, eq. 8 scaling `n0/ns0`) | gather |
 //! | `drag`, `lift`, `near_bed_correction` | `transfer_fluid_forces` (eqs. 16–21) | fluid-force transfer |

@@ -8,13 +8,14 @@ use crate::schedule::Stage;
 use scour_systems::boundaries::domain::remove_escaped_particles;
 use scour_systems::health::{
     PlacementMargins, StabilityLimits, WallBand, WallLines, check_finite_state,
-    check_particle_placement, check_speed_bounds,
+    check_particle_placement, check_periodic_domain_kept, check_speed_bounds,
 };
 use scour_systems::time_step::{TimeStepBounds, TimeStepControl, choose_time_step};
 
 /// `stability_monitor`: stops the run with a diagnosis when a particle breaks the
-/// particle Courant bound, runs away, lies inside a wall or clusters with another
-/// (beside the core's finiteness check); records the margins as metrics.
+/// particle Courant bound, runs away, lies inside a wall, clusters with another or
+/// leaves a periodic domain (beside the core's finiteness check); records the margins
+/// as metrics.
 pub struct StabilityMonitorEffect;
 
 impl Plugin for StabilityMonitorEffect {
@@ -22,7 +23,7 @@ impl Plugin for StabilityMonitorEffect {
         "stability_monitor"
     }
     fn summary(&self) -> &'static str {
-        "stops an unstable run with a diagnosis (Courant bound, runaway speed, wall penetration, clustering)"
+        "stops an unstable run with a diagnosis (Courant bound, runaway speed, wall penetration, clustering, water leaving a periodic domain)"
     }
     fn build(&self, builder: &mut SimulationBuilder) {
         let scene = builder.scene;
@@ -61,6 +62,12 @@ impl Plugin for StabilityMonitorEffect {
                     .chain()
                     .after(check_finite_state)
                     .after(remove_escaped_particles),
+            )
+            .add_systems(
+                Stage::Check,
+                check_periodic_domain_kept
+                    .after(check_finite_state)
+                    .before(remove_escaped_particles),
             )
             .add_systems(Stage::Measure, measure_margins);
     }

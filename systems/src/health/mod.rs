@@ -10,7 +10,7 @@
 //! | `courant_bound` | `|u| Δt / l0 > C_max` | [`check_speed_bounds`] |
 //! | `wall_penetration` | a water particle or grain centre lies deeper than `f_w l0` behind a wall line (within the wall's particle band) | [`check_particle_placement`] |
 //! | `clustering` | two particles seen by the water (fluid with fluid, wall or dummy) closer than `f_c l0` | [`check_particle_placement`] |
-
+//! | `left_periodic_domain` | with `periodic_x`, a water particle or grain leaves the domain through its top or bottom | [`check_periodic_domain_kept`] |
 //!
 //! The finite-state and speed checks live here; the placement checks (walls and
 //! clustering), with the wall band that confines them, in `placement.rs`.
@@ -18,6 +18,7 @@
 use bevy_ecs::prelude::*;
 use serde::Serialize;
 
+use crate::boundaries::domain::DomainExits;
 use crate::clock::StepClock;
 use crate::components::Phase;
 use crate::particles::ParticleBuffers;
@@ -159,6 +160,45 @@ pub fn check_speed_bounds(
     };
     if let Some((criterion, detail)) = criterion {
         instability.0 = Some(diagnose(&particles, &clock, i, criterion, detail));
+    }
+}
+
+/// System, stability monitor: stops a periodic run at the first water particle or
+/// grain (the lowest slot) that leaves the domain through its top or bottom, before
+/// the domain's edge removes it. A periodic domain has no ends: nothing may leave it,
+/// and what does is water thrown out by an unstable flow (or a domain cut too low
+/// over a physical splash), which would silently take its mass and momentum out of
+/// the channel's balance. Outside a periodic domain what leaves is counted, not
+/// stopped ([`crate::boundaries::domain::remove_escaped_particles`]).
+pub fn check_periodic_domain_kept(
+    particles: Res<ParticleBuffers>,
+    exits: Res<DomainExits>,
+    clock: Res<StepClock>,
+    mut instability: ResMut<Instability>,
+) {
+    if instability.0.is_some() || !exits.periodic_x {
+        return;
+    }
+    let left = |i: usize| {
+        matches!(particles.phase[i], Phase::Fluid | Phase::Solid)
+            & exits.is_outside(particles.position[i])
+    };
+    if !crate::parallel::any_particle(particles.len(), left) {
+        return;
+    }
+    if let Some(i) = (0..particles.len()).find(|&i| left(i)) {
+        let x = particles.position[i];
+        let detail = format!(
+            "it left the periodic domain at y = {:.6} m (the domain spans y {} to {} m) at ({:.3}, {:.3}) m/s: a periodic channel keeps its water and sand",
+            x.y, exits.min.y, exits.max.y, particles.velocity[i].x, particles.velocity[i].y
+        );
+        instability.0 = Some(diagnose(
+            &particles,
+            &clock,
+            i,
+            "left_periodic_domain",
+            detail,
+        ));
     }
 }
 
