@@ -214,3 +214,47 @@ fn set_reaches_a_parameter_section() {
         .resource::<scour_systems::coupling::redeposition::Redeposition>();
     assert_eq!(state.criterion.dwell_time, 0.3);
 }
+
+/// A mobile bed in a periodic channel keeps its water: the grains that re-join the
+/// bed lift the water they displace to the free surface instead of removing it
+/// (`scenes/bedload.ron` without rolling resistance at S = 0.02; before, it lost
+/// half its water in 20 s and its depth with it). Stepped without the scene's
+/// settling, its loose top layer falls onto the bed at the start, and the grains
+/// that land re-join it: some 80 displacements in 1.5 s. Every output has the
+/// starting count of water particles, and the depth stays within a spacing of its
+/// start.
+#[test]
+fn a_mobile_bed_in_a_periodic_channel_keeps_its_water() {
+    let mut source = scene("scenes/bedload.ron");
+    source.scene.parameters.insert(
+        "rolling_resistance".into(),
+        ron::from_str("(coefficient: 0.0)").unwrap(),
+    );
+    source
+        .apply_overrides(&[
+            "gravity_m_s2.0=0.1962".into(),
+            "gravity_m_s2.1=-9.808038".into(),
+        ])
+        .unwrap();
+    let (_, series) = with_threads(2, || simulate(source, 1.5));
+    let water = series.column("n_fluid");
+    let displaced = series.column("n_displaced_total");
+    let depth = series.column("flow_depth_m");
+    println!(
+        "water particles {} .. {}, displaced {}, depth {:.4} .. {:.4} m",
+        water[0],
+        water.last().unwrap(),
+        displaced.last().unwrap(),
+        depth[0],
+        depth.last().unwrap()
+    );
+    assert!(
+        *displaced.last().unwrap() >= 5.0,
+        "too few re-depositions to show anything: {displaced:?}"
+    );
+    assert!(water.iter().all(|&n| n == water[0]), "{water:?}");
+    assert!(
+        (depth.last().unwrap() - depth[0]).abs() < 0.005,
+        "{depth:?}"
+    );
+}

@@ -396,6 +396,7 @@ impl Plugin for RedepositionEffect {
                         .sand
                         .as_ref()
                         .map_or(0.0, |s| s.diameter_m),
+                spacing: builder.scene.numerics.particle_spacing_m,
             }));
         builder
             .checkpoint::<Redeposition>()

@@ -18,7 +18,12 @@
 //! re-joins the bed, as close as a tenth of the spacing. The grain displaces the water
 //! that occupies its place: water particles closer than `r_disp` (half a diameter by
 //! default: about the grain's own area, `π d²/4 ≈ 0.8 l0²` for `d = l0`) are removed
-//! and counted (`n_displaced_total`, a term of the water balance). A wall that appeared there at
+//! and counted (`n_displaced_total`, a term of the water balance). In a periodic
+//! domain, which has no inflow to make the loss good and whose depth sets the bed
+//! shear, they are lifted instead to the free surface above, velocity kept
+//! ([`surface_above`]): otherwise each release and re-deposition of a grain takes
+//! about `π d²/(4 l0²)` water particles out of the channel for good, and a mobile bed
+//! drains it (half its water in 20 s at `θ = 0.1` without rolling resistance). A wall that appeared there at
 //! once would push them with the `1/r` weights of eqs. 8 and 11 and blow the water up.
 //! The grain therefore grows into the bed: for a growth time `t_grow` after it
 //! re-binds, its wall presence `α = t / t_grow` scales its terms in the number density
@@ -39,9 +44,9 @@ use crate::clock::StepClock;
 use crate::components::Phase;
 use crate::coupling::bed_release::{BedRelease, bed_contacts};
 use crate::dem::{DemState, NO_SLOT};
-use crate::neighbors::{CellGrid, NeighborGrid, refresh_neighbor_grid};
+use crate::neighbors::{CellGrid, NeighborGrid, PeriodicX, refresh_neighbor_grid};
 use crate::particles::{FluidRole, ParticleBuffers};
-use crate::real::Real;
+use crate::real::{Real, Vector};
 
 /// When a released grain counts as at rest on the bed.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -62,8 +67,13 @@ pub struct RestCriterion {
     /// Radius (m) of that check: the number-density radius.
     pub fluid_radius: Real,
     /// Water particles closer than this (m) to a grain that re-joins the bed are
-    /// displaced by it: removed, and counted.
+    /// displaced by it: removed, and counted (lifted to the free surface in a
+    /// periodic domain).
     pub displacement_radius: Real,
+    /// Particle spacing `l0` (m): the width of the column whose top a displaced
+    /// particle is lifted to in a periodic domain.
+    #[serde(default)]
+    pub spacing: Real,
 }
 
 /// State of the re-deposition: how long each grain has rested, and how often each has
@@ -204,8 +214,26 @@ pub fn redeposit_grains(
         }
     }
     redeposition.redeposited_total += settled.len() as u64;
-    for &j in &displaced {
-        particles.remove_at_step_end(j);
+    match neighbors.grid.periodic_x() {
+        // In order of the slots, each seeing those lifted before it: deterministic.
+        Some(period) => {
+            for &j in &displaced {
+                if let Some(top) = surface_above(
+                    &particles.position,
+                    &particles.phase,
+                    j,
+                    criterion.spacing,
+                    period,
+                ) {
+                    particles.position[j] = top;
+                }
+            }
+        }
+        None => {
+            for &j in &displaced {
+                particles.remove_at_step_end(j);
+            }
+        }
     }
     redeposition.displaced_total += displaced.len() as u64;
     for (grain, &slot) in dem.slot_of_grain.iter().enumerate() {
@@ -215,6 +243,38 @@ pub fn redeposit_grains(
             redeposition.was_bound[grain] = bound;
         }
     }
+}
+
+/// Where water particle `j`, displaced by a grain that re-joins the bed of a periodic
+/// domain, goes: at its own x, on the free surface above, at the lowest height that
+/// lies at least one spacing `l0` from every other water particle (across the seam at
+/// the nearest image): `max_k (y_k + √(l0² − Δx_k²))` over those within `l0` in x. So
+/// the water keeps its mass and, the velocity kept, its momentum, the free surface
+/// rises by the grain's volume as it does over real sand, and the particle meets its
+/// new neighbours no closer than the lattice does (nearer, the E-MPS pressure of a
+/// close pair throws particles out of the surface). `None` when no other water lies
+/// within `l0` in x (the particle then stays). A scan of all particles:
+/// re-depositions are a few per second.
+pub fn surface_above(
+    position: &[Vector],
+    phase: &[Phase],
+    j: usize,
+    spacing: Real,
+    period: PeriodicX,
+) -> Option<Vector> {
+    let x = position[j];
+    let mut top: Option<Real> = None;
+    for (k, (&p, &phase)) in position.iter().zip(phase).enumerate() {
+        if k == j || phase != Phase::Fluid {
+            continue;
+        }
+        let dx = period.nearest_image(p - x).x;
+        if dx.abs() < spacing {
+            let y = p.y + (spacing * spacing - dx * dx).sqrt();
+            top = Some(top.map_or(y, |t: Real| t.max(y)));
+        }
+    }
+    top.map(|y| period.wrap(Vector::new(x.x, y)))
 }
 
 /// Wall presence `α = t / t_grow` of a grain that re-joined the bed `t` (s) ago.
@@ -245,5 +305,47 @@ pub fn grow_redeposited_grains(
         let i = slot as usize;
         let presence = wall_presence(growing, growth_time);
         particles.wall_presence[i] = presence;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The displaced particle goes where it lies one spacing from the highest water
+    /// within a spacing in x, found across the seam, and nowhere when there is none.
+    #[test]
+    fn a_displaced_particle_is_lifted_to_the_top_of_its_column() {
+        let l0 = 0.005;
+        let period = PeriodicX {
+            min: 0.0,
+            length: 0.2,
+        };
+        let position = vec![
+            Vector::new(0.1990, 0.004), // displaced, next to the seam
+            Vector::new(0.0010, 0.036), // across the seam, 2 mm off: the envelope's top
+            Vector::new(0.1990, 0.033), // right above, but lower on the envelope
+            Vector::new(0.1930, 0.060), // more than a spacing off in x
+            Vector::new(0.1995, 0.090), // a wall particle, not water
+            Vector::new(0.1000, 0.004), // alone in its column
+        ];
+        let phase = [
+            Phase::Fluid,
+            Phase::Fluid,
+            Phase::Fluid,
+            Phase::Fluid,
+            Phase::Wall,
+            Phase::Fluid,
+        ];
+        let top = surface_above(&position, &phase, 0, l0, period).expect("a column");
+        assert_eq!(top.x, 0.1990);
+        // 36 + √(5² − 2²) mm = 40.58 mm; the one right above gives only 33 + 5 = 38.
+        let expected: Real = 0.036 + (l0 * l0 - 0.002_f64.powi(2)).sqrt();
+        assert!((top.y - expected).abs() < 1e-15, "{top}");
+        for (k, &p) in position.iter().enumerate().take(4).skip(1) {
+            let distance = period.nearest_image(p - top).length();
+            assert!(distance >= l0 * (1.0 - 1e-12), "{k}: {distance}");
+        }
+        assert_eq!(surface_above(&position, &phase, 5, l0, period), None);
     }
 }
