@@ -220,7 +220,7 @@ fn set_reaches_a_parameter_section() {
 /// (`scenes/bedload.ron` without rolling resistance at S = 0.02; before, it lost
 /// half its water in 20 s and its depth with it). Stepped without the scene's
 /// settling, its loose top layer falls onto the bed at the start, and the grains
-/// that land re-join it: some 80 displacements in 1.5 s. Every output has the
+/// that land re-join it: some 70 displacements in 1.5 s. Every output has the
 /// starting count of water particles, and the depth stays within a spacing of its
 /// start.
 #[test]

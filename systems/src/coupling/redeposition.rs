@@ -20,8 +20,8 @@
 //! default: about the grain's own area, `π d²/4 ≈ 0.8 l0²` for `d = l0`) are removed
 //! and counted (`n_displaced_total`, a term of the water balance). In a periodic
 //! domain, which has no inflow to make the loss good and whose depth sets the bed
-//! shear, they are lifted instead to the free surface above, velocity kept
-//! ([`surface_above`]): otherwise each release and re-deposition of a grain takes
+//! shear, they are lifted instead to the first free place above, usually the free
+//! surface, velocity kept ([`clear_place_above`]): otherwise each release and re-deposition of a grain takes
 //! about `π d²/(4 l0²)` water particles out of the channel for good, and a mobile bed
 //! drains it (half its water in 20 s at `θ = 0.1` without rolling resistance). A wall that appeared there at
 //! once would push them with the `1/r` weights of eqs. 8 and 11 and blow the water up.
@@ -218,15 +218,12 @@ pub fn redeposit_grains(
         // In order of the slots, each seeing those lifted before it: deterministic.
         Some(period) => {
             for &j in &displaced {
-                if let Some(top) = surface_above(
-                    &particles.position,
-                    &particles.phase,
-                    j,
-                    criterion.spacing,
-                    period,
-                ) {
-                    particles.position[j] = top;
-                }
+                let seen = |k: usize| {
+                    particles.role[k] != FluidRole::Ignored
+                        || (particles.phase[k] == Phase::Solid && particles.bed_bound[k])
+                };
+                particles.position[j] =
+                    clear_place_above(&particles.position, seen, j, criterion.spacing, period);
             }
         }
         None => {
@@ -246,35 +243,48 @@ pub fn redeposit_grains(
 }
 
 /// Where water particle `j`, displaced by a grain that re-joins the bed of a periodic
-/// domain, goes: at its own x, on the free surface above, at the lowest height that
-/// lies at least one spacing `l0` from every other water particle (across the seam at
-/// the nearest image): `max_k (y_k + √(l0² − Δx_k²))` over those within `l0` in x. So
-/// the water keeps its mass and, the velocity kept, its momentum, the free surface
-/// rises by the grain's volume as it does over real sand, and the particle meets its
-/// new neighbours no closer than the lattice does (nearer, the E-MPS pressure of a
-/// close pair throws particles out of the surface). `None` when no other water lies
-/// within `l0` in x (the particle then stays). A scan of all particles:
-/// re-depositions are a few per second.
-pub fn surface_above(
+/// domain, goes: straight up from where it is, to the first height that lies at least
+/// one spacing `l0` from everything the water sees (`blocks(k)`: water, walls and
+/// bed-bound grains, the re-joining one included), across the seam at the nearest
+/// image. Each such particle `k` within `l0` in x rules out the heights within
+/// `√(l0² − Δx_k²)` of its own; the first height above `y_j` outside all of them is
+/// a free place in the water's arrangement, usually at the free surface, so that the
+/// water keeps its mass and, the velocity kept, its momentum, and the free surface
+/// rises by the grain's volume as it does over real sand. The particle meets its new
+/// neighbours no closer than the lattice does: one spacing above its column's top, it
+/// met a neighbour at 0.56 `l0` and the pair threw water out of the channel; and the
+/// highest water nearby may be a droplet, which the first free place stays below. A
+/// scan of all particles and a sort: re-depositions are a few per second.
+pub fn clear_place_above(
     position: &[Vector],
-    phase: &[Phase],
+    blocks: impl Fn(usize) -> bool,
     j: usize,
     spacing: Real,
     period: PeriodicX,
-) -> Option<Vector> {
+) -> Vector {
     let x = position[j];
-    let mut top: Option<Real> = None;
-    for (k, (&p, &phase)) in position.iter().zip(phase).enumerate() {
-        if k == j || phase != Phase::Fluid {
+    let mut ruled_out: Vec<(Real, Real)> = Vec::new();
+    for (k, &p) in position.iter().enumerate() {
+        if k == j || !blocks(k) {
             continue;
         }
         let dx = period.nearest_image(p - x).x;
         if dx.abs() < spacing {
-            let y = p.y + (spacing * spacing - dx * dx).sqrt();
-            top = Some(top.map_or(y, |t: Real| t.max(y)));
+            let half = (spacing * spacing - dx * dx).sqrt();
+            ruled_out.push((p.y - half, p.y + half));
         }
     }
-    top.map(|y| period.wrap(Vector::new(x.x, y)))
+    ruled_out.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    // Sorted by their lower ends: once one starts above `y`, none after it holds `y`;
+    // `y` only rises, past every interval that holds it.
+    let mut y = x.y;
+    for &(low, high) in &ruled_out {
+        if low >= y {
+            break;
+        }
+        y = y.max(high);
+    }
+    Vector::new(x.x, y)
 }
 
 /// Wall presence `α = t / t_grow` of a grain that re-joined the bed `t` (s) ago.
@@ -312,40 +322,39 @@ pub fn grow_redeposited_grains(
 mod tests {
     use super::*;
 
-    /// The displaced particle goes where it lies one spacing from the highest water
-    /// within a spacing in x, found across the seam, and nowhere when there is none.
+    /// The displaced particle goes up to the first height a spacing clear of all it
+    /// sees, across the seam: past the grain and the water packed above it, below a
+    /// droplet, not minding what the water does not see.
     #[test]
-    fn a_displaced_particle_is_lifted_to_the_top_of_its_column() {
+    fn a_displaced_particle_goes_up_to_the_first_free_place() {
         let l0 = 0.005;
         let period = PeriodicX {
             min: 0.0,
             length: 0.2,
         };
         let position = vec![
-            Vector::new(0.1990, 0.004), // displaced, next to the seam
-            Vector::new(0.0010, 0.036), // across the seam, 2 mm off: the envelope's top
-            Vector::new(0.1990, 0.033), // right above, but lower on the envelope
-            Vector::new(0.1930, 0.060), // more than a spacing off in x
-            Vector::new(0.1995, 0.090), // a wall particle, not water
-            Vector::new(0.1000, 0.004), // alone in its column
+            Vector::new(0.1990, 0.010),  // displaced, next to the seam
+            Vector::new(0.1990, 0.0075), // the grain re-joining the bed
+            Vector::new(0.0010, 0.014),  // water across the seam, 2 mm off in x
+            Vector::new(0.1990, 0.020),  // water right above
+            Vector::new(0.1930, 0.030),  // more than a spacing off in x
+            Vector::new(0.1995, 0.027),  // a released grain: not seen
+            Vector::new(0.1992, 0.050),  // a droplet far above
         ];
-        let phase = [
-            Phase::Fluid,
-            Phase::Fluid,
-            Phase::Fluid,
-            Phase::Fluid,
-            Phase::Wall,
-            Phase::Fluid,
-        ];
-        let top = surface_above(&position, &phase, 0, l0, period).expect("a column");
-        assert_eq!(top.x, 0.1990);
-        // 36 + √(5² − 2²) mm = 40.58 mm; the one right above gives only 33 + 5 = 38.
-        let expected: Real = 0.036 + (l0 * l0 - 0.002_f64.powi(2)).sqrt();
-        assert!((top.y - expected).abs() < 1e-15, "{top}");
-        for (k, &p) in position.iter().enumerate().take(4).skip(1) {
-            let distance = period.nearest_image(p - top).length();
-            assert!(distance >= l0 * (1.0 - 1e-12), "{k}: {distance}");
+        let seen = |k: usize| k != 5;
+        let place = clear_place_above(&position, seen, 0, l0, period);
+        // The water right above rules out up to 20 + 5 mm, and nothing after it
+        // starts below 25 mm but the droplet, whose exclusion starts at 45 mm.
+        assert_eq!(place.x, 0.1990);
+        assert!((place.y - 0.025).abs() < 1e-15, "{place}");
+        for (k, &p) in position.iter().enumerate().skip(1) {
+            if seen(k) {
+                let distance = period.nearest_image(p - place).length();
+                assert!(distance >= l0 * (1.0 - 1e-12), "{k}: {distance}");
+            }
         }
-        assert_eq!(surface_above(&position, &phase, 5, l0, period), None);
+        // Alone in its column it stays.
+        let alone = [Vector::new(0.1, 0.01), Vector::new(0.15, 0.01)];
+        assert_eq!(clear_place_above(&alone, |_| true, 0, l0, period), alone[0]);
     }
 }
