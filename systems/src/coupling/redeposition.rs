@@ -21,7 +21,9 @@
 //! and counted (`n_displaced_total`, a term of the water balance). In a periodic
 //! domain, which has no inflow to make the loss good and whose depth sets the bed
 //! shear, they are lifted instead to the first free place above, usually the free
-//! surface, velocity kept ([`clear_place_above`]): otherwise each release and re-deposition of a grain takes
+//! surface ([`clear_place_above`]), with the velocity of the water there and the
+//! momentum that takes given back by all the water ([`local_mean_velocity`]), so
+//! that the channel's mass and momentum are kept: otherwise each release and re-deposition of a grain takes
 //! about `π d²/(4 l0²)` water particles out of the channel for good, and a mobile bed
 //! drains it (half its water in 20 s at `θ = 0.1` without rolling resistance). A wall that appeared there at
 //! once would push them with the `1/r` weights of eqs. 8 and 11 and blow the water up.
@@ -222,8 +224,22 @@ pub fn redeposit_grains(
                     particles.role[k] != FluidRole::Ignored
                         || (particles.phase[k] == Phase::Solid && particles.bed_bound[k])
                 };
-                particles.position[j] =
-                    clear_place_above(&particles.position, seen, j, criterion.spacing, period);
+                let to = clear_place_above(&particles.position, seen, j, criterion.spacing, period);
+                particles.position[j] = to;
+                let water = |k: usize| k != j && particles.role[k] == FluidRole::Fluid;
+                let local = local_mean_velocity(
+                    &particles.position,
+                    &particles.velocity,
+                    water,
+                    to,
+                    criterion.fluid_radius,
+                    period,
+                );
+                if let Some(u) = local {
+                    let gained = u - particles.velocity[j];
+                    particles.velocity[j] = u;
+                    give_back_momentum(&mut particles, gained);
+                }
             }
         }
         None => {
@@ -249,8 +265,8 @@ pub fn redeposit_grains(
 /// image. Each such particle `k` within `l0` in x rules out the heights within
 /// `√(l0² − Δx_k²)` of its own; the first height above `y_j` outside all of them is
 /// a free place in the water's arrangement, usually at the free surface, so that the
-/// water keeps its mass and, the velocity kept, its momentum, and the free surface
-/// rises by the grain's volume as it does over real sand. The particle meets its new
+/// water keeps its mass and the free surface rises by the grain's volume as it does
+/// over real sand. The particle meets its new
 /// neighbours no closer than the lattice does: one spacing above its column's top, it
 /// met a neighbour at 0.56 `l0` and the pair threw water out of the channel; and the
 /// highest water nearby may be a droplet, which the first free place stays below. A
@@ -285,6 +301,50 @@ pub fn clear_place_above(
         y = y.max(high);
     }
     Vector::new(x.x, y)
+}
+
+/// Mean velocity (m/s) of the particles `water(k)` within `radius` of `at`, across
+/// the seam; `None` when there are none. A lifted particle takes it: kept at the slow
+/// velocity of the bed, it would sit in the surface's fast flow as an obstacle, and
+/// the water running into it threw particles a few centimetres into the air.
+pub fn local_mean_velocity(
+    position: &[Vector],
+    velocity: &[Vector],
+    water: impl Fn(usize) -> bool,
+    at: Vector,
+    radius: Real,
+    period: PeriodicX,
+) -> Option<Vector> {
+    let mut sum = Vector::ZERO;
+    let mut count = 0_usize;
+    for (k, (&p, &u)) in position.iter().zip(velocity).enumerate() {
+        if water(k) && period.nearest_image(p - at).length() < radius {
+            sum += u;
+            count += 1;
+        }
+    }
+    (count > 0).then(|| sum / count as Real)
+}
+
+/// Takes the momentum `gained` by one water particle (per unit mass, m/s) back from
+/// all the water, evenly, so that the channel's momentum is the same before and after
+/// a lift: its balance is what `wall_shear_on_water_pa` measures. Each share is
+/// `gained / N`, a millimetre per second for one lift in a channel of 400 particles.
+fn give_back_momentum(particles: &mut ParticleBuffers, gained: Vector) {
+    let water = particles
+        .phase
+        .iter()
+        .filter(|&&p| p == Phase::Fluid)
+        .count();
+    if water == 0 {
+        return;
+    }
+    let share = gained / water as Real;
+    for (u, &phase) in particles.velocity.iter_mut().zip(&particles.phase) {
+        if phase == Phase::Fluid {
+            *u -= share;
+        }
+    }
 }
 
 /// Wall presence `α = t / t_grow` of a grain that re-joined the bed `t` (s) ago.
@@ -356,5 +416,56 @@ mod tests {
         // Alone in its column it stays.
         let alone = [Vector::new(0.1, 0.01), Vector::new(0.15, 0.01)];
         assert_eq!(clear_place_above(&alone, |_| true, 0, l0, period), alone[0]);
+    }
+
+    /// The lifted particle takes the mean velocity of the water around its new place
+    /// (across the seam), and the water's total momentum is what it was.
+    #[test]
+    fn a_lifted_particle_takes_the_local_velocity_and_the_water_keeps_its_momentum() {
+        let period = PeriodicX {
+            min: 0.0,
+            length: 0.2,
+        };
+        let mut p = ParticleBuffers::default();
+        p.resize(4);
+        let spots = [
+            (Vector::new(0.199, 0.07), Vector::new(0.1, 0.0)), // the lifted one
+            (Vector::new(0.003, 0.07), Vector::new(1.0, 0.1)), // across the seam
+            (Vector::new(0.195, 0.065), Vector::new(0.8, -0.1)),
+            (Vector::new(0.100, 0.065), Vector::new(0.5, 0.0)), // far away
+        ];
+        for (k, (x, u)) in spots.into_iter().enumerate() {
+            p.phase[k] = Phase::Fluid;
+            p.position[k] = x;
+            p.velocity[k] = u;
+        }
+        let others = |k: usize| k != 0;
+        let u = local_mean_velocity(
+            &p.position,
+            &p.velocity,
+            others,
+            p.position[0],
+            0.0105,
+            period,
+        )
+        .expect("neighbours");
+        assert!((u - Vector::new(0.9, 0.0)).length() < 1e-12, "{u}");
+        let before: Vector = p.velocity.iter().copied().sum();
+        let gained = u - p.velocity[0];
+        p.velocity[0] = u;
+        give_back_momentum(&mut p, gained);
+        let after: Vector = p.velocity.iter().copied().sum();
+        assert!((after - before).length() < 1e-15, "{before} {after}");
+        assert!(
+            local_mean_velocity(
+                &p.position,
+                &p.velocity,
+                |_| false,
+                p.position[0],
+                0.01,
+                period
+            )
+            .is_none()
+        );
     }
 }
