@@ -219,22 +219,7 @@ fn a_free_block_with_particle_shifting_keeps_its_mass_and_momentum() {
 /// The free band of the tests above, with `effects` added to its effects and
 /// `parameters` to its scene.
 fn free_block_keeps_its_mass_and_momentum(effects: &str, parameters: &str) {
-    let text = r#"Scene(
-        name: "periodic_block",
-        domain: Domain(min_m: (0.0, -0.30), max_m: (0.10, 0.35)),
-        numerics: Numerics(particle_spacing_m: 0.005, time_step_s: 5.0e-5, sound_speed_m_s: 15.0),
-        gravity_m_s2: (0.0, 0.0),
-        fluids: [
-            FluidRegion(name: "band", polygon: [(0.0, 0.0), (0.10, 0.0), (0.10, 0.05), (0.0, 0.05)],
-                velocity_m_s: (0.4, 0.0), position_jitter_factor: 0.05),
-        ],
-        end_time_s: 0.5,
-        output: Output(interval_s: 0.05),
-        PARAMETERS
-        effects: ["periodic_x", "viscosity", "emps_pressure", "stability_monitor" EFFECTS],
-    )"#
-    .replace("PARAMETERS", parameters)
-    .replace(" EFFECTS", effects);
+    let text = free_band_scene(effects, parameters);
     let source = SceneSource::parse(std::path::Path::new("periodic_block.ron"), text).unwrap();
     let momentum = |simulation: &Simulation| {
         let p = simulation.world().resource::<ParticleBuffers>();
@@ -289,21 +274,12 @@ fn free_block_keeps_its_mass_and_momentum(effects: &str, parameters: &str) {
 /// is counted: `tests/stability.rs`), and the outputs up to that step are written.
 #[test]
 fn water_leaving_a_periodic_domain_stops_the_run_with_a_diagnosis() {
-    let text = r#"Scene(
-        name: "periodic_thrown",
-        domain: Domain(min_m: (0.0, -0.05), max_m: (0.10, 0.08)),
-        numerics: Numerics(particle_spacing_m: 0.005, time_step_s: 5.0e-5, sound_speed_m_s: 15.0),
-        gravity_m_s2: (0.0, 0.0),
-        fluids: [
-            FluidRegion(name: "band", polygon: [(0.0, 0.0), (0.10, 0.0), (0.10, 0.05), (0.0, 0.05)],
-                velocity_m_s: (0.4, 1.0)),
-        ],
-        end_time_s: 0.5,
-        output: Output(interval_s: 0.01),
-        effects: ["periodic_x", "viscosity", "emps_pressure", "stability_monitor"],
-    )"#;
-    let source =
-        SceneSource::parse(std::path::Path::new("periodic_thrown.ron"), text.into()).unwrap();
+    // The free band, thrown upwards under a domain top 3 cm above it.
+    let text = free_band_scene("", "")
+        .replace("max_m: (0.10, 0.35)", "max_m: (0.10, 0.08)")
+        .replace("velocity_m_s: (0.4, 0.0)", "velocity_m_s: (0.4, 1.0)")
+        .replace("interval_s: 0.05", "interval_s: 0.01");
+    let source = SceneSource::parse(std::path::Path::new("periodic_thrown.ron"), text).unwrap();
     let out = common::scratch_dir("periodic_thrown");
     let mut simulation = Simulation::new(source, &Registry::with_builtin_effects()).unwrap();
     let options = RunOptions {
@@ -328,6 +304,27 @@ fn water_leaving_a_periodic_domain_stops_the_run_with_a_diagnosis() {
     );
     let metrics = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
     assert!(metrics.lines().count() > 2, "{metrics}");
+}
+
+/// A band of water 5 cm deep moving at 0.4 m/s along a periodic domain without walls
+/// or gravity, with `effects` added to its effects and `parameters` to its scene.
+fn free_band_scene(effects: &str, parameters: &str) -> String {
+    r#"Scene(
+        name: "periodic_block",
+        domain: Domain(min_m: (0.0, -0.30), max_m: (0.10, 0.35)),
+        numerics: Numerics(particle_spacing_m: 0.005, time_step_s: 5.0e-5, sound_speed_m_s: 15.0),
+        gravity_m_s2: (0.0, 0.0),
+        fluids: [
+            FluidRegion(name: "band", polygon: [(0.0, 0.0), (0.10, 0.0), (0.10, 0.05), (0.0, 0.05)],
+                velocity_m_s: (0.4, 0.0), position_jitter_factor: 0.05),
+        ],
+        end_time_s: 0.5,
+        output: Output(interval_s: 0.05),
+        PARAMETERS
+        effects: ["periodic_x", "viscosity", "emps_pressure", "stability_monitor" EFFECTS],
+    )"#
+    .replace("PARAMETERS", parameters)
+    .replace(" EFFECTS", effects)
 }
 
 /// Parses `scene` as the file `periodic.ron` and validates it into a simulation.
