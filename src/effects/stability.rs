@@ -63,13 +63,16 @@ impl Plugin for StabilityMonitorEffect {
                     .after(check_finite_state)
                     .after(remove_escaped_particles),
             )
-            .add_systems(
+            .add_systems(Stage::Measure, measure_margins);
+        // Only a periodic domain keeps everything in: elsewhere what leaves is counted.
+        if crate::periodic::period_of(scene).is_some() {
+            builder.add_systems(
                 Stage::Check,
                 check_periodic_domain_kept
                     .after(check_finite_state)
                     .before(remove_escaped_particles),
-            )
-            .add_systems(Stage::Measure, measure_margins);
+            );
+        }
     }
 }
 
