@@ -28,8 +28,9 @@ struct Args {
     /// `DIR=NAME` (the series' name; default the directory's).
     #[arg(required = true)]
     studies: Vec<String>,
-    /// Start of the averages (s).
-    #[arg(long, default_value_t = 4.0)]
+    /// Start of the averages (s): that of the bedload studies, once the flow is
+    /// steady.
+    #[arg(long, default_value_t = 10.0)]
     from: f64,
     /// Output path without extension (`.svg` and `.png` are written).
     #[arg(long, default_value = "runs/study-bedload/bedload")]
@@ -128,6 +129,16 @@ fn read_study(study: &std::path::Path, from: f64) -> Result<Vec<(String, Point)>
             dir.file_name()
                 .map_or(String::new(), |n| n.to_string_lossy().into_owned())
         });
+        // A run that stopped before the window (an unstable one) has no point: said,
+        // and left out, so that the rest are still drawn.
+        let end = series.column("time_s").last().copied().unwrap_or(0.0);
+        if end < from {
+            eprintln!(
+                "{} ({label}) ends at {end} s, before --from {from} s: left out",
+                dir.display()
+            );
+            continue;
+        }
         points.push((
             label,
             point_of(&series, from).with_context(|| dir.display().to_string())?,
