@@ -352,33 +352,28 @@ mod tests {
         exposure[right] = 3.0;
         let mut raw = vec![Vector::ZERO; 3];
         raw[buried] = Vector::new(1.0, 0.0);
-        let (mut sums, mut out) = (Vec::new(), vec![Vector::ZERO; 3]);
-        smooth_conservatively(
-            &grid,
-            &pos,
-            |_| true,
-            3.0 * d,
-            &raw,
-            Some(&exposure),
-            &mut sums,
-            &mut out,
-        );
+        let spread = |exposure: &[Real]| {
+            let (mut sums, mut out) = (Vec::new(), vec![Vector::ZERO; 3]);
+            let bound = |_: usize| true;
+            smooth_conservatively(
+                &grid,
+                &pos,
+                bound,
+                3.0 * d,
+                &raw,
+                Some(exposure),
+                &mut sums,
+                &mut out,
+            );
+            out
+        };
+        let out = spread(&exposure);
         // Both at d from the buried grain: W = 2/3 each, S = (2/3)(1 + 3).
         assert_eq!(out[buried], Vector::ZERO);
         assert!((out[left].x - 0.25).abs() < 1e-15, "{}", out[left].x);
         assert!((out[right].x - 0.75).abs() < 1e-15, "{}", out[right].x);
         // No exposure in reach: the force stays where it is.
-        let none = vec![0.0; 3];
-        smooth_conservatively(
-            &grid,
-            &pos,
-            |_| true,
-            3.0 * d,
-            &raw,
-            Some(&none),
-            &mut sums,
-            &mut out,
-        );
+        let out = spread(&[0.0; 3]);
         assert_eq!(out[buried], raw[buried]);
         assert_eq!(out[left] + out[right], Vector::ZERO);
     }
