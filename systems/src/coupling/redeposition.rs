@@ -217,7 +217,8 @@ pub fn redeposit_grains(
     }
     redeposition.redeposited_total += settled.len() as u64;
     match neighbors.grid.periodic_x() {
-        // In order of the slots, each seeing those lifted before it: deterministic.
+        // In the order found (by grain, then by neighbour), each seeing those lifted
+        // before it: the same for any thread count.
         Some(period) => {
             for &j in &displaced {
                 let seen = |k: usize| {
