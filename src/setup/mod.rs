@@ -90,12 +90,7 @@ pub fn diffusion_number(source: &SceneSource) -> Real {
 /// A displacement in `[-1, 1]²` that depends only on the lattice index (SplitMix64
 /// of the index): reproducible and independent of the region's other points.
 fn jitter_of(row: i64, column: i64) -> Vector {
-    let mix = |mut z: u64| {
-        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    };
+    let mix = scour_systems::random::splitmix64;
     let seed = (row as u64).wrapping_mul(0x1_0000_0001) ^ (column as u64);
     let a = mix(seed);
     let b = mix(a);

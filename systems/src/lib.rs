@@ -22,6 +22,7 @@ pub mod neighbors;
 pub mod parallel;
 pub mod particles;
 pub mod probes;
+pub mod random;
 pub mod real;
 pub mod repose;
 pub mod scour;

@@ -98,12 +98,7 @@ pub fn drag_factor(sigma: Real, xi: Real, mean: Real) -> Real {
 /// A standard normal number, a pure function of `(seed, stream, index, step)`:
 /// splitmix64 of the four, two uniforms, Box–Muller.
 pub fn normal(seed: u64, stream: u64, index: u64, step: u64) -> Real {
-    let mix = |mut z: u64| {
-        z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    };
+    let mix = crate::random::splitmix64;
     let key = mix(mix(mix(mix(seed) ^ stream) ^ index) ^ step);
     let unit = |z: u64| ((z >> 11) as Real + 0.5) / (1u64 << 53) as Real;
     let (u1, u2) = (unit(key), unit(mix(key)));

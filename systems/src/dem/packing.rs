@@ -45,11 +45,7 @@ pub fn disc_inside(polygon: &[Vector], p: Vector, diameter: Real) -> bool {
 /// A deterministic sequence of uniform numbers in [0, 1) from `seed`: xorshift64*,
 /// seeded through splitmix64 so that nearby seeds differ at once.
 pub fn uniform_sequence(seed: u64) -> impl FnMut() -> Real {
-    let mut state = seed.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    state = (state ^ (state >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    state = (state ^ (state >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    state ^= state >> 31;
-    state |= 1;
+    let mut state = crate::random::splitmix64(seed) | 1;
     move || {
         state ^= state >> 12;
         state ^= state << 25;
