@@ -123,34 +123,55 @@ fn the_channel_measures_its_depth_shear_and_profile_and_is_deterministic() {
 }
 
 /// The bed forcing against the bed shear (`scenes/bedload.ron`: S = 0.04, θ ≈ 0.22,
-/// R = 1.65 grains), started near its steady velocity (0.85 m/s) and run 2 s: over
-/// the last second the coupling's force on the bed grains, `bed_grain_shear_pa`,
-/// must lie within 25 % of `ρ g_x h` with `WallReaction`, and the paper's forcing is
-/// printed beside it (measured: a fifth).
+/// R = 1.65 grains), started near its steady velocity (0.85 m/s) and run 2 s. The
+/// scene's loose top layer falls at the start (it is stepped without its settling)
+/// and much of it is released, so that the forcing of #31 is the coupling's force on
+/// the bed-bound grains (`bed_grain_shear_pa`, with `WallReaction`) and on the
+/// released ones near the bed (`released_grain_shear_pa`). Over the last second,
+/// with `fluid_force_reaction` (the scene's), the two must add up to `ρ g_x h` within
+/// 25 %, and to the walls' force on the water, which its momentum balance measures,
+/// within 10 %. Printed beside it: without the reaction (the released grains' force
+/// then comes from nowhere: measured, 1.7 τ_b on top of the bed's) and the paper's
+/// forcing on the bed (measured: 0.03 τ_b on the bed-bound grains).
 #[test]
 fn the_wall_reaction_forcing_adds_up_to_the_bed_shear() {
-    let run = |forcing: scour_systems::coupling::BedForcing| {
+    let run = |forcing: scour_systems::coupling::BedForcing, reaction: bool| {
         let mut source = common::scene("scenes/bedload.ron");
         source.scene.coupling.bed_forcing = forcing;
         source.scene.fluids[0].velocity_m_s = (0.85, 0.0);
+        if !reaction {
+            source.scene.effects.retain(|e| e != "fluid_force_reaction");
+        }
         let (_, series) = common::with_threads(2, || common::simulate(source, 2.0));
         let mean = |name: &str| series.mean_between(name, 1.0, 2.01).unwrap();
         (
             mean("bed_grain_shear_pa"),
+            mean("released_grain_shear_pa"),
             mean("bed_shear_stress_pa"),
             mean("wall_shear_on_water_pa"),
         )
     };
-    let (reaction, tau, walls) = run(scour_systems::coupling::BedForcing::WallReaction);
-    let (paper, tau_paper, _) = run(scour_systems::coupling::BedForcing::Paper);
+    use scour_systems::coupling::BedForcing::{Paper, WallReaction};
+    let (reaction, released, tau, water) = run(WallReaction, true);
+    let (one_way, one_way_released, _, one_way_water) = run(WallReaction, false);
+    let (paper, _, tau_paper, _) = run(Paper, true);
     println!(
-        "bed grains' share of the bed shear over 1-2 s: WallReaction {reaction:.2} Pa of {tau:.2} Pa ({:.2}; the walls' force on the water {walls:.2} Pa), Paper {paper:.2} Pa of {tau_paper:.2} Pa ({:.2})",
-        reaction / tau,
+        "over 1-2 s, WallReaction: bed grains {reaction:.2} Pa + released grains {released:.2} Pa = {:.2} tau_b ({tau:.2} Pa), the water's loss {water:.2} Pa; one-way: {one_way:.2} + {one_way_released:.2} Pa against the water's loss {one_way_water:.2} Pa; Paper: bed grains {paper:.2} Pa of {tau_paper:.2} Pa ({:.2})",
+        (reaction + released) / tau,
         paper / tau_paper
     );
     assert!(
-        (reaction / tau - 1.0).abs() < 0.25,
-        "WallReaction: {reaction} Pa against {tau} Pa"
+        released > 0.05 * tau,
+        "the released grains take a share: {released} Pa"
+    );
+    let all = reaction + released;
+    assert!(
+        (all / tau - 1.0).abs() < 0.25,
+        "all grains {all} Pa against {tau} Pa"
+    );
+    assert!(
+        (all / water - 1.0).abs() < 0.1,
+        "all grains {all} Pa against the water's loss {water} Pa"
     );
 }
 

@@ -1,6 +1,7 @@
 //! A domain periodic along x (effect `periodic_x`): what crosses the seam behaves as
 //! it would away from it, still water over an endless floor stays still, a free block
-//! of water keeps its mass and momentum, and scenes whose ends cannot join are refused
+//! of water keeps its mass and momentum (and, with `fluid_force_reaction`, with the
+//! grains it carries), and scenes whose ends cannot join are refused
 //! with the file, line and field.
 
 mod common;
@@ -267,6 +268,72 @@ fn free_block_keeps_its_mass_and_momentum(effects: &str, parameters: &str) {
         println!("largest shift of a step: {shifted:.3e} m");
         assert!(shifted > 0.0, "the shifting never moved a particle");
     }
+}
+
+/// The free band carrying four grains at rest (R = 1.65, no gravity), which its drag
+/// accelerates: with `fluid_force_reaction` the water loses what the grains gain, so
+/// the momentum of water and sand together, with the impulse that the grains hold for
+/// their next step (the force of step n acts over the DEM sub-steps of step n + 1),
+/// is kept to round-off; without it the pair gains the grains' whole impulse. In the
+/// 2D convention a water particle is a slab `ρ l0² d` thick.
+#[test]
+fn with_the_reaction_water_and_grains_keep_their_momentum() {
+    let drift = |reaction: &str| {
+        let text = free_band_scene(
+            &format!(r#", "dem_contacts", "drag", "lift" {reaction}"#),
+            r#"materials: Materials(
+                water: Water(density_kg_m3: 1000.0, kinematic_viscosity_m2_s: 1.0e-6),
+                sand: Some(Sand(diameter_m: 0.005, specific_gravity_in_water: Some(1.65),
+                    friction_coefficient: 0.5,
+                    contact: Restitution(restitution_coefficient: 0.1, contact_duration_s: 1.0e-3, poisson_ratio: 0.25))),
+            ),
+            grains: [Grain(at: (0.0125, 0.0225)), Grain(at: (0.0375, 0.0125)),
+                Grain(at: (0.0625, 0.0325)), Grain(at: (0.0875, 0.0225))],"#,
+        );
+        let source = SceneSource::parse(std::path::Path::new("periodic_grains.ron"), text).unwrap();
+        let mut simulation = Simulation::new(source, &Registry::with_builtin_effects()).unwrap();
+        let total = |simulation: &Simulation| {
+            let world = simulation.world();
+            let (p, dem) = (
+                world.resource::<ParticleBuffers>(),
+                world.resource::<DemState>(),
+            );
+            let water_mass = world
+                .resource::<scour_systems::clock::Discretisation>()
+                .fluid_particle_mass
+                * dem.properties.diameter;
+            let dt = world.resource::<scour_systems::clock::StepClock>().dt_s;
+            let (mut water, mut sand) = (Vector::ZERO, Vector::ZERO);
+            for k in 0..p.len() {
+                match p.phase[k] {
+                    Phase::Fluid => water += p.velocity[k] * water_mass,
+                    Phase::Solid => sand += p.velocity[k] * dem.properties.mass,
+                    _ => {}
+                }
+            }
+            let held: Vector = dem.external_force.iter().copied().sum::<Vector>() * dt;
+            (water + sand + held, water.length(), sand.x)
+        };
+        let (start, scale, _) = total(&simulation);
+        while simulation.time_s() < 0.1 {
+            simulation.step();
+        }
+        assert!(simulation.instability().is_none());
+        let (end, _, sand) = total(&simulation);
+        let drift = (end - start).length() / scale;
+        println!(
+            "{reaction:>25}: grains' momentum {sand:.3e} kg m/s, drift {drift:.2e} of the water's"
+        );
+        (drift, sand)
+    };
+    let (kept, sand) = drift(r#", "fluid_force_reaction""#);
+    assert!(sand > 0.0, "the drag moved the grains");
+    assert!(kept < 1e-12, "momentum drifts by {kept:.2e}");
+    let (one_way, _) = drift("");
+    assert!(
+        one_way > 1e3 * kept.max(1e-15),
+        "the one-way coupling drifts only {one_way:.2e}"
+    );
 }
 
 /// Water thrown out through the top of a periodic domain stops the run with a

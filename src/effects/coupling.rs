@@ -1,6 +1,6 @@
 //! Effects of the fluid–sand coupling: `bed_as_wall` (eq. 8), `drag`, `lift`,
-//! `near_bed_correction` (eqs. 16–21), `bed_release`, and the plug-ins `redeposition`
-//! and `bed_fluctuation`.
+//! `near_bed_correction` (eqs. 16–21), `fluid_force_reaction`, `bed_release`, and the
+//! plug-ins `redeposition` and `bed_fluctuation`.
 
 use bevy_ecs::prelude::*;
 
@@ -10,6 +10,7 @@ use crate::plugin::{EffectParameters, ParameterSection, Plugin, SceneContext, Si
 use crate::schedule::Stage;
 use scour_systems::components::Phase;
 use scour_systems::coupling::bed_release::{BedRelease, ReleaseCriterion, release_from_bed};
+use scour_systems::coupling::fluid_force_reaction::react_on_the_water;
 use scour_systems::coupling::nezu1993_fluctuation::BedFluctuation;
 use scour_systems::coupling::redeposition::{
     Redeposition, RestCriterion, grow_redeposited_grains, redeposit_grains,
@@ -216,6 +217,33 @@ impl Plugin for LiftEffect {
     }
     fn build(&self, builder: &mut SimulationBuilder) {
         coupling(builder).lift = true;
+    }
+}
+
+/// `fluid_force_reaction`: the water around each released grain takes the reaction
+/// of the grain's drag and lift ([`scour_systems::coupling::fluid_force_reaction`];
+/// the paper's coupling is one-way, and a released grain then takes momentum from
+/// the flow that the flow never loses).
+pub struct FluidForceReactionEffect;
+
+impl Plugin for FluidForceReactionEffect {
+    fn effect(&self) -> &'static str {
+        "fluid_force_reaction"
+    }
+    fn summary(&self) -> &'static str {
+        "the water around a released grain takes the reaction of its drag and lift (Newton's third law; not in the paper)"
+    }
+    fn requires(&self) -> &'static [&'static str] {
+        &["drag"]
+    }
+    fn check(&self, scene: &SceneContext) -> Result<(), String> {
+        requires_fluid_and_sand(scene, self.effect())
+    }
+    fn build(&self, builder: &mut SimulationBuilder) {
+        builder.add_systems(
+            Stage::FluidForceTransfer,
+            react_on_the_water.after(transfer_fluid_forces),
+        );
     }
 }
 

@@ -14,6 +14,7 @@
 //! | `adaptive_time_step` (`parameters`) | `choose_time_step` (Courant, viscous, DEM bounds) | check |
 //! | `bed_as_wall` | (bed-bound grains are walls for the water, eq. 8 scaling `n0/ns0`) | gather |
 //! | `drag`, `lift`, `near_bed_correction` | `transfer_fluid_forces` (eqs. 16–21) | fluid-force transfer |
+//! | `fluid_force_reaction` | `react_on_the_water` (the reaction of the drag and lift on released grains, on the water around them) | fluid-force transfer |
 //! | `bed_release` | `release_from_bed`, `measure_bed` | bed release, measure |
 //! | `redeposition` (plug-in, `parameters`) | `redeposit_grains`, `measure_redeposition` | bed release, measure |
 //! | `bed_fluctuation` (plug-in, `parameters`) | (`transfer_fluid_forces` with the near-bed fluctuation of Nezu & Nakagawa 1993) | fluid-force transfer |
@@ -41,8 +42,9 @@ pub use boundaries::{
 pub use core::Core;
 pub use coupling::{
     BedAsWallEffect, BedFluctuationEffect, BedFluctuationParameters, BedReleaseEffect, DragEffect,
-    LiftEffect, NearBedCorrectionEffect, RedepositionEffect, RedepositionParameters, measure_bed,
-    measure_redeposition, packed_number_density, single_grain_weight,
+    FluidForceReactionEffect, LiftEffect, NearBedCorrectionEffect, RedepositionEffect,
+    RedepositionParameters, measure_bed, measure_redeposition, packed_number_density,
+    single_grain_weight,
 };
 pub use fluid::{
     CorrectedGradientParameters, CorrectedPressureGradientEffect, EmpsPressureEffect,
@@ -88,6 +90,7 @@ pub fn register_builtin(registry: &mut Registry) {
         .register(BedAsWallEffect)
         .register(DragEffect)
         .register(LiftEffect)
+        .register(FluidForceReactionEffect)
         .register(NearBedCorrectionEffect)
         .register(BedReleaseEffect)
         .register(RedepositionEffect)

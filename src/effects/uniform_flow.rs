@@ -12,10 +12,11 @@
 //! | `wall_shear_on_water_pa` | the walls' along-channel force on the water per bed area, from its momentum balance since the last output |
 //! | `shields_number` | `τ_b / (ρ R g d)` |
 //! | `bed_grain_shear_pa` | the coupling's along-channel force on the bed-bound grains per `L d` |
+//! | `released_grain_shear_pa` | the same on the grains off the bed (with `fluid_force_reaction`, the water's loss to them) |
 //! | `bedload_flux_m2_s`, `bedload_number` | `q_s`, `q*` of the grains off the bed |
 //! | `bed_bound_bedload_number` | `q*` of the grains still bed-bound (rolling in contact with the bed, or creeping) |
 //!
-//! The last three need sand (the coupling's, `drag`); `parameters:
+//! The rows from `bed_grain_shear_pa` on need sand (the coupling's, `drag`); `parameters:
 //! {"uniform_flow_metrics": (averaging_from_s: 2.0)}` sets when the profile's
 //! average starts (at the start by default).
 
@@ -138,6 +139,7 @@ impl Plugin for UniformFlowMetricsEffect {
         if sand.is_some() {
             for column in [
                 "bed_grain_shear_pa",
+                "released_grain_shear_pa",
                 "bedload_flux_m2_s",
                 "bedload_number",
                 "bed_bound_bedload_number",
@@ -191,17 +193,23 @@ pub fn measure_uniform_flow(
             "shields_number",
             shields_number(tau, flow.density, r, flow.gravity, d),
         );
-        let bed_force = dem.map_or(Real::NAN, |dem| {
-            dem.slot_of_grain
-                .iter()
-                .zip(&dem.external_force)
-                .filter(|(slot, _)| {
-                    **slot != scour_systems::dem::NO_SLOT && particles.bed_bound[**slot as usize]
-                })
-                .map(|(_, force)| force.x)
-                .sum::<Real>()
+        // The coupling's along-channel force on the bed-bound grains and on the others.
+        let (bed_force, released_force) = dem.map_or((Real::NAN, Real::NAN), |dem| {
+            let along = |bound: bool| {
+                dem.slot_of_grain
+                    .iter()
+                    .zip(&dem.external_force)
+                    .filter(|(slot, _)| {
+                        **slot != scour_systems::dem::NO_SLOT
+                            && particles.bed_bound[**slot as usize] == bound
+                    })
+                    .map(|(_, force)| force.x)
+                    .sum::<Real>()
+            };
+            (along(true), along(false))
         });
         metrics.set("bed_grain_shear_pa", bed_force / (length * d));
+        metrics.set("released_grain_shear_pa", released_force / (length * d));
         let q = bedload_flux(&particles, d, length);
         metrics.set("bedload_flux_m2_s", q);
         metrics.set("bedload_number", bedload_number(q, r, flow.gravity, d));

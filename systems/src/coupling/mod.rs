@@ -1,6 +1,8 @@
-//! Fluid forces on the sand, eqs. 16–21 of the paper. The coupling is one-way for
-//! momentum (fluid → sand); the sand acts on the water only as a wall while it is
-//! bed-bound (eq. 8, in [`crate::particles::fluid_role`]).
+//! Fluid forces on the sand, eqs. 16–21 of the paper. As the paper writes it the
+//! coupling is one-way for momentum (fluid → sand): the sand acts on the water only
+//! as a wall while it is bed-bound (eq. 8, in [`crate::particles::fluid_role`]);
+//! [`fluid_force_reaction`] gives the water the reaction of the force on the
+//! released grains.
 //!
 //! | module | model | equations |
 //! |---|---|---|
@@ -10,12 +12,14 @@
 //! | [`bed_release`] | a grain leaves the bed (criterion of physics.md) | — |
 //! | [`redeposition`] | a released grain at rest on the bed re-joins it (plug-in) | — |
 //! | [`wall_reaction`] | the bed forcing consistent with the bed shear: a bed-bound grain takes the reaction of its wall forces on the water | 11, 12 (reaction) |
+//! | [`fluid_force_reaction`] | the water takes the reaction of the fluid force on the released grains (Newton's third law) | 16–20 (reaction) |
 //! | [`nezu1993_fluctuation`] | the near-bed turbulent fluctuation of the bed forcing (Nezu & Nakagawa 1993 intensity, Langevin in time) | — |
 //!
 //! Buoyancy is the paper's: the grain density is its specific gravity in water,
 //! `ρ_s = R ρ_w`, so that `m g` is already the submerged weight (`F_P` of eq. 3).
 
 pub mod bed_release;
+pub mod fluid_force_reaction;
 pub mod lift;
 pub mod local_fluid_velocity;
 pub mod nezu1993_fluctuation;
