@@ -73,6 +73,49 @@ fn a_grain_dropped_on_a_bed_in_still_water_rebinds_only_with_redeposition() {
     );
 }
 
+/// Two released grains at rest at the bottom of a V of walls (slopes 0.4), each
+/// touching one wall and the other grain: by bed contacts alone (bed-bound grains
+/// and walls) each has one of the two it needs and neither re-joins the bed; with
+/// `count_resting_grains` the other grain, at rest, counts, and both re-join it
+/// once they have rested for the dwell time.
+#[test]
+fn grains_resting_on_one_another_rejoin_only_when_resting_grains_count() {
+    let run = |count: bool| {
+        let mut source =
+            common::grains::floor_scene(scour_systems::real::Vector::new(0.0, -9.81), 0.0);
+        source.scene.walls[0].points = vec![(-0.2, 0.08), (0.0, 0.0), (0.2, 0.08)];
+        source.scene.domain.min_m = (-0.1, 0.0);
+        source.scene.domain.max_m = (0.1, 0.1);
+        // Touching each other and, 0.1 mm up, their walls: d/2 from a slope of 0.4.
+        let (r, y) = (0.0025, 0.0025 * 1.16f64.sqrt() + 0.4 * 0.0025 + 1e-4);
+        source.scene.grains = vec![
+            common::grains::moving_grain((-r, y), (0.0, 0.0)),
+            common::grains::moving_grain((r, y), (0.0, 0.0)),
+        ];
+        source
+            .scene
+            .effects
+            .extend(["bed_release".into(), "redeposition".into()]);
+        source.scene.parameters.insert(
+            "redeposition".into(),
+            ron::from_str(&format!("(count_resting_grains: {count})")).unwrap(),
+        );
+        let (_, series) = simulate(source, 0.3);
+        (
+            *series.column("n_redeposited_total").last().unwrap(),
+            *series.column("n_bed_bound").last().unwrap(),
+        )
+    };
+    let (without, _) = run(false);
+    let (with, bound) = run(true);
+    println!("re-deposited: {without} by bed contacts alone, {with} with resting grains counted");
+    assert_eq!(
+        without, 0.0,
+        "a grain with one wall contact re-joined the bed"
+    );
+    assert_eq!((with, bound), (2.0, 2.0));
+}
+
 /// The water's Verlet lists leave out the grains that it ignores; a grain that
 /// re-joins the bed must be listed again at once (the gather forces a rebuild). With
 /// the lists off, the same run gives the same state to the bit.

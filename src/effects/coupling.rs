@@ -340,6 +340,9 @@ pub struct RedepositionParameters {
     /// Growth pauses while a water particle near the grain is compressed by more than
     /// this fraction (`n > (1 + ε) n0`).
     pub max_fluid_compression: f64,
+    /// Whether the released grains at rest that a grain touches count among its bed
+    /// contacts (a layer of released grains resting on one another re-joins the bed).
+    pub count_resting_grains: bool,
 }
 
 impl Default for RedepositionParameters {
@@ -352,6 +355,7 @@ impl Default for RedepositionParameters {
             min_bed_contacts: 2,
             growth_time_s: 0.05,
             max_fluid_compression: 0.05,
+            count_resting_grains: false,
         }
     }
 }
@@ -425,6 +429,7 @@ impl Plugin for RedepositionEffect {
                         .as_ref()
                         .map_or(0.0, |s| s.diameter_m),
                 spacing: builder.scene.numerics.particle_spacing_m,
+                count_resting_grains: parameters.count_resting_grains,
             }));
         builder
             .checkpoint::<Redeposition>()

@@ -9,7 +9,8 @@
 //! |u_s| < u_rest   and   #{bed-bound grains j : |x_j − x_s| < d} + #{walls touched} ≥ k_min
 //! ```
 //!
-//! It then becomes bed-bound again: a wall for the water with the eq. 8 factor
+//! (with `count_resting_grains`, the released grains at rest that it touches count
+//! too). It then becomes bed-bound again: a wall for the water with the eq. 8 factor
 //! `n0/ns0` (from the next gather, [`crate::particles::fluid_role`] and
 //! [`crate::emps::number_density::contribution_factors`]), and a
 //! candidate for release again.
@@ -76,6 +77,11 @@ pub struct RestCriterion {
     /// particle is lifted to in a periodic domain.
     #[serde(default)]
     pub spacing: Real,
+    /// Whether released grains at rest that the grain touches count among its bed
+    /// contacts: a grain resting on other resting grains on the bed then re-joins
+    /// it, the lowest first ([`resting_grains`]).
+    #[serde(default)]
+    pub count_resting_grains: bool,
 }
 
 /// State of the re-deposition: how long each grain has rested, and how often each has
@@ -121,7 +127,11 @@ impl Redeposition {
 
 /// Advances the resting time of every released grain by `dt` (s), or resets it, and
 /// returns the grain indices whose resting time reached the dwell. Decided on the
-/// flags before the call, so the outcome does not depend on the grains' order.
+/// flags before the call, so the outcome does not depend on the grains' order. With
+/// [`RestCriterion::count_resting_grains`] the released grains at rest that a grain
+/// touches count among its contacts, so that a layer of them resting on one another
+/// on the bed re-joins it: by bed contacts alone a grain with one bed-bound
+/// neighbour and the rest released never does.
 pub fn resting_grains(
     grid: &CellGrid,
     dem: &DemState,
@@ -138,9 +148,25 @@ pub fn resting_grains(
             continue;
         }
         let i = slot as usize;
-        let at_rest = particles.velocity[i].length() < criterion.rest_speed
-            && bed_contacts(grid, dem, particles, i, dem.properties.diameter)
-                >= criterion.min_bed_contacts;
+        let d = dem.properties.diameter;
+        let slow = |j: usize| particles.velocity[j].length() < criterion.rest_speed;
+        let at_rest = slow(i) && {
+            let mut contacts = bed_contacts(grid, dem, particles, i, d);
+            if criterion.count_resting_grains && contacts < criterion.min_bed_contacts {
+                let resting = |j: usize| {
+                    particles.phase[j] == Phase::Solid && !particles.bed_bound[j] && slow(j)
+                };
+                grid.for_each_weighted_neighbor(
+                    &particles.position,
+                    i,
+                    d,
+                    resting,
+                    |_| {},
+                    |_, _, _| contacts += 1,
+                );
+            }
+            contacts >= criterion.min_bed_contacts
+        };
         *resting = if at_rest { *resting + dt } else { 0.0 };
         if *resting >= criterion.dwell_time {
             settled.push(grain);
