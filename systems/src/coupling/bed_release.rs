@@ -93,18 +93,22 @@ pub fn bed_contacts(
         .near(x)
         .filter(|(k, wall)| wall_contact(x, 0.5 * reach, *k, wall).is_some())
         .count();
-    let mut grains = 0;
     let bed_grain = |j: usize| particles.phase[j] == Phase::Solid && particles.bed_bound[j];
+    walls + count_within(grid, &particles.position, i, reach, bed_grain)
+}
+
+/// How many particles `among(j)` lie strictly within `reach` (m) of slot `i`.
+pub fn count_within(
+    grid: &CellGrid,
+    positions: &[Vector],
+    i: usize,
+    reach: Real,
+    among: impl Fn(usize) -> bool,
+) -> usize {
+    let mut count = 0;
     // A count: no distances, so no roots (the kernel leaves the squares).
-    grid.for_each_weighted_neighbor(
-        &particles.position,
-        i,
-        reach,
-        bed_grain,
-        |_| {},
-        |_, _, _| grains += 1,
-    );
-    walls + grains
+    grid.for_each_weighted_neighbor(positions, i, reach, among, |_| {}, |_, _, _| count += 1);
+    count
 }
 
 /// Releases every bed-bound grain that touches (within [`TOUCH_TOLERANCE`]) neither a

@@ -45,7 +45,7 @@ use bevy_ecs::prelude::*;
 
 use crate::clock::StepClock;
 use crate::components::Phase;
-use crate::coupling::bed_release::{BedRelease, bed_contacts};
+use crate::coupling::bed_release::{BedRelease, bed_contacts, count_within};
 use crate::dem::{DemState, NO_SLOT};
 use crate::neighbors::{CellGrid, NeighborGrid, PeriodicX, refresh_neighbor_grid};
 use crate::particles::{FluidRole, ParticleBuffers};
@@ -73,8 +73,8 @@ pub struct RestCriterion {
     /// displaced by it: removed, and counted (lifted to the free surface in a
     /// periodic domain).
     pub displacement_radius: Real,
-    /// Particle spacing `l0` (m): the width of the column whose top a displaced
-    /// particle is lifted to in a periodic domain.
+    /// Particle spacing `l0` (m): how far from everything the water sees a displaced
+    /// particle is put in a periodic domain ([`clear_place_above`]).
     #[serde(default)]
     pub spacing: Real,
     /// Whether released grains at rest that the grain touches count among its bed
@@ -156,14 +156,7 @@ pub fn resting_grains(
                 let resting = |j: usize| {
                     particles.phase[j] == Phase::Solid && !particles.bed_bound[j] && slow(j)
                 };
-                grid.for_each_weighted_neighbor(
-                    &particles.position,
-                    i,
-                    d,
-                    resting,
-                    |_| {},
-                    |_, _, _| contacts += 1,
-                );
+                contacts += count_within(grid, &particles.position, i, d, resting);
             }
             contacts >= criterion.min_bed_contacts
         };
