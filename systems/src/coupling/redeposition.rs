@@ -47,6 +47,8 @@ use crate::clock::StepClock;
 use crate::components::Phase;
 use crate::coupling::bed_release::{BedRelease, bed_contacts, count_within};
 use crate::dem::{DemState, NO_SLOT};
+use crate::emps::number_density::contribution_factors;
+use crate::kernels::{NumberDensityWeight, Weight};
 use crate::neighbors::{CellGrid, NeighborGrid, PeriodicX, refresh_neighbor_grid};
 use crate::particles::{FluidRole, ParticleBuffers};
 use crate::real::{Real, Vector};
@@ -238,13 +240,29 @@ pub fn redeposit_grains(
     match neighbors.grid.periodic_x() {
         // In the order found (by grain, then by neighbour), each seeing those lifted
         // before it: the same for any thread count.
-        Some(period) => {
+        Some(period) if !displaced.is_empty() => {
+            // The number density as the lifts leave it, each lift adding its own (a
+            // copy only in the steps that lift: a few per second).
+            let mut number_density = particles.number_density.clone();
+            let factor = contribution_factors(particles.bed_density_scale);
             for &j in &displaced {
                 let seen = |k: usize| {
-                    particles.role[k] != FluidRole::Ignored
-                        || (particles.phase[k] == Phase::Solid && particles.bed_bound[k])
+                    let seen = particles.role[k] != FluidRole::Ignored
+                        || (particles.phase[k] == Phase::Solid && particles.bed_bound[k]);
+                    if seen {
+                        factor[particles.phase[k] as usize] * particles.wall_presence[k]
+                    } else {
+                        0.0
+                    }
                 };
-                let to = clear_place_above(&particles.position, seen, j, criterion.spacing, period);
+                let to = clear_place_above(
+                    &particles.position,
+                    seen,
+                    &mut number_density,
+                    j,
+                    &criterion,
+                    period,
+                );
                 particles.position[j] = to;
                 let water = |k: usize| k != j && particles.role[k] == FluidRole::Fluid;
                 let local = local_mean_velocity(
@@ -262,6 +280,7 @@ pub fn redeposit_grains(
                 }
             }
         }
+        Some(_) => {}
         None => {
             for &j in &displaced {
                 particles.remove_at_step_end(j);
@@ -279,48 +298,107 @@ pub fn redeposit_grains(
 }
 
 /// Where water particle `j`, displaced by a grain that re-joins the bed of a periodic
-/// domain, goes: straight up from where it is, to the first height that lies at least
-/// one spacing `l0` from everything the water sees (`blocks(k)`: water, walls and
-/// bed-bound grains, the re-joining one included), across the seam at the nearest
-/// image. Each such particle `k` within `l0` in x rules out the heights within
-/// `√(l0² − Δx_k²)` of its own; the first height above `y_j` outside all of them is
-/// a free place in the water's arrangement, usually at the free surface, so that the
-/// water keeps its mass and the free surface rises by the grain's volume as it does
-/// over real sand. The particle meets its new
-/// neighbours no closer than the lattice does: one spacing above its column's top, it
-/// met a neighbour at 0.56 `l0` and the pair threw water out of the channel; and the
-/// highest water nearby may be a droplet, which the first free place stays below. A
-/// scan of all particles and a sort: re-depositions are a few per second.
+/// domain, goes: straight up from where it is, to the first height where it lies at
+/// least one spacing `l0` from everything the water sees and crowds no one, across
+/// the seam at the nearest image. `contribution(k)` is what particle `k` adds to the
+/// water's number density per unit weight (`s_k` of eq. 8 times its wall presence; 0
+/// for what the water does not see: released grains). Each seen particle within `l0`
+/// in x rules out the heights within `√(l0² − Δx_k²)` of its own; a free height
+/// passes when its own number density and that of every seen neighbour with the
+/// particle added stay within `n_max` (the [`RestCriterion`]'s
+/// `max_fluid_number_density` over its `fluid_radius`), and otherwise the search goes
+/// on a quarter spacing higher. The first such place is usually at the free surface,
+/// so that the water keeps its mass and the free surface rises by the grain's volume
+/// as it does over real sand. `number_density` (the water's of this step) loses the
+/// particle's weights where it was and gains them where it is put, so that a second
+/// lift of the same step sees the first.
+///
+/// Why both tests: one spacing above its column's top, a particle met a neighbour at
+/// 0.56 `l0` and the pair threw water out of the channel; one spacing clear of all,
+/// two particles put 5.5 mm apart into a surface already near `n0` (each adding
+/// `w(l0) ≈ n0/5` to its neighbours at once) threw six particles at 1 m/s within
+/// 0.4 ms, and one out of the domain. The highest water nearby may be a droplet,
+/// which the first free place stays below. A scan of all particles and a sort:
+/// re-depositions are a few per second.
 pub fn clear_place_above(
     position: &[Vector],
-    blocks: impl Fn(usize) -> bool,
+    contribution: impl Fn(usize) -> Real,
+    number_density: &mut [Real],
     j: usize,
-    spacing: Real,
+    criterion: &RestCriterion,
     period: PeriodicX,
 ) -> Vector {
+    let spacing = criterion.spacing;
+    let weight = NumberDensityWeight {
+        re: criterion.fluid_radius,
+    };
+    let reach = spacing.max(weight.re);
     let x = position[j];
-    let mut ruled_out: Vec<(Real, Real)> = Vec::new();
-    for (k, &p) in position.iter().enumerate() {
-        if k == j || !blocks(k) {
-            continue;
-        }
-        let dx = period.nearest_image(p - x).x;
-        if dx.abs() < spacing {
+    // What may lie within reach of a place in `j`'s column: (offset in x, y, slot,
+    // s_k).
+    let column: Vec<(Real, Real, usize, Real)> = position
+        .iter()
+        .enumerate()
+        .filter_map(|(k, &p)| {
+            let s = contribution(k);
+            let dx = period.nearest_image(p - x).x;
+            (k != j && s > 0.0 && dx.abs() < reach).then_some((dx, p.y, k, s))
+        })
+        .collect();
+    let mut ruled_out: Vec<(Real, Real)> = column
+        .iter()
+        .filter(|&&(dx, ..)| dx.abs() < spacing)
+        .map(|&(dx, y, ..)| {
             let half = (spacing * spacing - dx * dx).sqrt();
-            ruled_out.push((p.y - half, p.y + half));
-        }
-    }
+            (y - half, y + half)
+        })
+        .collect();
     ruled_out.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
     // Sorted by their lower ends: once one starts above `y`, none after it holds `y`;
     // `y` only rises, past every interval that holds it.
-    let mut y = x.y;
-    for &(low, high) in &ruled_out {
-        if low >= y {
-            break;
+    let free_from = |mut y: Real| {
+        for &(low, high) in &ruled_out {
+            if low >= y {
+                break;
+            }
+            y = y.max(high);
         }
-        y = y.max(high);
+        y
+    };
+    // `j` leaves its place: its neighbours there lose its weights.
+    for &(dx, yk, k, _) in &column {
+        let r = dx.hypot(yk - x.y);
+        if r < weight.re {
+            number_density[k] -= weight.weight(r);
+        }
     }
-    Vector::new(x.x, y)
+    let limit = criterion.max_fluid_number_density;
+    let top = column.iter().map(|&(_, y, ..)| y).fold(x.y, Real::max);
+    let mut y = free_from(x.y);
+    loop {
+        let mut own = 0.0;
+        let mut crowds = false;
+        for &(dx, yk, k, s) in &column {
+            let r = dx.hypot(yk - y);
+            if r < weight.re {
+                let w = weight.weight(r);
+                own += s * w;
+                crowds |= number_density[k] + w > limit;
+            }
+        }
+        // Above everything within reach it crowds no one: the search ends there.
+        if (own <= limit && !crowds) || y > top + weight.re {
+            for &(dx, yk, k, _) in &column {
+                let r = dx.hypot(yk - y);
+                if r < weight.re {
+                    number_density[k] += weight.weight(r);
+                }
+            }
+            number_density[j] = own;
+            return Vector::new(x.x, y);
+        }
+        y = free_from(y + 0.25 * spacing);
+    }
 }
 
 /// Mean velocity (m/s) of the particles `water(k)` within `radius` of `at`, across
@@ -402,16 +480,36 @@ pub fn grow_redeposited_grains(
 mod tests {
     use super::*;
 
+    /// The tests' periodic channel, 0.2 m long from x = 0.
+    const CHANNEL: PeriodicX = PeriodicX {
+        min: 0.0,
+        length: 0.2,
+    };
+
+    /// A criterion at spacing `l0` with `re = 2.1 l0` and the number-density limit
+    /// `n_max`.
+    fn room(l0: Real, max_fluid_number_density: Real) -> RestCriterion {
+        RestCriterion {
+            rest_speed: 0.0,
+            dwell_time: 0.0,
+            min_bed_contacts: 0,
+            growth_time: 0.0,
+            max_fluid_number_density,
+            fluid_radius: 2.1 * l0,
+            displacement_radius: 0.0,
+            spacing: l0,
+            count_resting_grains: false,
+        }
+    }
+
     /// The displaced particle goes up to the first height a spacing clear of all it
     /// sees, across the seam: past the grain and the water packed above it, below a
-    /// droplet, not minding what the water does not see.
+    /// droplet, not minding what the water does not see. (No one is crowded here:
+    /// the number-density limit is infinite.)
     #[test]
     fn a_displaced_particle_goes_up_to_the_first_free_place() {
         let l0 = 0.005;
-        let period = PeriodicX {
-            min: 0.0,
-            length: 0.2,
-        };
+        let period = CHANNEL;
         let position = vec![
             Vector::new(0.1990, 0.010),  // displaced, next to the seam
             Vector::new(0.1990, 0.0075), // the grain re-joining the bed
@@ -421,31 +519,102 @@ mod tests {
             Vector::new(0.1995, 0.027),  // a released grain: not seen
             Vector::new(0.1992, 0.050),  // a droplet far above
         ];
-        let seen = |k: usize| k != 5;
-        let place = clear_place_above(&position, seen, 0, l0, period);
+        let seen = |k: usize| if k == 5 { 0.0 } else { 1.0 };
+        let criterion = room(l0, Real::INFINITY);
+        let mut density = vec![0.0; position.len()];
+        let place = clear_place_above(&position, seen, &mut density, 0, &criterion, period);
         // The water right above rules out up to 20 + 5 mm, and nothing after it
         // starts below 25 mm but the droplet, whose exclusion starts at 45 mm.
         assert_eq!(place.x, 0.1990);
         assert!((place.y - 0.025).abs() < 1e-15, "{place}");
         for (k, &p) in position.iter().enumerate().skip(1) {
-            if seen(k) {
+            if seen(k) > 0.0 {
                 let distance = period.nearest_image(p - place).length();
                 assert!(distance >= l0 * (1.0 - 1e-12), "{k}: {distance}");
             }
         }
         // Alone in its column it stays.
         let alone = [Vector::new(0.1, 0.01), Vector::new(0.15, 0.01)];
-        assert_eq!(clear_place_above(&alone, |_| true, 0, l0, period), alone[0]);
+        let mut density = [0.0; 2];
+        let place = clear_place_above(&alone, |_| 1.0, &mut density, 0, &criterion, period);
+        assert_eq!(place, alone[0]);
+    }
+
+    /// Two particles lifted in one step from under a grain, below a surface row
+    /// already at 0.9 `n0` (`n_max = 1.05 n0`): a spacing above the row the first
+    /// would add `w(l0) = 0.58 ≈ n0/5` to the particle below it, so it goes a quarter
+    /// spacing higher, where that particle gains `w(1.25 l0) = 0.27`; the second sees
+    /// the first and goes above it. Afterwards no particle is denser than `n_max`, and
+    /// the number densities kept by the lifts are those recomputed from the places.
+    #[test]
+    fn a_lifted_particle_crowds_no_one_and_the_next_lift_sees_it() {
+        let l0 = 0.005;
+        let period = CHANNEL;
+        let weight = NumberDensityWeight { re: 2.1 * l0 };
+        let n0 = crate::emps::reference::square_lattice_sum(l0, weight.re, |r| weight.weight(r));
+        let criterion = room(l0, 1.05 * n0);
+        let (x0, y0) = (0.1, 0.05);
+        let mut position: Vec<Vector> = (-2..=2)
+            .map(|i| Vector::new(x0 + i as Real * l0, y0))
+            .collect();
+        position.push(Vector::new(x0, y0 - 1.6 * l0)); // the grain, dry
+        let lifted = position.len();
+        position.push(Vector::new(x0, y0 - 2.5 * l0)); // lifted first
+        position.push(Vector::new(x0 + 0.3 * l0, y0 - 2.5 * l0)); // lifted second
+        let old = [position[lifted], position[lifted + 1]];
+        let w = |a: Vector, b: Vector| {
+            let r = (a - b).length();
+            if r < weight.re { weight.weight(r) } else { 0.0 }
+        };
+        // Without the lifted particles, 0.9 n0 in the row and nothing at the grain.
+        let base = |k: usize| if k < 5 { 0.9 * n0 } else { 0.0 };
+        let mut density: Vec<Real> = (0..position.len())
+            .map(|k| match k {
+                k if k < lifted => base(k) + w(old[0], position[k]) + w(old[1], position[k]),
+                _ => 0.0,
+            })
+            .collect();
+        let first = clear_place_above(&position, |_| 1.0, &mut density, lifted, &criterion, period);
+        assert!(0.9 * n0 + weight.weight(l0) > criterion.max_fluid_number_density);
+        assert!(
+            (first - Vector::new(x0, y0 + 1.25 * l0)).length() < 1e-15,
+            "{first}"
+        );
+        position[lifted] = first;
+        let second = clear_place_above(
+            &position,
+            |_| 1.0,
+            &mut density,
+            lifted + 1,
+            &criterion,
+            period,
+        );
+        assert!(second.y > first.y, "{second} below {first}");
+        position[lifted + 1] = second;
+        for (k, &p) in position.iter().enumerate() {
+            let recomputed = if k < lifted {
+                base(k) + w(first, p) + w(second, p)
+            } else {
+                let others = position.iter().enumerate().filter(|&(m, _)| m != k);
+                others.map(|(_, &q)| w(q, p)).sum()
+            };
+            assert!(
+                (density[k] - recomputed).abs() < 1e-12,
+                "{k}: {} {recomputed}",
+                density[k]
+            );
+            assert!(density[k] <= criterion.max_fluid_number_density, "{k}");
+            for (m, &q) in position.iter().enumerate() {
+                assert!(m == k || (q - p).length() >= l0 * (1.0 - 1e-12), "{k} {m}");
+            }
+        }
     }
 
     /// The lifted particle takes the mean velocity of the water around its new place
     /// (across the seam), and the water's total momentum is what it was.
     #[test]
     fn a_lifted_particle_takes_the_local_velocity_and_the_water_keeps_its_momentum() {
-        let period = PeriodicX {
-            min: 0.0,
-            length: 0.2,
-        };
+        let period = CHANNEL;
         let mut p = ParticleBuffers::default();
         p.resize(4);
         let spots = [
