@@ -472,7 +472,7 @@ fn check_shows_the_redeposition_systems_and_parameters_only_when_listed() {
     assert!(with.status.success(), "{}", stderr(&with));
     let stdout = String::from_utf8_lossy(&with.stdout);
     for needle in [
-        "parameters of redeposition: (rest_speed_m_s:0.02,dwell_time_s:0.05,min_bed_contacts:2,growth_time_s:0.05,max_fluid_compression:0.05,count_resting_grains:false)",
+        "parameters of redeposition: (rest_speed_m_s:0.02,dwell_time_s:0.05,min_bed_contacts:2,growth_time_s:0.05,max_fluid_compression:0.05,count_resting_grains:true)",
         "step: grow_redeposited_grains",
         "step: redeposit_grains",
         "observe (output times): measure_redeposition",

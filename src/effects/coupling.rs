@@ -338,10 +338,12 @@ pub struct RedepositionParameters {
     /// Time over which a re-deposited grain grows into a full wall for the water (s).
     pub growth_time_s: f64,
     /// Growth pauses while a water particle near the grain is compressed by more than
-    /// this fraction (`n > (1 + ε) n0`).
+    /// this fraction (`n > (1 + ε) n0`), and a water particle it displaces in a
+    /// periodic domain is put where it compresses none beyond it.
     pub max_fluid_compression: f64,
     /// Whether the released grains at rest that a grain touches count among its bed
-    /// contacts (a layer of released grains resting on one another re-joins the bed).
+    /// contacts (default true: a layer of released grains resting on one another
+    /// re-joins the bed; false counts bed-bound grains and walls only, as before).
     pub count_resting_grains: bool,
 }
 
@@ -355,7 +357,7 @@ impl Default for RedepositionParameters {
             min_bed_contacts: 2,
             growth_time_s: 0.05,
             max_fluid_compression: 0.05,
-            count_resting_grains: false,
+            count_resting_grains: true,
         }
     }
 }
