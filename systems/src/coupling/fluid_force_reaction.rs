@@ -199,8 +199,8 @@ mod tests {
             dt,
         );
         let mut gained = Vector::ZERO;
-        for k in 0..p.len() {
-            let change = p.velocity[k] - before[k];
+        for (k, &was) in before.iter().enumerate() {
+            let change = p.velocity[k] - was;
             if p.phase[k] == Phase::Solid {
                 assert_eq!(change, Vector::ZERO, "a grain's velocity changed");
                 continue;
