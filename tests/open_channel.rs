@@ -217,10 +217,9 @@ fn a_spacing_below_the_bed_scaling_s_floor_is_refused() {
 
 /// The wall-reaction forcing with a turbulence closure (`scenes/bedload.ron`: the eddy
 /// viscosity of the water beside the bed computed once per particle, in parallel, the
-/// marks set by the grains in any order), spread over 3 d, with the near-bed bursts
-/// of `bed_fluctuation` (drawn by grain and step) and the log law's velocity at the
-/// released grains (the columns' bed shear summed in grain order), runs with 1 and 2
-/// threads to the same bytes.
+/// marks set by the grains in any order), spread over 3 d and with the near-bed
+/// bursts of `bed_fluctuation` (drawn by grain and step), runs with 1 and 2 threads to
+/// the same bytes.
 #[test]
 fn the_wall_reaction_with_a_closure_and_bursts_is_the_same_on_one_and_two_threads() {
     let text = std::fs::read_to_string(repo_path("scenes/bedload.ron")).unwrap();
@@ -231,7 +230,7 @@ fn the_wall_reaction_with_a_closure_and_bursts_is_the_same_on_one_and_two_thread
         )
         .replace(
             "\"redeposition\",",
-            "\"redeposition\", \"bed_fluctuation\", \"rough_wall_fluid_velocity\",",
+            "\"redeposition\", \"bed_fluctuation\",",
         );
     assert!(text.contains("bed_forcing_smoothing_d") && text.contains("bed_fluctuation"));
     let scene = scratch_dir("bedload_bursts").join("bedload_bursts.ron");
@@ -284,47 +283,6 @@ fn bed_fluctuation_without_the_wall_reaction_is_refused() {
     assert!(error.contains("bed_fluctuation"), "{error}");
     assert!(
         error.contains("coupling.bed_forcing: WallReaction"),
-        "{error}"
-    );
-}
-
-/// `rough_wall_fluid_velocity` takes the bed shear from the `WallReaction` forcing;
-/// with the paper's drag it is refused, naming the effect and the field it needs;
-/// and a law's height that is not positive is refused, naming the parameter.
-#[test]
-fn the_rough_wall_velocity_without_the_wall_reaction_or_a_height_is_refused() {
-    let mut source = common::scene("scenes/bed_still_water.ron");
-    source
-        .scene
-        .effects
-        .push("rough_wall_fluid_velocity".into());
-    let error = match Simulation::new(source, &Registry::with_builtin_effects()) {
-        Ok(_) => panic!("rough_wall_fluid_velocity was accepted with the paper's drag"),
-        Err(e) => e.to_string(),
-    };
-    assert!(error.contains("rough_wall_fluid_velocity"), "{error}");
-    assert!(
-        error.contains("coupling.bed_forcing: WallReaction"),
-        "{error}"
-    );
-    let text = std::fs::read_to_string(repo_path("scenes/bedload.ron"))
-        .unwrap()
-        .replace(
-            "\"fluid_force_reaction\",",
-            "\"fluid_force_reaction\", \"rough_wall_fluid_velocity\",",
-        )
-        .replace(
-            "\"uniform_flow_metrics\": (averaging_from_s: 10.0),",
-            "\"uniform_flow_metrics\": (averaging_from_s: 10.0),\n        \"rough_wall_fluid_velocity\": (max_height_d: 0.0),",
-        );
-    let source = SceneSource::parse(std::path::Path::new("bedload_law.ron"), text).unwrap();
-    let error = match Simulation::new(source, &Registry::with_builtin_effects()) {
-        Ok(_) => panic!("a law's height of 0 was accepted"),
-        Err(e) => e.to_string(),
-    };
-    assert!(error.contains("bedload_law.ron:"), "{error}");
-    assert!(
-        error.contains("parameters.rough_wall_fluid_velocity.max_height_d"),
         "{error}"
     );
 }

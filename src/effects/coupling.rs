@@ -1,6 +1,6 @@
 //! Effects of the fluid–sand coupling: `bed_as_wall` (eq. 8), `drag`, `lift`,
 //! `near_bed_correction` (eqs. 16–21), `fluid_force_reaction`, `bed_release`, and the
-//! plug-ins `redeposition`, `bed_fluctuation` and `rough_wall_fluid_velocity`.
+//! plug-ins `redeposition` and `bed_fluctuation`.
 
 use bevy_ecs::prelude::*;
 
@@ -15,7 +15,6 @@ use scour_systems::coupling::nezu1993_fluctuation::BedFluctuation;
 use scour_systems::coupling::redeposition::{
     Redeposition, RestCriterion, grow_redeposited_grains, redeposit_grains,
 };
-use scour_systems::coupling::rough_wall_log_law::RoughWallVelocity;
 use scour_systems::coupling::{CouplingParameters, LocalFluidSamples, transfer_fluid_forces};
 use scour_systems::emps::EmpsParameters;
 use scour_systems::emps::reference::hexagonal_lattice_sum;
@@ -549,114 +548,5 @@ impl Plugin for BedFluctuationEffect {
             parameters.seed,
         ));
         builder.checkpoint::<BedFluctuation>();
-    }
-}
-
-/// `parameters: {"rough_wall_fluid_velocity": (roughness_height_d: 2.5,
-/// max_height_d: 2.0, shear_filter_s: 0.5, shear_half_width: 5)}`
-/// ([`scour_systems::coupling::rough_wall_log_law`]).
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RoughWallFluidVelocityParameters {
-    /// Equivalent sand roughness `k_s` in grain diameters (2.5: the `k_s` of the
-    /// channel's Keulegan and log-law comparisons).
-    pub roughness_height_d: f64,
-    /// Height of a grain's centre above the bed surface, in diameters, up to which
-    /// the law replaces the sampled velocity.
-    pub max_height_d: f64,
-    /// Time constant of the filter of the columns' bed shear (s): long enough for the
-    /// E-MPS reaction's grain-scale noise to average out (as `bed_fluctuation`'s
-    /// `mean_time_s`).
-    pub shear_filter_s: f64,
-    /// Columns (one diameter wide) either side of a grain's own over which the bed
-    /// shear is averaged: 5, a mean over 11 d.
-    pub shear_half_width: usize,
-}
-
-impl Default for RoughWallFluidVelocityParameters {
-    fn default() -> Self {
-        Self {
-            roughness_height_d: 2.5,
-            max_height_d: 2.0,
-            shear_filter_s: 0.5,
-            shear_half_width: 5,
-        }
-    }
-}
-
-impl EffectParameters for RoughWallFluidVelocityParameters {
-    fn validate(&self) -> Result<(), (&'static str, String)> {
-        if !(self.roughness_height_d.is_finite() && self.roughness_height_d > 0.0) {
-            return Err((
-                "roughness_height_d",
-                format!(
-                    "must be a positive number of diameters, got {}",
-                    self.roughness_height_d
-                ),
-            ));
-        }
-        if !(self.max_height_d.is_finite() && self.max_height_d > 0.0) {
-            return Err((
-                "max_height_d",
-                format!(
-                    "must be a positive number of diameters, got {}",
-                    self.max_height_d
-                ),
-            ));
-        }
-        if !(self.shear_filter_s.is_finite() && self.shear_filter_s >= 0.0) {
-            return Err((
-                "shear_filter_s",
-                format!(
-                    "must be a non-negative time (s), got {}",
-                    self.shear_filter_s
-                ),
-            ));
-        }
-        Ok(())
-    }
-}
-
-/// `rough_wall_fluid_velocity`: a released grain near the bed takes the fluid
-/// velocity of the rough-wall log law under the bed's local shear
-/// ([`scour_systems::coupling::rough_wall_log_law`]; not in the paper).
-pub struct RoughWallFluidVelocityEffect;
-
-impl Plugin for RoughWallFluidVelocityEffect {
-    fn effect(&self) -> &'static str {
-        "rough_wall_fluid_velocity"
-    }
-    fn summary(&self) -> &'static str {
-        "released grains near the bed take the rough-wall log law's velocity under the bed's local WallReaction shear (not in the paper)"
-    }
-    fn requires(&self) -> &'static [&'static str] {
-        &["drag", "bed_as_wall"]
-    }
-    fn parameters(&self) -> Option<ParameterSection> {
-        Some(ParameterSection::of::<RoughWallFluidVelocityParameters>())
-    }
-    fn check(&self, scene: &SceneContext) -> Result<(), String> {
-        if scene.scene.coupling.bed_forcing != scour_systems::coupling::BedForcing::WallReaction {
-            return Err(
-                "effect `rough_wall_fluid_velocity` takes the bed shear from `coupling.bed_forcing: WallReaction`; the scene has the paper's drag, which gives the bed no shear of its own"
-                    .into(),
-            );
-        }
-        Ok(())
-    }
-    fn build(&self, builder: &mut SimulationBuilder) {
-        let parameters: RoughWallFluidVelocityParameters = builder.parameters();
-        let scene = builder.scene;
-        let diameter = scene.materials.sand.as_ref().map_or(0.0, |s| s.diameter_m);
-        builder.world.insert_resource(RoughWallVelocity {
-            roughness_height: parameters.roughness_height_d * diameter,
-            max_height: parameters.max_height_d * diameter,
-            fluid_density: scene.materials.water.density_kg_m3,
-            filter_s: parameters.shear_filter_s,
-            half_width: parameters.shear_half_width,
-            filtered_shear: Vec::new(),
-            column_shear: Vec::new(),
-        });
-        builder.checkpoint::<RoughWallVelocity>();
     }
 }

@@ -43,8 +43,8 @@ pub use core::Core;
 pub use coupling::{
     BedAsWallEffect, BedFluctuationEffect, BedFluctuationParameters, BedReleaseEffect, DragEffect,
     FluidForceReactionEffect, LiftEffect, NearBedCorrectionEffect, RedepositionEffect,
-    RedepositionParameters, RoughWallFluidVelocityEffect, RoughWallFluidVelocityParameters,
-    measure_bed, measure_redeposition, packed_number_density, single_grain_weight,
+    RedepositionParameters, measure_bed, measure_redeposition, packed_number_density,
+    single_grain_weight,
 };
 pub use fluid::{
     CorrectedGradientParameters, CorrectedPressureGradientEffect, EmpsPressureEffect,
@@ -95,7 +95,6 @@ pub fn register_builtin(registry: &mut Registry) {
         .register(BedReleaseEffect)
         .register(RedepositionEffect)
         .register(BedFluctuationEffect)
-        .register(RoughWallFluidVelocityEffect)
         .register(InflowEffect)
         .register(OutflowEffect)
         .register(crate::scour_outputs::ScourMetricsEffect)

@@ -14,7 +14,6 @@
 //! | [`wall_reaction`] | the bed forcing consistent with the bed shear: a bed-bound grain takes the reaction of its wall forces on the water | 11, 12 (reaction) |
 //! | [`fluid_force_reaction`] | the water takes the reaction of the fluid force on the released grains (Newton's third law) | 16–20 (reaction) |
 //! | [`nezu1993_fluctuation`] | the near-bed turbulent fluctuation of the bed forcing (Nezu & Nakagawa 1993 intensity, Langevin in time) | — |
-//! | [`rough_wall_log_law`] | the fluid velocity at a released grain near the bed from the rough-wall log law with the bed's shear | — |
 //!
 //! Buoyancy is the paper's: the grain density is its specific gravity in water,
 //! `ρ_s = R ρ_w`, so that `m g` is already the submerged weight (`F_P` of eq. 3).
@@ -25,7 +24,6 @@ pub mod lift;
 pub mod local_fluid_velocity;
 pub mod nezu1993_fluctuation;
 pub mod redeposition;
-pub mod rough_wall_log_law;
 pub mod schiller_naumann_drag;
 pub mod wall_reaction;
 
@@ -190,7 +188,6 @@ pub fn transfer_fluid_forces(
     discretisation: Option<Res<crate::clock::Discretisation>>,
     reaction_state: Option<ResMut<BedReaction>>,
     fluctuation: Option<ResMut<nezu1993_fluctuation::BedFluctuation>>,
-    wall_law: Option<ResMut<rough_wall_log_law::RoughWallVelocity>>,
     clock: Res<crate::clock::StepClock>,
 ) {
     refresh_neighbor_grid(&mut particles, &mut neighbors);
@@ -250,26 +247,6 @@ pub fn transfer_fluid_forces(
         ..
     } = state;
     let columns = &*columns;
-    // The bed shear beneath the released grains, from the bed-bound grains' filtered
-    // reaction of the last step (rough_wall_log_law).
-    let wall_law = match wall_law {
-        Some(mut law) if active => {
-            let slot_of_grain = &dem.slot_of_grain;
-            rough_wall_log_law::column_bed_shear(
-                columns,
-                |g| {
-                    let slot = slot_of_grain[g];
-                    (slot != NO_SLOT && bed_bound(slot as usize)).then(|| p.position[slot as usize])
-                },
-                filtered,
-                diameter,
-                &mut law.column_shear,
-            );
-            Some(law)
-        }
-        _ => None,
-    };
-    let wall_law = wall_law.as_deref();
     let eddy = match (reaction, turbulence) {
         (Some((emps, _)), Some(turbulence)) if active => {
             eddy.compute(grid, p, emps, turbulence, bed_bound);
@@ -380,10 +357,6 @@ pub fn transfer_fluid_forces(
                     );
                 return;
             }
-            let fluid_velocity = wall_law.map_or(fluid_velocity, |law| {
-                let at = p.position[slot];
-                law.fluid_velocity(columns, bed_normal(columns, at.x), at, fluid_velocity)
-            });
             *force = fluid_force(
                 &parameters,
                 area,
