@@ -9,7 +9,8 @@ use std::process::{Command, Output};
 
 use common::{repo_path, scratch_dir};
 use scour::study::{
-    PointResult, cheapest_within, compare_with_finest, convergence_order, terminal_velocity,
+    KARMAN, PointResult, cheapest_within, compare_with_finest, convergence_order,
+    keulegan_velocity, profile_against_log_law, rough_wall_log_law, terminal_velocity,
 };
 
 fn study(args: &[&str]) -> Output {
@@ -188,6 +189,93 @@ fn a_quantity_the_scene_cannot_measure_is_refused() {
         &path,
         &["point `a`", "Pressure probe named `bottom_pressure_pa`"],
     );
+}
+
+#[test]
+fn a_point_without_an_effect_runs_without_it() {
+    let dir = scratch_dir("study_without_effects");
+    let path = study_file(
+        &dir,
+        "ablation",
+        r#"    points: [
+        StudyPoint(label: "with", set: ["numerics.particle_spacing_m=0.0146", "numerics.time_step_s=7.78667e-05", "numerics.sound_speed_m_s=30"]),
+        StudyPoint(label: "without", without_effects: ["viscosity"], set: ["numerics.particle_spacing_m=0.0146", "numerics.time_step_s=7.78667e-05", "numerics.sound_speed_m_s=30"]),
+    ],
+    quantity: DamBreakFront(probe: "front_x_m", column_width_m: 0.146),"#,
+    );
+    let out = dir.join("out");
+    let output = study(&[&path, "--out", out.to_str().unwrap(), "--jobs", "2"]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let scene = |point: &str| std::fs::read_to_string(out.join(point).join("scene.ron")).unwrap();
+    assert!(scene("point-00").contains("\"viscosity\""));
+    assert!(
+        !scene("point-01").contains("\"viscosity\""),
+        "{}",
+        scene("point-01")
+    );
+    let md = std::fs::read_to_string(out.join("study.md")).unwrap();
+    assert!(md.contains("-viscosity"), "{md}");
+    // The runs differ (the fronts' histories, the last column but one of study.csv).
+    let csv = std::fs::read_to_string(out.join("study.csv")).unwrap();
+    let values: Vec<&str> = csv
+        .lines()
+        .skip(1)
+        .map(|row| row.rsplit(',').nth(1).unwrap())
+        .collect();
+    assert_eq!(values.len(), 2, "{csv}");
+    assert_ne!(values[0], values[1], "{csv}");
+}
+
+#[test]
+fn a_point_without_an_effect_the_scene_lacks_is_refused() {
+    let dir = scratch_dir("study_without_unknown");
+    let path = study_file(
+        &dir,
+        "without_unknown",
+        r#"    points: [StudyPoint(label: "laminar", without_effects: ["turbulence"])],
+    quantity: DamBreakFront(probe: "front_x_m", column_width_m: 0.146),"#,
+    );
+    assert_refused_before_running(
+        &dir,
+        &path,
+        &["point `laminar`", "`turbulence`", "does not have"],
+    );
+}
+
+/// Keulegan's law is the log law averaged over the depth, to within the few per cent
+/// by which Keulegan's fitted constants differ: with `y0 = k_s/30`, `∫ from y0 to h`
+/// of `(u*/κ) ln(y/y0) dy / h = (u*/κ)(ln(h/y0) − 1 + y0/h)`,
+/// against `u* (6.25 + 5.75 log10(h/k_s))`, within 5 % for `h/k_s` from 3 to 30.
+#[test]
+fn keulegan_s_law_is_the_depth_averaged_log_law() {
+    let (u_star, k_s) = (0.05, 0.0125);
+    assert!((keulegan_velocity(u_star, 10.0 * k_s, k_s) - 12.0 * u_star).abs() < 1e-12);
+    assert!(rough_wall_log_law(u_star, k_s / 30.0, k_s).abs() < 1e-12);
+    for ratio in [3.0, 5.0, 10.0, 30.0] {
+        let h = ratio * k_s;
+        let y0 = k_s / 30.0;
+        let averaged = u_star / KARMAN * ((h / y0).ln() - 1.0 + y0 / h);
+        let gap = averaged / keulegan_velocity(u_star, h, k_s) - 1.0;
+        assert!(gap.abs() < 0.05, "h/k_s = {ratio}: {gap}");
+    }
+    // A profile on the law is at ratio 1; one 20 % slow at 0.8; the rows below
+    // 0.2 h and above h are not compared.
+    let h = 0.05;
+    let profile: Vec<(f64, f64)> = (0..12)
+        .map(|k| (0.0025 + 0.005 * k as f64, 0.0))
+        .map(|(y, _)| (y, rough_wall_log_law(u_star, y, k_s)))
+        .collect();
+    let (lo, hi) = profile_against_log_law(&profile, u_star, h, k_s).unwrap();
+    assert!((lo - 1.0).abs() < 1e-12 && (hi - 1.0).abs() < 1e-12);
+    let mut slow: Vec<(f64, f64)> = profile.iter().map(|&(y, u)| (y, 0.8 * u)).collect();
+    slow[0].1 = 0.0;
+    slow[11].1 = 9.0;
+    let (lo, hi) = profile_against_log_law(&slow, u_star, h, k_s).unwrap();
+    assert!(
+        (lo - 0.8).abs() < 1e-12 && (hi - 0.8).abs() < 1e-12,
+        "{lo} {hi}"
+    );
+    assert!(profile_against_log_law(&profile[..2], u_star, h, k_s).is_none());
 }
 
 fn point(spacing_m: f64, error: f64, wall_time_s: f64) -> PointResult {

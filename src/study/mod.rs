@@ -24,6 +24,9 @@
 //!   Schiller–Naumann terminal velocity of the scene's grain;
 //! - `Bedload`: the mean Shields and bedload numbers after `from_s` against Wong &
 //!   Parker's (2006) law at that Shields number;
+//! - `RoughWallLaws`: a periodic channel's mean depth-averaged velocity against
+//!   Keulegan's (1938) resistance law and its velocity profile against the rough-wall
+//!   log law over the upper 80 % of the depth; error = the largest relative gap;
 //! - `WeirScour`: the scour depth and length at the end against measured values;
 //!   error = the larger of the two relative gaps.
 
@@ -46,7 +49,8 @@ pub mod slurm;
 
 use quantity::check_quantity;
 pub use quantity::{
-    KOSHIZUKA_OKA_1996, koshizuka_oka, measure, relative_gap, terminal_velocity, wong_parker,
+    KARMAN, KOSHIZUKA_OKA_1996, keulegan_velocity, koshizuka_oka, measure, profile_against_log_law,
+    relative_gap, rough_wall_log_law, terminal_velocity, wong_parker,
 };
 pub use report::{cheapest_within, compare_with_finest, convergence_order};
 use report::{markdown, write_csv};
@@ -158,6 +162,7 @@ impl Study {
                         .map(|(axis, v)| format!("{}={v}", axis.path))
                         .collect(),
                     effects: Vec::new(),
+                    without_effects: Vec::new(),
                     parameters: Default::default(),
                     parameter: None,
                 },
@@ -184,10 +189,18 @@ pub struct StudyPoint {
     /// Effects added to the scene's (model variants).
     #[serde(default)]
     pub effects: Vec<String>,
+    /// Effects taken out of the scene's, with their parameter sections (an ablation:
+    /// the same run without a model); each must be one of the scene's.
+    #[serde(default)]
+    pub without_effects: Vec<String>,
     /// Parameter sections set in the scene's `parameters` (a variant's settings,
     /// `{"corrected_pressure_gradient": (form: "matrix")}`).
     #[serde(default)]
     pub parameters: std::collections::BTreeMap<String, ron::Value>,
+}
+
+fn default_roughness_diameters() -> f64 {
+    2.5
 }
 
 /// The quantity of interest and its reference.
@@ -221,6 +234,19 @@ pub enum Quantity {
     Bedload {
         /// Start of the average (s).
         from_s: f64,
+    },
+    /// The rough-wall laws of uniform open-channel flow (`uniform_flow_metrics`): the
+    /// mean depth-averaged velocity after `from_s` against Keulegan's (1938)
+    /// `U = u* (6.25 + 5.75 log10(h/k_s))`, and the run's time-averaged velocity profile
+    /// (`velocity_profile.csv`, averaged from the scene's `averaging_from_s`) against
+    /// `u = (u*/κ) ln(30 y/k_s)`, κ = 0.41, over the upper 80 % of the depth; `u*` from
+    /// the mean `bed_shear_stress_pa`, `k_s` = `roughness_diameters` grain diameters.
+    RoughWallLaws {
+        /// Start of the average (s).
+        from_s: f64,
+        /// `k_s` in grain diameters (2–3 for a bed of packed grains).
+        #[serde(default = "default_roughness_diameters")]
+        roughness_diameters: f64,
     },
     /// Scour depth `z_d` and length `L` at the end, against measurements where given;
     /// also reported: the tailwater depth (the mean over the last half second, where
@@ -331,6 +357,20 @@ fn plan(study: &Study, study_path: &Path, registry: &Registry) -> Result<Vec<Pla
         let mut source = SceneSource::load(&scene_path).with_context(context)?;
         let overrides: Vec<String> = study.set.iter().chain(&point.set).cloned().collect();
         source.apply_overrides(&overrides).with_context(context)?;
+        for effect in &point.without_effects {
+            let before = source.scene.effects.len();
+            source.scene.effects.retain(|e| e != effect);
+            if source.scene.effects.len() == before {
+                return Err(anyhow::anyhow!(
+                    "without_effects names `{effect}`, which the scene does not have (its effects: {})",
+                    source.scene.effects.join(", ")
+                ))
+                .with_context(context);
+            }
+            // Its parameter section goes with it (a scene may not set the parameters
+            // of an effect it does not run).
+            source.scene.parameters.remove(effect);
+        }
         source.scene.effects.extend(point.effects.iter().cloned());
         source.scene.parameters.extend(point.parameters.clone());
         if let Some(until) = study.until_s {
@@ -346,6 +386,7 @@ fn plan(study: &Study, study_path: &Path, registry: &Registry) -> Result<Vec<Pla
             overrides: overrides
                 .into_iter()
                 .chain(point.effects.iter().map(|e| format!("+{e}")))
+                .chain(point.without_effects.iter().map(|e| format!("-{e}")))
                 .chain(point.parameters.iter().map(|(effect, section)| {
                     let section = ron::to_string(section).unwrap_or_default();
                     format!("{effect}: {section}")
@@ -498,7 +539,7 @@ pub fn run_study(
         };
         let values = if status == "completed" {
             let metrics = crate::series::TimeSeries::read_csv(&dir.join("metrics.csv"))?;
-            let (values, reference) = measure(&study.quantity, &point.source, &metrics)
+            let (values, reference) = measure(&study.quantity, &point.source, &metrics, dir)
                 .with_context(|| format!("point `{}`", point.label))?;
             Some((values, reference))
         } else {

@@ -40,6 +40,21 @@ pub(super) fn check_quantity(quantity: &Quantity, source: &SceneSource) -> Resul
                 bail!("Bedload needs the effect `uniform_flow_metrics` and sand");
             }
         }
+        Quantity::RoughWallLaws {
+            roughness_diameters,
+            ..
+        } => {
+            if !scene.effects.iter().any(|e| e == "uniform_flow_metrics")
+                || scene.materials.sand.is_none()
+            {
+                bail!("RoughWallLaws needs the effect `uniform_flow_metrics` and sand");
+            }
+            if !(*roughness_diameters > 0.0) {
+                bail!(
+                    "RoughWallLaws: roughness_diameters must be positive, not {roughness_diameters}"
+                );
+            }
+        }
         Quantity::WeirScour { .. } => {
             if !scene.effects.iter().any(|e| e == "scour_metrics") {
                 bail!("WeirScour needs the effect `scour_metrics`");
@@ -66,6 +81,61 @@ pub fn wong_parker(theta: f64) -> f64 {
     3.97 * (theta - 0.0495).max(0.0).powf(1.5)
 }
 
+/// von Kármán's constant of the rough-wall laws.
+pub const KARMAN: f64 = 0.41;
+
+/// Keulegan's (1938) resistance law of a rough bed: the depth-averaged velocity (m/s)
+/// of a uniform flow of depth `h` (m) over roughness `k_s` (m) at shear velocity
+/// `u_star` (m/s), `U = u* (6.25 + 5.75 log10(h/k_s))`.
+pub fn keulegan_velocity(u_star: f64, h: f64, k_s: f64) -> f64 {
+    u_star * (6.25 + 5.75 * (h / k_s).log10())
+}
+
+/// The rough-wall log law (m/s) at `y` (m) above the bed, `u = (u*/κ) ln(30 y/k_s)`.
+pub fn rough_wall_log_law(u_star: f64, y: f64, k_s: f64) -> f64 {
+    u_star / KARMAN * (30.0 * y / k_s).ln()
+}
+
+/// The least and the largest ratio of a velocity profile `(y, u)` (m, m/s) to the
+/// rough-wall log law over the upper 80 % of the depth `h` (`0.2 h ≤ y ≤ h`); `None`
+/// where the profile has no point there.
+pub fn profile_against_log_law(
+    profile: &[(f64, f64)],
+    u_star: f64,
+    h: f64,
+    k_s: f64,
+) -> Option<(f64, f64)> {
+    profile
+        .iter()
+        .filter(|&&(y, _)| y >= 0.2 * h && y <= h)
+        .map(|&(y, u)| u / rough_wall_log_law(u_star, y, k_s))
+        .fold(None, |range, ratio| match range {
+            None => Some((ratio, ratio)),
+            Some((lo, hi)) => Some((lo.min(ratio), hi.max(ratio))),
+        })
+}
+
+/// The sampled rows of a `velocity_profile.csv` (`y_above_bed_m, u_m_s, samples`),
+/// as `(y, u)`.
+fn read_velocity_profile(path: &std::path::Path) -> Result<Vec<(f64, f64)>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut rows = Vec::new();
+    for (number, line) in text.lines().enumerate().skip(1) {
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        let parse = |k: usize| -> Result<f64> {
+            fields
+                .get(k)
+                .and_then(|f| f.parse().ok())
+                .with_context(|| format!("{}:{}: a bad row `{line}`", path.display(), number + 1))
+        };
+        if parse(2)? > 0.0 {
+            rows.push((parse(0)?, parse(1)?));
+        }
+    }
+    Ok(rows)
+}
+
 /// Schiller–Naumann terminal velocity (m/s) of a grain of diameter `d` (m) and
 /// specific gravity in water `r`, in water of viscosity `nu` (m²/s), under `g`
 /// (m/s²): `(4/3) R g d = C_D(Re) v²`, solved by bisection.
@@ -86,11 +156,13 @@ pub fn terminal_velocity(d: f64, r: f64, nu: f64, g: f64) -> f64 {
 
 /// The quantity of interest of a completed run, as the values that are compared
 /// (the front `x/L` at each data time; a mean pressure or slip velocity; `z_d` and
-/// `L`), and the reference's values for them.
+/// `L`; ratios to the rough-wall laws), and the reference's values for them. `dir`
+/// is the run's output directory.
 pub fn measure(
     quantity: &Quantity,
     source: &SceneSource,
     metrics: &crate::series::TimeSeries,
+    dir: &std::path::Path,
 ) -> Result<(Vec<f64>, Vec<f64>)> {
     let scene = &source.scene;
     let g = scene.gravity_m_s2.1.abs();
@@ -158,6 +230,31 @@ pub fn measure(
             (
                 vec![theta, mean_after("bedload_number", *from_s)?],
                 vec![theta, wong_parker(theta)],
+            )
+        }
+        Quantity::RoughWallLaws {
+            from_s,
+            roughness_diameters,
+        } => {
+            let sand = scene.materials.sand.as_ref().context("no sand")?;
+            let k_s = roughness_diameters * sand.diameter_m;
+            let theta = mean_after("shields_number", *from_s)?;
+            let depth = mean_after("flow_depth_m", *from_s)?;
+            let tau = mean_after("bed_shear_stress_pa", *from_s)?;
+            let u_star = (tau / scene.materials.water.density_kg_m3).sqrt();
+            let velocity = mean_after("depth_averaged_velocity_m_s", *from_s)?;
+            let profile = read_velocity_profile(&dir.join("velocity_profile.csv"))?;
+            let (low, high) = profile_against_log_law(&profile, u_star, depth, k_s).context(
+                "velocity_profile.csv has no sampled row in the upper 80 % of the depth",
+            )?;
+            (
+                vec![
+                    theta,
+                    velocity / keulegan_velocity(u_star, depth, k_s),
+                    low,
+                    high,
+                ],
+                vec![theta, 1.0, 1.0, 1.0],
             )
         }
         Quantity::WeirScour {

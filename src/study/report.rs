@@ -114,6 +114,15 @@ pub(super) fn markdown(study: &Study, results: &[PointResult]) -> String {
     if let super::Quantity::WeirScour { .. } = study.quantity {
         md += "Measured: z_d (m), L (m), the tailwater depth (m, mean over the last 0.5 s; NaN without a tail gate), the largest scour depth at the apron's end (m).\n\n";
     }
+    if let super::Quantity::RoughWallLaws {
+        roughness_diameters,
+        ..
+    } = study.quantity
+    {
+        md += &format!(
+            "Measured: θ; U against Keulegan's law; the least and the largest ratio of the velocity profile to the log law over the upper 80 % of the depth (k_s = {roughness_diameters} d, κ = 0.41).\n\n"
+        );
+    }
     md += "| point | settings | spacing (mm) | measured | error | to the finest | wall time (s) | particle-steps | M particle-steps/s | peak memory (MB) | status |\n";
     md += "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|\n";
     let percent = |e: f64| {
