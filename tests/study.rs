@@ -242,6 +242,52 @@ fn a_point_without_an_effect_the_scene_lacks_is_refused() {
     );
 }
 
+/// `RoughWallLaws` end to end on 0.3 s of the fixed-bed channel (the profile averaged
+/// from 0.1 s): six values, the velocity ratios positive (the water starts from rest,
+/// so far below the laws) and the walls' force a number.
+#[test]
+fn a_rough_wall_laws_study_measures_the_channel_s_velocity_and_profile() {
+    let dir = scratch_dir("study_rough_wall_laws");
+    let path = dir.join("rough.ron");
+    std::fs::write(
+        &path,
+        format!(
+            r#"Study(
+    name: "rough",
+    scene: "{}",
+    until_s: Some(0.3),
+    set: ["materials.sand.specific_gravity_in_water=1.65", "gravity_m_s2.0=0.3924", "gravity_m_s2.1=-9.802149"],
+    points: [StudyPoint(label: "S = 0.04", parameters: {{"uniform_flow_metrics": (averaging_from_s: 0.1)}})],
+    quantity: RoughWallLaws(from_s: 0.1),
+)
+"#,
+            repo_path("scenes/open_channel.ron").display()
+        ),
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let output = study(&[path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let csv = std::fs::read_to_string(out.join("study.csv")).unwrap();
+    let row = csv.lines().nth(1).unwrap();
+    let values: Vec<f64> = row
+        .rsplit(',')
+        .nth(1)
+        .unwrap()
+        .split(';')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert_eq!(values.len(), 6, "{row}");
+    // θ = S h / (R d) with h about 4.8 cm.
+    assert!((values[0] - 0.23).abs() < 0.03, "{row}");
+    for ratio in &values[1..4] {
+        assert!(*ratio > 0.0 && *ratio < 1.0, "{row}");
+    }
+    assert!(values[4].is_finite() && values[5].is_finite(), "{row}");
+    let md = std::fs::read_to_string(out.join("study.md")).unwrap();
+    assert!(md.contains("against Keulegan's law"), "{md}");
+}
+
 /// Keulegan's law is the log law averaged over the depth, to within the few per cent
 /// by which Keulegan's fitted constants differ: with `y0 = k_s/30`, `∫ from y0 to h`
 /// of `(u*/κ) ln(y/y0) dy / h = (u*/κ)(ln(h/y0) − 1 + y0/h)`,

@@ -241,6 +241,8 @@ pub enum Quantity {
     /// (`velocity_profile.csv`, averaged from the scene's `averaging_from_s`) against
     /// `u = (u*/κ) ln(30 y/k_s)`, κ = 0.41, over the upper 80 % of the depth; `u*` from
     /// the mean `bed_shear_stress_pa`, `k_s` = `roughness_diameters` grain diameters.
+    /// Also reported, not compared: the walls' force on the water and the coupling's
+    /// force on the grains, each over `τ_b`.
     RoughWallLaws {
         /// Start of the average (s).
         from_s: f64,

@@ -247,14 +247,21 @@ pub fn measure(
             let (low, high) = profile_against_log_law(&profile, u_star, depth, k_s).context(
                 "velocity_profile.csv has no sampled row in the upper 80 % of the depth",
             )?;
+            // Printed, not compared: whether the flow is steady (the walls' force on
+            // the water against τ_b) and the coupling's force on the grains.
+            let walls = mean_after("wall_shear_on_water_pa", *from_s)?;
+            let grains = mean_after("bed_grain_shear_pa", *from_s)?
+                + mean_after("released_grain_shear_pa", *from_s)?;
             (
                 vec![
                     theta,
                     velocity / keulegan_velocity(u_star, depth, k_s),
                     low,
                     high,
+                    walls / tau,
+                    grains / tau,
                 ],
-                vec![theta, 1.0, 1.0, 1.0],
+                vec![theta, 1.0, 1.0, 1.0, f64::NAN, f64::NAN],
             )
         }
         Quantity::WeirScour {

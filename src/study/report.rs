@@ -120,7 +120,7 @@ pub(super) fn markdown(study: &Study, results: &[PointResult]) -> String {
     } = study.quantity
     {
         md += &format!(
-            "Measured: θ; U against Keulegan's law; the least and the largest ratio of the velocity profile to the log law over the upper 80 % of the depth (k_s = {roughness_diameters} d, κ = 0.41).\n\n"
+            "Measured: θ; U against Keulegan's law; the least and the largest ratio of the velocity profile to the log law over the upper 80 % of the depth (k_s = {roughness_diameters} d, κ = 0.41); not in the error: the walls' force on the water and the coupling's force on the grains (bed-bound and released), each over τ_b.\n\n"
         );
     }
     md += "| point | settings | spacing (mm) | measured | error | to the finest | wall time (s) | particle-steps | M particle-steps/s | peak memory (MB) | status |\n";
@@ -132,10 +132,11 @@ pub(super) fn markdown(study: &Study, results: &[PointResult]) -> String {
             format!("{:.1} %", e * 100.0)
         }
     };
-    // The compared values, where there are up to four (a probe's mean; z_d, L, the
-    // tailwater and the scour at the apron's end); a front history is in the figures.
+    // The compared values, where there are up to six (a probe's mean; z_d, L, the
+    // tailwater and the scour at the apron's end; the rough-wall ratios); a front
+    // history is in the figures.
     let measured = |values: &[f64]| {
-        if values.is_empty() || values.len() > 4 {
+        if values.is_empty() || values.len() > 6 {
             return "–".to_owned();
         }
         let text: Vec<String> = values
