@@ -288,6 +288,32 @@ fn a_rough_wall_laws_study_measures_the_channel_s_velocity_and_profile() {
     assert!(md.contains("against Keulegan's law"), "{md}");
 }
 
+#[test]
+fn rough_wall_laws_refuse_a_scene_without_the_channel_metrics_and_a_zero_roughness() {
+    let dir = scratch_dir("study_rough_wall_refused");
+    let path = study_file(
+        &dir,
+        "no_metrics",
+        r#"    points: [StudyPoint(label: "a")],
+    quantity: RoughWallLaws(from_s: 0.1),"#,
+    );
+    assert_refused_before_running(&dir, &path, &["point `a`", "`uniform_flow_metrics`"]);
+    let path = dir.join("zero.ron");
+    std::fs::write(
+        &path,
+        format!(
+            "Study(\n    name: \"zero\",\n    scene: \"{}\",\n    points: [StudyPoint(label: \"b\")],\n    quantity: RoughWallLaws(from_s: 0.1, roughness_diameters: 0.0),\n)\n",
+            repo_path("scenes/open_channel.ron").display()
+        ),
+    )
+    .unwrap();
+    assert_refused_before_running(
+        &dir,
+        path.to_str().unwrap(),
+        &["point `b`", "roughness_diameters must be positive"],
+    );
+}
+
 /// Keulegan's law is the log law averaged over the depth, to within the few per cent
 /// by which Keulegan's fitted constants differ: with `y0 = k_s/30`, `∫ from y0 to h`
 /// of `(u*/κ) ln(y/y0) dy / h = (u*/κ)(ln(h/y0) − 1 + y0/h)`,

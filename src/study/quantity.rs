@@ -49,7 +49,8 @@ pub(super) fn check_quantity(quantity: &Quantity, source: &SceneSource) -> Resul
             {
                 bail!("RoughWallLaws needs the effect `uniform_flow_metrics` and sand");
             }
-            if !(*roughness_diameters > 0.0) {
+            // NaN is refused too.
+            if roughness_diameters.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
                 bail!(
                     "RoughWallLaws: roughness_diameters must be positive, not {roughness_diameters}"
                 );
