@@ -82,8 +82,8 @@ pub fn wong_parker(theta: f64) -> f64 {
     3.97 * (theta - 0.0495).max(0.0).powf(1.5)
 }
 
-/// von Kármán's constant of the rough-wall laws.
-pub const KARMAN: f64 = 0.41;
+/// Von Kármán's constant of the rough-wall laws, the mixing length's.
+pub use scour_systems::emps::eddy_viscosity::KARMAN;
 
 /// Keulegan's (1938) resistance law of a rough bed: the depth-averaged velocity (m/s)
 /// of a uniform flow of depth `h` (m) over roughness `k_s` (m) at shear velocity
