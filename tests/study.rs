@@ -83,15 +83,19 @@ fn a_tiny_study_runs_end_to_end() {
     );
 }
 
-/// Writes a study file next to the shipped ones' scene paths and returns its path.
+/// Writes a study file of 0.26 s of the dam break and returns its path.
 fn study_file(dir: &Path, name: &str, body: &str) -> String {
+    study_file_of(dir, name, "scenes/dam_break.ron", 0.26, body)
+}
+
+/// Writes a study file of `until_s` of the shipped `scene` and returns its path.
+fn study_file_of(dir: &Path, name: &str, scene: &str, until_s: f64, body: &str) -> String {
     let path = dir.join(format!("{name}.ron"));
-    let scene = repo_path("scenes/dam_break.ron");
     std::fs::write(
         &path,
         format!(
-            "Study(\n    name: \"{name}\",\n    scene: \"{}\",\n    until_s: Some(0.26),\n{body}\n)\n",
-            scene.display()
+            "Study(\n    name: \"{name}\",\n    scene: \"{}\",\n    until_s: Some({until_s}),\n{body}\n)\n",
+            repo_path(scene).display()
         ),
     )
     .unwrap();
@@ -248,25 +252,17 @@ fn a_point_without_an_effect_the_scene_lacks_is_refused() {
 #[test]
 fn a_rough_wall_laws_study_measures_the_channel_s_velocity_and_profile() {
     let dir = scratch_dir("study_rough_wall_laws");
-    let path = dir.join("rough.ron");
-    std::fs::write(
-        &path,
-        format!(
-            r#"Study(
-    name: "rough",
-    scene: "{}",
-    until_s: Some(0.3),
-    set: ["materials.sand.specific_gravity_in_water=1.65", "gravity_m_s2.0=0.3924", "gravity_m_s2.1=-9.802149"],
-    points: [StudyPoint(label: "S = 0.04", parameters: {{"uniform_flow_metrics": (averaging_from_s: 0.1)}})],
-    quantity: RoughWallLaws(from_s: 0.1),
-)
-"#,
-            repo_path("scenes/open_channel.ron").display()
-        ),
-    )
-    .unwrap();
+    let path = study_file_of(
+        &dir,
+        "rough",
+        "scenes/open_channel.ron",
+        0.3,
+        r#"    set: ["materials.sand.specific_gravity_in_water=1.65", "gravity_m_s2.0=0.3924", "gravity_m_s2.1=-9.802149"],
+    points: [StudyPoint(label: "S = 0.04", parameters: {"uniform_flow_metrics": (averaging_from_s: 0.1)})],
+    quantity: RoughWallLaws(from_s: 0.1),"#,
+    );
     let out = dir.join("out");
-    let output = study(&[path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let output = study(&[&path, "--out", out.to_str().unwrap()]);
     assert!(output.status.success(), "{}", stderr(&output));
     let csv = std::fs::read_to_string(out.join("study.csv")).unwrap();
     let row = csv.lines().nth(1).unwrap();
@@ -298,18 +294,17 @@ fn rough_wall_laws_refuse_a_scene_without_the_channel_metrics_and_a_zero_roughne
     quantity: RoughWallLaws(from_s: 0.1),"#,
     );
     assert_refused_before_running(&dir, &path, &["point `a`", "`uniform_flow_metrics`"]);
-    let path = dir.join("zero.ron");
-    std::fs::write(
-        &path,
-        format!(
-            "Study(\n    name: \"zero\",\n    scene: \"{}\",\n    points: [StudyPoint(label: \"b\")],\n    quantity: RoughWallLaws(from_s: 0.1, roughness_diameters: 0.0),\n)\n",
-            repo_path("scenes/open_channel.ron").display()
-        ),
-    )
-    .unwrap();
+    let path = study_file_of(
+        &dir,
+        "zero",
+        "scenes/open_channel.ron",
+        0.1,
+        r#"    points: [StudyPoint(label: "b")],
+    quantity: RoughWallLaws(from_s: 0.1, roughness_diameters: 0.0),"#,
+    );
     assert_refused_before_running(
         &dir,
-        path.to_str().unwrap(),
+        &path,
         &["point `b`", "roughness_diameters must be positive"],
     );
 }
