@@ -119,22 +119,21 @@ pub fn profile_against_log_law(
 /// The sampled rows of a `velocity_profile.csv` (`y_above_bed_m, u_m_s, samples`),
 /// as `(y, u)`.
 fn read_velocity_profile(path: &std::path::Path) -> Result<Vec<(f64, f64)>> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let mut rows = Vec::new();
-    for (number, line) in text.lines().enumerate().skip(1) {
-        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-        let parse = |k: usize| -> Result<f64> {
-            fields
-                .get(k)
-                .and_then(|f| f.parse().ok())
-                .with_context(|| format!("{}:{}: a bad row `{line}`", path.display(), number + 1))
-        };
-        if parse(2)? > 0.0 {
-            rows.push((parse(0)?, parse(1)?));
+    let table = crate::series::TimeSeries::read_csv(path)?;
+    for name in ["y_above_bed_m", "u_m_s", "samples"] {
+        if !table.has_column(name) {
+            bail!("{} has no column `{name}`", path.display());
         }
     }
-    Ok(rows)
+    let rows = table
+        .column("y_above_bed_m")
+        .into_iter()
+        .zip(table.column("u_m_s"));
+    Ok(rows
+        .zip(table.column("samples"))
+        .filter(|&(_, samples)| samples > 0.0)
+        .map(|(row, _)| row)
+        .collect())
 }
 
 /// Schiller–Naumann terminal velocity (m/s) of a grain of diameter `d` (m) and
